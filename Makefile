@@ -1,0 +1,32 @@
+# Every target installs what it needs into .venv first, so `make demo` / `make test`
+# work on a fresh machine.  The CPU torch wheel goes in *before* anything else:
+# an unpinned resolve would pull a multi-GB CUDA build.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+TORCH ?= torch==2.13.0
+
+$(VENV)/.installed: setup.cfg pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet $(TORCH)
+	$(PY) -m pip install --quiet -e ".[test,lint]"
+	touch $@
+
+install: $(VENV)/.installed
+
+demo: install
+	$(PY) examples/render_episode.py
+
+test: install
+	$(PY) -m pytest -q
+
+lint: install
+	$(PY) -m ruff check sb3_mprs tests examples benchmarks
+
+type: install
+	$(PY) -m mypy sb3_mprs
+
+bench: install
+	$(PY) benchmarks/env_throughput.py
+
+.PHONY: install demo test lint type bench

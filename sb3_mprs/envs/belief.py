@@ -1,0 +1,115 @@
+r"""Target motion kernels and the exact Bayesian belief filter (pure numpy, no loop over cells).
+
+One belief map per target: ``b[j, x, y]`` is the probability that target ``j`` is in cell
+``(x, y)``; ``1 - b[j].sum()`` is the probability that it has escaped the map.
+
+**Motion.** Each step a target moves with probability ``p_move`` to one of its 8 neighbours,
+chosen by the kernel; a neighbour off the map means escape.  The kernel is stored as per-cell
+direction weights ``w[j, d, x, y]`` (summing to 1 over ``d``):
+
+- ``outward``: uniform over the neighbours that do not bring the target closer (Euclidean) to its
+  start cell, so the belief spreads as a growing ring;
+- ``uniform``: uniform over all 8 neighbours.
+
+The simulator samples from the same ``w`` the filter predicts with.
+
+**Prediction.** ``b'(g') = (1 - p_move) b(g') + p_move * sum_d sum_g [g + d = g'] w_d(g) b(g)``;
+mass that moves off the map is lost.
+
+**Update.** Each observed cell ``c`` yields, per target, ``z in {0, 1}`` with ``P(z=1) = pD(c)`` if
+the target is in ``c`` and ``p_fa`` otherwise.  With likelihood ratios
+``L(c) = (pD/p_fa)^z ((1-pD)/(1-p_fa))^(1-z)`` on observed cells and ``L = 1`` elsewhere, the exact
+posterior over the hypotheses "in cell g" and "escaped" is
+
+.. math:: b'(g) = \frac{b(g) L(g)}{\sum_h b(h) L(h) + 1 - \sum_h b(h)}.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sb3_mprs.envs.kinematics import DIRECTIONS
+
+
+def motion_weights(starts: np.ndarray, grid_size: int, motion: str) -> np.ndarray:
+    """Per-cell direction weights of each target's motion kernel.
+
+    :param starts: int array ``(n_targets, 2)``, each target's start cell
+    :param grid_size: cells per side
+    :param motion: ``"outward"`` or ``"uniform"``
+    :return: float array ``(n_targets, 8, grid_size, grid_size)``, summing to 1 over axis 1
+    """
+    n_targets = len(starts)
+    if motion == "uniform":
+        return np.full((n_targets, len(DIRECTIONS), grid_size, grid_size), 1.0 / len(DIRECTIONS))
+    if motion != "outward":
+        raise ValueError(f"motion must be 'outward' or 'uniform', got {motion!r}")
+    xs = np.arange(grid_size)
+    gx = xs[None, :, None] - starts[:, 0, None, None]  # (n, G, 1) offset from start
+    gy = xs[None, None, :] - starts[:, 1, None, None]  # (n, 1, G)
+    d2 = gx**2 + gy**2  # (n, G, G)
+    dx = DIRECTIONS[:, 0][None, :, None, None]
+    dy = DIRECTIONS[:, 1][None, :, None, None]
+    d2_next = (gx[:, None] + dx) ** 2 + (gy[:, None] + dy) ** 2  # (n, 8, G, G)
+    allowed = d2_next >= d2[:, None]
+    return allowed / allowed.sum(axis=1, keepdims=True)
+
+
+def predict(beliefs: np.ndarray, weights: np.ndarray, move_prob: float) -> np.ndarray:
+    """One prediction step of every target's belief (mass leaving the map is lost).
+
+    :param beliefs: ``(n_targets, G, G)``
+    :param weights: ``(n_targets, 8, G, G)`` from :func:`motion_weights`
+    :param move_prob: probability that a target moves this step
+    :return: the predicted beliefs, a new array
+    """
+    out = (1.0 - move_prob) * beliefs
+    flow = move_prob * weights * beliefs[:, None]  # (n, 8, G, G): mass leaving g in direction d
+    size = beliefs.shape[-1]
+    for d, (dx, dy) in enumerate(DIRECTIONS):
+        # destination slice [max(dx,0) : G+min(dx,0)], source slice [max(-dx,0) : G-max(dx,0)]
+        dst_x = slice(max(dx, 0), size + min(dx, 0))
+        src_x = slice(max(-dx, 0), size - max(dx, 0))
+        dst_y = slice(max(dy, 0), size + min(dy, 0))
+        src_y = slice(max(-dy, 0), size - max(dy, 0))
+        out[:, dst_x, dst_y] += flow[:, d, src_x, src_y]
+    return out
+
+
+def sensor_footprint(sensor_lambda: float, p_max: float, p_min: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cell offsets inside the footprint and their detection probabilities.
+
+    ``pD(d) = p_max * exp(-d / sensor_lambda)`` with ``d`` the Euclidean distance in cells; cells
+    with ``pD < p_min`` are outside.
+
+    :return: int offsets ``(k, 2)`` (the own cell first) and ``pD`` values ``(k,)``
+    """
+    radius = max(0, int(np.floor(sensor_lambda * np.log(p_max / p_min) + 1e-9)))
+    r = np.arange(-radius, radius + 1)
+    ox, oy = np.meshgrid(r, r, indexing="ij")
+    dist = np.sqrt(ox**2 + oy**2).ravel()
+    pd = p_max * np.exp(-dist / sensor_lambda)
+    keep = pd >= p_min
+    order = np.argsort(dist[keep], kind="stable")
+    offsets = np.stack([ox.ravel()[keep], oy.ravel()[keep]], axis=1)[order]
+    return offsets.astype(np.int64), pd[keep][order]
+
+
+def likelihood_ratios(z: np.ndarray, p_detect: np.ndarray, p_fa: float) -> np.ndarray:
+    """``L = (pD/p_fa)^z ((1-pD)/(1-p_fa))^(1-z)`` elementwise (``z`` boolean)."""
+    return np.where(z, p_detect / p_fa, (1.0 - p_detect) / (1.0 - p_fa))
+
+
+def update(beliefs: np.ndarray, ratios: np.ndarray) -> np.ndarray:
+    """Exact Bayes update of each target's belief given per-cell likelihood ratios.
+
+    :param beliefs: ``(n_targets, G, G)``
+    :param ratios: ``(n_targets, G, G)``, 1 on cells that were not observed
+    :return: the posterior, a new array
+    """
+    weighted = beliefs * ratios
+    remain = beliefs.reshape(len(beliefs), -1).sum(axis=1)
+    norm = weighted.reshape(len(beliefs), -1).sum(axis=1) + np.clip(1.0 - remain, 0.0, None)
+    # norm > 0 always: L > 0 everywhere since 0 < p_fa, pD < 1; guard a fully zeroed map
+    norm = np.where(norm > 0.0, norm, 1.0)
+    return weighted / norm[:, None, None]

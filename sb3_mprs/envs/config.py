@@ -1,0 +1,161 @@
+"""Configuration of the search world: :class:`SearchConfig` and the named scenarios."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+MOTIONS = ("outward", "uniform")
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Parameters of :class:`~sb3_mprs.envs.UAVSearchEnv`.
+
+    Defaults follow Table 2 of Hong et al. (2025), the ``"4v6"`` scenario.  All distances on the
+    grid are in cells; ``cell_size_m`` and the two speeds set the time step and how often a
+    target moves.
+    """
+
+    grid_size: int = 15
+    """Cells per side of the square search area."""
+    cell_size_m: float = 1000.0
+    """Side of one cell in metres (Table 2: 15 km x 15 km over 15 cells)."""
+    n_uavs: int = 4
+    """Number of UAVs (agents ``uav_0 .. uav_{n-1}``)."""
+    n_targets: int = 6
+    """Number of moving targets, each with its own belief map."""
+    uav_speed: float = 60.0
+    """UAV ground speed in m/s; one step is the time to fly one cell, ``dt = cell_size_m / uav_speed``."""
+    target_speed: float = 20.0
+    """Target speed in m/s; a target moves one cell in a step with probability
+    ``target_speed * dt / cell_size_m`` (= 1/3 by default)."""
+    max_steps: int = 200
+    """Episode length: the episode is *truncated* (not terminated) after this many steps."""
+    p_max: float = 0.95
+    """Detection probability at the centre of the sensor footprint."""
+    p_fa: float = 0.05
+    """False-alarm probability of one observed cell."""
+    sensor_lambda: float = 0.5
+    """Attenuation of ``pD(d) = p_max * exp(-d / sensor_lambda)``, ``d`` in cells."""
+    p_min: float = 0.2
+    """Cells with ``pD < p_min`` are outside the footprint (default: the UAV's own cell only)."""
+    eta_exist: float = 0.3
+    """Posterior threshold: a true detection confirms a find when the cell's posterior reaches it."""
+    motion: str = "outward"
+    """Target motion kernel: ``"outward"`` (never towards the start) or ``"uniform"`` (8 neighbours)."""
+    shared_reward: bool = False
+    """If True every UAV receives the team reward (sum of all UAVs' base rewards)."""
+    share_positions: bool = True
+    """If True a UAV's local observation includes its teammates' positions."""
+    find_reward: float = 50.0
+    """Reward for each target a UAV finds."""
+    prior_reward_scale: float = 20.0
+    """Scale of the prior-probability reward ``scale * C(q_uav)``."""
+
+    def __post_init__(self) -> None:
+        _check_int(self, "grid_size", 3, 1024)
+        _check_real(self, "cell_size_m", 0.0, math.inf, low_open=True)
+        _check_int(self, "n_uavs", 1, 64)
+        _check_int(self, "n_targets", 1, 256)
+        _check_real(self, "uav_speed", 0.0, math.inf, low_open=True)
+        _check_real(self, "target_speed", 0.0, math.inf)
+        if self.target_speed > self.uav_speed:
+            raise ValueError(
+                f"SearchConfig.target_speed must be <= uav_speed (a target moves at most one cell a "
+                f"step), got target_speed={self.target_speed!r} > uav_speed={self.uav_speed!r}"
+            )
+        _check_int(self, "max_steps", 1, 1_000_000)
+        _check_real(self, "p_max", 0.0, 1.0, low_open=True, high_open=True)
+        _check_real(self, "p_fa", 0.0, 1.0, low_open=True, high_open=True)
+        if self.p_fa >= self.p_max:
+            raise ValueError(
+                f"SearchConfig.p_fa must be < p_max (a detection must be evidence for a target), "
+                f"got p_fa={self.p_fa!r} >= p_max={self.p_max!r}"
+            )
+        _check_real(self, "sensor_lambda", 0.0, math.inf, low_open=True)
+        _check_real(self, "p_min", 0.0, self.p_max, low_open=True)
+        _check_real(self, "eta_exist", 0.0, 1.0, low_open=True)
+        if self.motion not in MOTIONS:
+            raise ValueError(f"SearchConfig.motion must be one of {MOTIONS}, got {self.motion!r}")
+        for name in ("shared_reward", "share_positions"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"SearchConfig.{name} must be a bool, got {getattr(self, name)!r}")
+        _check_real(self, "find_reward", 0.0, math.inf)
+        _check_real(self, "prior_reward_scale", 0.0, math.inf)
+
+    @property
+    def move_prob(self) -> float:
+        """Probability that a target moves to a neighbour cell in one step."""
+        return self.target_speed / self.uav_speed
+
+    @property
+    def dt(self) -> float:
+        """Duration of one step in seconds."""
+        return self.cell_size_m / self.uav_speed
+
+    def replace(self, **overrides: Any) -> SearchConfig:
+        """Return a copy with ``overrides`` applied (validated); unknown names raise ``TypeError``."""
+        unknown = set(overrides) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise TypeError(
+                f"unknown SearchConfig field(s) {sorted(unknown)}; valid fields: "
+                f"{[f.name for f in dataclasses.fields(self)]}"
+            )
+        return dataclasses.replace(self, **overrides)
+
+
+def _check_int(cfg: SearchConfig, name: str, low: int, high: int) -> None:
+    value = getattr(cfg, name)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise TypeError(f"SearchConfig.{name} must be an int, got {value!r} ({type(value).__name__})")
+    if not low <= value <= high:
+        raise ValueError(f"SearchConfig.{name} must be in [{low}, {high}], got {value!r}")
+
+
+def _check_real(
+    cfg: SearchConfig,
+    name: str,
+    low: float,
+    high: float,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> None:
+    value = getattr(cfg, name)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"SearchConfig.{name} must be a number, got {value!r} ({type(value).__name__})")
+    ok_low = value > low if low_open else value >= low
+    ok_high = value < high if high_open else value <= high
+    if not (ok_low and ok_high and math.isfinite(value)):
+        interval = f"{'(' if low_open else '['}{low}, {high}{')' if high_open else ']'}"
+        raise ValueError(f"SearchConfig.{name} must be a finite number in {interval}, got {value!r}")
+
+
+# The "field" scenario is the paper's physical test (Table 7): 100 m x 100 m, one UAV at 15 m/s,
+# one car at 5 m/s.  We use 10 m cells (a 10 x 10 grid): at 5 m height a camera sees roughly one
+# 10 m cell, and one step is then 0.67 s of flight; the car moves a cell with probability 1/3.
+SCENARIOS: dict[str, SearchConfig] = {
+    "2v3": SearchConfig(n_uavs=2, n_targets=3),
+    "4v6": SearchConfig(n_uavs=4, n_targets=6),
+    "6v9": SearchConfig(n_uavs=6, n_targets=9),
+    "field": SearchConfig(
+        grid_size=10, cell_size_m=10.0, n_uavs=1, n_targets=1, uav_speed=15.0, target_speed=5.0, max_steps=100
+    ),
+}
+
+
+def make_config(scenario_or_config: str | SearchConfig = "4v6", **overrides: Any) -> SearchConfig:
+    """Resolve a scenario name (``"2v3"``, ``"4v6"``, ``"6v9"``, ``"field"``) or a config, then apply overrides."""
+    if isinstance(scenario_or_config, SearchConfig):
+        base = scenario_or_config
+    elif isinstance(scenario_or_config, str):
+        if scenario_or_config not in SCENARIOS:
+            raise ValueError(f"unknown scenario {scenario_or_config!r}; choose one of {sorted(SCENARIOS)}")
+        base = SCENARIOS[scenario_or_config]
+    else:
+        raise TypeError(
+            f"scenario_or_config must be a scenario name or a SearchConfig, got {type(scenario_or_config).__name__}"
+        )
+    return base.replace(**overrides) if overrides else base
