@@ -26,7 +26,10 @@ posterior over the hypotheses "in cell g" and "escaped" is
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
+import scipy.sparse
 
 from sb3_mprs.envs.kinematics import DIRECTIONS
 
@@ -55,6 +58,23 @@ def motion_weights(starts: np.ndarray, grid_size: int, motion: str) -> np.ndarra
     return allowed / allowed.sum(axis=1, keepdims=True)
 
 
+@functools.lru_cache(maxsize=64)
+def _shift_slices(size: int) -> tuple[tuple[int, slice, slice, slice, slice], ...]:
+    """For each direction d: (d, dst_x, dst_y, src_x, src_y) so that ``dst = src + d`` on the grid."""
+    out = []
+    for d, (dx, dy) in enumerate(DIRECTIONS.tolist()):
+        out.append(
+            (
+                d,
+                slice(max(dx, 0), size + min(dx, 0)),
+                slice(max(dy, 0), size + min(dy, 0)),
+                slice(max(-dx, 0), size - max(dx, 0)),
+                slice(max(-dy, 0), size - max(dy, 0)),
+            )
+        )
+    return tuple(out)
+
+
 def predict(beliefs: np.ndarray, weights: np.ndarray, move_prob: float) -> np.ndarray:
     """One prediction step of every target's belief (mass leaving the map is lost).
 
@@ -64,16 +84,49 @@ def predict(beliefs: np.ndarray, weights: np.ndarray, move_prob: float) -> np.nd
     :return: the predicted beliefs, a new array
     """
     out = (1.0 - move_prob) * beliefs
-    flow = move_prob * weights * beliefs[:, None]  # (n, 8, G, G): mass leaving g in direction d
-    size = beliefs.shape[-1]
-    for d, (dx, dy) in enumerate(DIRECTIONS):
-        # destination slice [max(dx,0) : G+min(dx,0)], source slice [max(-dx,0) : G-max(dx,0)]
-        dst_x = slice(max(dx, 0), size + min(dx, 0))
-        src_x = slice(max(-dx, 0), size - max(dx, 0))
-        dst_y = slice(max(dy, 0), size + min(dy, 0))
-        src_y = slice(max(-dy, 0), size - max(dy, 0))
+    flow = weights * (move_prob * beliefs)[:, None]  # (n, 8, G, G): mass leaving g in direction d
+    for d, dst_x, dst_y, src_x, src_y in _shift_slices(beliefs.shape[-1]):
         out[:, dst_x, dst_y] += flow[:, d, src_x, src_y]
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _transition_structure(n_targets: int, size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sparsity pattern of the block-diagonal transition matrix, column (= source cell) by column.
+
+    :return: ``valid`` mask ``(n, G, G, 9)`` (stay + 8 directions, False where the move leaves the
+        map), destination row indices and column pointers of the CSC matrix
+    """
+    x = np.arange(size)[None, :, None, None]
+    y = np.arange(size)[None, None, :, None]
+    moves = np.concatenate([[(0, 0)], DIRECTIONS])  # (9, 2): stay first
+    tx, ty = x + moves[:, 0], y + moves[:, 1]  # (1, G, G, 9)
+    valid = np.broadcast_to((tx >= 0) & (tx < size) & (ty >= 0) & (ty < size), (n_targets, size, size, 9))
+    j = np.arange(n_targets)[:, None, None, None]
+    dest = (j * size + np.clip(tx, 0, size - 1)) * size + np.clip(ty, 0, size - 1)
+    dest = np.broadcast_to(dest, valid.shape)
+    indptr = np.concatenate([[0], np.cumsum(valid.reshape(-1, 9).sum(axis=1))])
+    return valid, dest[valid], indptr
+
+
+def transition_matrix(weights: np.ndarray, move_prob: float) -> scipy.sparse.csc_matrix:
+    """The prediction step as one sparse matrix ``M``: ``predict(b) == (M @ b.ravel()).reshape(b.shape)``.
+
+    Block-diagonal over targets, at most 9 entries per column; build it once per episode (the
+    kernel only depends on the start cells) and apply it with :func:`predict_sparse`.
+    """
+    n, _, size, _ = weights.shape
+    valid, rows, indptr = _transition_structure(n, size)
+    data = np.empty((n, size, size, 9))
+    data[..., 0] = 1.0 - move_prob
+    data[..., 1:] = move_prob * np.moveaxis(weights, 1, -1)
+    total = n * size * size
+    return scipy.sparse.csc_matrix((data[valid], rows, indptr), shape=(total, total))
+
+
+def predict_sparse(beliefs: np.ndarray, matrix: scipy.sparse.csc_matrix) -> np.ndarray:
+    """:func:`predict` with a matrix from :func:`transition_matrix` (about 4x faster)."""
+    return (matrix @ beliefs.ravel()).reshape(beliefs.shape)
 
 
 def sensor_footprint(sensor_lambda: float, p_max: float, p_min: float) -> tuple[np.ndarray, np.ndarray]:

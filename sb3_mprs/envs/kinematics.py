@@ -70,6 +70,12 @@ def _build_turn_table() -> np.ndarray:
 TURN_TABLE = _build_turn_table()
 
 
+def edge_classes(grid_size: int) -> np.ndarray:
+    """``(G, G)`` table of each cell's edge class ``3 * cx + cy`` (index into ``TURN_TABLE.reshape(9, 8, 5)``)."""
+    c = _edge_class(np.arange(grid_size), grid_size)
+    return 3 * c[:, None] + c[None, :]
+
+
 def step_uavs(
     positions: np.ndarray, headings: np.ndarray, actions: np.ndarray, grid_size: int
 ) -> tuple[np.ndarray, np.ndarray]:

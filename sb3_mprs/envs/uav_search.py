@@ -53,7 +53,8 @@ from pettingzoo import ParallelEnv
 
 from sb3_mprs.envs import belief
 from sb3_mprs.envs.config import SearchConfig, make_config
-from sb3_mprs.envs.kinematics import DIRECTIONS, N_ACTIONS, N_HEADINGS, step_uavs
+from sb3_mprs.envs.kinematics import DIRECTIONS, N_ACTIONS, N_HEADINGS, TURN_TABLE, edge_classes
+from sb3_mprs.envs.state import StateLayout
 
 ObsDict = dict[str, dict[str, np.ndarray]]
 
@@ -83,7 +84,8 @@ class UAVSearchEnv(ParallelEnv):
         g = cfg.grid_size
         self._footprint, self._footprint_pd = belief.sensor_footprint(cfg.sensor_lambda, cfg.p_max, cfg.p_min)
         n_local = 2 + N_HEADINGS + 2 + (2 * (cfg.n_uavs - 1) if cfg.share_positions else 0) + g * g
-        n_state = cfg.n_uavs * (2 + N_HEADINGS) + 1 + cfg.n_targets + cfg.n_targets * g * g
+        self.state_layout = StateLayout.from_config(cfg)
+        n_state = self.state_layout.size
         high = float(max(1, cfg.n_targets))
         self.state_space = gymnasium.spaces.Box(0.0, high, shape=(n_state,), dtype=np.float32)
         local_space = gymnasium.spaces.Box(0.0, high, shape=(n_local,), dtype=np.float32)
@@ -91,6 +93,12 @@ class UAVSearchEnv(ParallelEnv):
         self._observation_spaces = {a: obs_space for a in self.possible_agents}
         self._action_spaces = {a: gymnasium.spaces.Discrete(N_ACTIONS) for a in self.possible_agents}
         self._eye = np.eye(N_HEADINGS, dtype=np.float32)
+        self._obs_pd = np.tile(self._footprint_pd, cfg.n_uavs)
+        self._obs_owner = np.repeat(np.arange(cfg.n_uavs), len(self._footprint))
+        self._others = np.array([np.delete(np.arange(cfg.n_uavs), i) for i in range(cfg.n_uavs)], dtype=np.int64)
+        self._cell_class = edge_classes(g)
+        self._turn_table = TURN_TABLE.reshape(9, N_HEADINGS, N_ACTIONS)
+        self._n_local = n_local
         self.np_random, self._np_random_seed = seeding.np_random(None)
         self._renderer: Any = None
         # a well-formed (empty) world before the first reset
@@ -173,6 +181,7 @@ class UAVSearchEnv(ParallelEnv):
         self._uav_heading = rng.integers(0, N_HEADINGS, size=cfg.n_uavs)
         self._weights = belief.motion_weights(self._target_start, g, cfg.motion)
         self._cum_weights = np.cumsum(self._weights, axis=1)
+        self._transition = belief.transition_matrix(self._weights, cfg.move_prob)
         self._beliefs = np.zeros((cfg.n_targets, g, g))
         self._beliefs[np.arange(cfg.n_targets), self._target_start[:, 0], self._target_start[:, 1]] = 1.0
         self._trail = [self._uav_pos.copy()]
@@ -193,12 +202,15 @@ class UAVSearchEnv(ParallelEnv):
         if act.min() < 0 or act.max() >= N_ACTIONS:
             raise ValueError(f"actions must be in [0, {N_ACTIONS - 1}], got {act.tolist()}")
         # (1) UAVs
-        self._uav_pos, self._uav_heading = step_uavs(self._uav_pos, self._uav_heading, act, g)
+        # same rule as kinematics.step_uavs, with the cell -> edge-class lookup precomputed
+        cls = self._cell_class[self._uav_pos[:, 0], self._uav_pos[:, 1]]
+        self._uav_heading = self._turn_table[cls, self._uav_heading, act]
+        self._uav_pos = self._uav_pos + DIRECTIONS[self._uav_heading]
         self._trail.append(self._uav_pos.copy())
         # (2) targets
         self._move_targets(rng)
         # (3) predict every unfound target's belief with the simulator's kernel
-        prior = belief.predict(self._beliefs, self._weights, cfg.move_prob)
+        prior = belief.predict_sparse(self._beliefs, self._transition)
         # (4) base reward: coverage of the visited cell under the predicted belief
         ux, uy = self._uav_pos[:, 0], self._uav_pos[:, 1]
         rewards = cfg.prior_reward_scale * prior[:, ux, uy].sum(axis=0)
@@ -307,28 +319,27 @@ class UAVSearchEnv(ParallelEnv):
         g = cfg.grid_size
         n_t = cfg.n_targets
         cells = (self._uav_pos[:, None, :] + self._footprint[None]).reshape(-1, 2)  # (n_uav*k, 2)
-        pd = np.tile(self._footprint_pd, cfg.n_uavs)
-        owner = np.repeat(np.arange(cfg.n_uavs), len(self._footprint))
+        pd, owner = self._obs_pd, self._obs_owner
         inside = ((cells >= 0) & (cells < g)).all(axis=1)
         if not inside.all():
             cells, pd, owner = cells[inside], pd[inside], owner[inside]
-        cx, cy = cells[:, 0], cells[:, 1]
-        # present[j, o]: target j (still active) is in observed cell o
-        present = (
-            self._active[:, None]
-            & (self._target_pos[:, 0, None] == cx[None])
-            & (self._target_pos[:, 1, None] == cy[None])
-        )
+        lin = cells[:, 0] * g + cells[:, 1]  # flat cell index of each reading
+        tlin = self._target_pos[:, 0] * g + self._target_pos[:, 1]
+        # present[j, o]: target j (still active) is in the cell of reading o
+        present = self._active[:, None] & (tlin[:, None] == lin[None])
         p_z = np.where(present, pd[None], cfg.p_fa)
         z = rng.random(p_z.shape) < p_z
         unfound = ~self._found
-        ratios = np.ones_like(prior)
         ratio_obs = belief.likelihood_ratios(z, pd[None], cfg.p_fa)
         ratio_obs[~unfound] = 1.0
-        j_idx = np.broadcast_to(np.arange(n_t)[:, None], z.shape)
-        np.multiply.at(ratios, (j_idx, np.broadcast_to(cx, z.shape), np.broadcast_to(cy, z.shape)), ratio_obs)
-        posterior = belief.update(prior, ratios)
-        post_at = posterior[j_idx, cx[None], cy[None]]  # (n_t, n_obs)
+        ratios = np.ones((n_t, g * g))
+        if len(set(lin.tolist())) == lin.size:
+            ratios[:, lin] = ratio_obs
+        else:  # two readings of one cell (overlapping footprints): independent, so they multiply
+            for o in range(lin.size):
+                ratios[:, lin[o]] *= ratio_obs[:, o]
+        posterior = belief.update(prior, ratios.reshape(prior.shape))
+        post_at = posterior.reshape(n_t, -1)[:, lin]  # (n_t, n_obs)
         confirmed = z & (post_at >= cfg.eta_exist) & unfound[:, None]
         true_conf = confirmed & present
         self._false_confirmations += int((confirmed & ~present).sum())
@@ -340,33 +351,26 @@ class UAVSearchEnv(ParallelEnv):
         return posterior, finder
 
     def _state_vector(self) -> np.ndarray:
-        cfg = self.config
-        scale = 1.0 / (cfg.grid_size - 1)
-        parts = [
-            (self._uav_pos * scale).astype(np.float32).ravel(),
-            self._eye[self._uav_heading].ravel(),
-            np.array([self._t / cfg.max_steps], dtype=np.float32),
-            self._found.astype(np.float32),
-            self._beliefs.astype(np.float32).ravel(),
-        ]
-        return np.concatenate(parts)
+        return self.state_layout.encode(
+            self._uav_pos, self._uav_heading, self._t / self.config.max_steps, self._found, self._beliefs
+        )
 
     def _observations(self) -> ObsDict:
         cfg = self.config
+        n = cfg.n_uavs
         state = self._state_vector()
-        scale = 1.0 / (cfg.grid_size - 1)
-        pos = (self._uav_pos * scale).astype(np.float32)
-        headings = self._eye[self._uav_heading]
-        common = np.array([self._t / cfg.max_steps, 1.0 - self._found.mean()], dtype=np.float32)
-        cov = self._beliefs.sum(axis=0).astype(np.float32).ravel()
-        obs: ObsDict = {}
-        for i, agent in enumerate(self.possible_agents):
-            parts = [pos[i], headings[i], common]
-            if cfg.share_positions:
-                parts.append(np.delete(pos, i, axis=0).ravel())
-            parts.append(cov)
-            obs[agent] = {"local": np.concatenate(parts), "state": state}
-        return obs
+        pos = self._uav_pos * (1.0 / (cfg.grid_size - 1))
+        local = np.empty((n, self._n_local), dtype=np.float32)
+        local[:, 0:2] = pos
+        local[:, 2:10] = self._eye[self._uav_heading]
+        local[:, 10] = self._t / cfg.max_steps
+        local[:, 11] = 1.0 - self._found.sum() / cfg.n_targets
+        col = 12
+        if cfg.share_positions:
+            local[:, col : col + 2 * (n - 1)] = pos[self._others].reshape(n, -1)
+            col += 2 * (n - 1)
+        local[:, col:] = self._beliefs.sum(axis=0).ravel()
+        return {agent: {"local": local[i], "state": state} for i, agent in enumerate(self.possible_agents)}
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:

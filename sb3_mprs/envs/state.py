@@ -1,0 +1,88 @@
+"""Layout of the global state vector (``env.state()`` / ``obs["state"]``) and its decoder.
+
+The state is what the centralised critic sees and what the shaping potentials are computed
+from, so both sides read it through :class:`StateLayout`::
+
+    [ uav xy / (G-1) (2N) | uav heading one-hot (8N) | step / max_steps (1) | found flags (n_t) | beliefs (n_t*G*G) ]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sb3_mprs.envs.config import SearchConfig
+from sb3_mprs.envs.kinematics import N_HEADINGS
+
+
+@dataclass(frozen=True)
+class DecodedState:
+    """A batch of decoded global states (leading axis ``B``)."""
+
+    uav_positions: np.ndarray
+    """int ``(B, N, 2)``"""
+    uav_headings: np.ndarray
+    """int ``(B, N)``"""
+    time_fraction: np.ndarray
+    """``(B,)``, step / max_steps"""
+    found: np.ndarray
+    """bool ``(B, n_targets)``"""
+    beliefs: np.ndarray
+    """``(B, n_targets, G, G)``"""
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Offsets of each block of the global state vector for one :class:`SearchConfig`."""
+
+    n_uavs: int
+    n_targets: int
+    grid_size: int
+
+    @classmethod
+    def from_config(cls, config: SearchConfig) -> StateLayout:
+        return cls(config.n_uavs, config.n_targets, config.grid_size)
+
+    @property
+    def size(self) -> int:
+        return self.n_uavs * (2 + N_HEADINGS) + 1 + self.n_targets + self.n_targets * self.grid_size**2
+
+    def encode(
+        self,
+        uav_positions: np.ndarray,
+        uav_headings: np.ndarray,
+        time_fraction: float,
+        found: np.ndarray,
+        beliefs: np.ndarray,
+    ) -> np.ndarray:
+        """One state vector (float32) from the world's arrays."""
+        out = np.empty(self.size, dtype=np.float32)
+        n, nt = self.n_uavs, self.n_targets
+        out[: 2 * n] = (uav_positions * (1.0 / (self.grid_size - 1))).ravel()
+        heads = out[2 * n : 10 * n].reshape(n, N_HEADINGS)
+        heads[:] = 0.0
+        heads[np.arange(n), uav_headings] = 1.0
+        out[10 * n] = time_fraction
+        out[10 * n + 1 : 10 * n + 1 + nt] = found
+        out[10 * n + 1 + nt :] = beliefs.ravel()
+        return out
+
+    def decode(self, states: np.ndarray) -> DecodedState:
+        """Decode a batch ``(B, size)`` (or one ``(size,)`` state, returned with ``B = 1``)."""
+        states = np.asarray(states)
+        if states.ndim == 1:
+            states = states[None]
+        if states.shape[-1] != self.size:
+            raise ValueError(f"state vectors must have length {self.size} for {self}, got shape {states.shape}")
+        b = len(states)
+        n, nt, g = self.n_uavs, self.n_targets, self.grid_size
+        pos = np.rint(states[:, : 2 * n].reshape(b, n, 2) * (g - 1)).astype(np.int64)
+        heads = states[:, 2 * n : 10 * n].reshape(b, n, N_HEADINGS).argmax(axis=-1)
+        return DecodedState(
+            uav_positions=pos,
+            uav_headings=heads,
+            time_fraction=states[:, 10 * n].astype(np.float64),
+            found=states[:, 10 * n + 1 : 10 * n + 1 + nt] > 0.5,
+            beliefs=states[:, 10 * n + 1 + nt :].reshape(b, nt, g, g).astype(np.float64),
+        )
