@@ -1,0 +1,134 @@
+"""MPRSPPO: MAPPO with multi-potential-field fusion reward shaping, as an SB3 ``PPO``."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, TypeVar
+
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
+
+from sb3_mprs.envs.config import SCENARIOS
+from sb3_mprs.policies import CentralisedCriticPolicy
+from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState
+from sb3_mprs.shaping.config import ShapingConfig, resolve_preset
+from sb3_mprs.shaping.potentials import FIELDS
+
+SelfMPRSPPO = TypeVar("SelfMPRSPPO", bound="MPRSPPO")
+
+
+class MPRSPPO(PPO):
+    """Multi-Potential-Field Fusion Reward Shaping MAPPO (MPRS-MAPPO).
+
+    Paper: Hong, Wang, Wang, Xue, Gao, "Multi-UAV Dynamic Target Search Based on
+    Multi-Potential-Field Fusion Reward Shaping MAPPO", Drones 2025, 9(11), 770.
+
+    SB3's PPO with parameter sharing (one policy over every UAV slot of
+    :func:`~sb3_mprs.make_vec_env`), a centralised critic (``"MlpPolicy"`` is
+    :class:`~sb3_mprs.policies.CentralisedCriticPolicy`: actor on ``obs["local"]``, critic on
+    ``obs["state"]``) and fusion reward shaping with adaptive Dirichlet weights, done by
+    :class:`~sb3_mprs.shaping.callback.FusionShapingCallback`, which ``learn()`` installs beside
+    the user's callbacks.  Every ablation of the paper's Table 4 is a ``shaping`` preset of this
+    one class; ``"none"`` is MAPPO and ``"ippo"`` is IPPO (critic on ``obs["local"]``).
+
+    :param policy: ``"MlpPolicy"`` (centralised critic) or a policy class
+    :param env: a VecEnv from :func:`~sb3_mprs.make_vec_env`, or a scenario name (``"4v6"``...),
+        which builds one with 8 copies
+    :param shaping: a preset (``"mprs"``, ``"no_warmup"``, ``"fixed"``, ``"edge"``, ``"pmax"``,
+        ``"pcov"``, ``"none"``, ``"ippo"``) or a :class:`~sb3_mprs.ShapingConfig`
+    :param centralised_critic: critic on ``"state"`` (True, MAPPO) or on ``"local"`` (False,
+        IPPO); default: the preset's (True for a ``ShapingConfig``)
+    :param learning_rate: see SB3 PPO
+    :param n_steps: steps per slot per rollout (a rollout holds ``n_steps * n_envs`` agent-steps)
+    :param batch_size: minibatch size
+    :param n_epochs: epochs per rollout
+    :param ent_coef: entropy coefficient
+    :param kwargs: any other argument of SB3's ``PPO`` (``gamma``, ``gae_lambda``,
+        ``clip_range``, ``normalize_advantage``, ``seed``, ``tensorboard_log``, ``verbose``...)
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": CentralisedCriticPolicy,
+        "MultiInputPolicy": CentralisedCriticPolicy,
+        "CentralisedCriticPolicy": CentralisedCriticPolicy,
+    }
+
+    def __init__(
+        self,
+        policy: str | type[CentralisedCriticPolicy],
+        env: GymEnv | str | None,
+        shaping: str | ShapingConfig | None = "mprs",
+        centralised_critic: bool | None = None,
+        learning_rate: float = 5e-4,
+        n_steps: int = 128,
+        batch_size: int = 512,
+        n_epochs: int = 5,
+        ent_coef: float = 0.01,
+        _init_setup_model: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        self.shaping, preset_critic = resolve_preset(shaping)
+        if centralised_critic is None:
+            centralised_critic = True if preset_critic is None else preset_critic
+        if not isinstance(centralised_critic, bool):
+            raise TypeError(f"centralised_critic must be a bool or None, got {centralised_critic!r}")
+        self.centralised_critic = centralised_critic
+        if isinstance(env, str) and env in SCENARIOS:
+            from sb3_mprs.vec_env import make_vec_env
+
+            env = make_vec_env(env, n_envs=8, seed=kwargs.get("seed"))
+        policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
+        policy_class = self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
+        if isinstance(policy_class, type) and issubclass(policy_class, CentralisedCriticPolicy):
+            policy_kwargs.setdefault("critic_key", "state" if centralised_critic else "local")
+        self.fusion_state = FusionState.initial(self.shaping)
+        super().__init__(
+            # pass the class: SB3 rejects the *name* "MlpPolicy" with a Dict observation space
+            policy_class,
+            env,  # type: ignore[arg-type]
+            learning_rate=learning_rate,
+            n_steps=n_steps,
+            batch_size=batch_size,
+            n_epochs=n_epochs,
+            ent_coef=ent_coef,
+            policy_kwargs=policy_kwargs,
+            _init_setup_model=_init_setup_model,
+            **kwargs,
+        )
+        if self.env is not None and self.shaping.enabled and getattr(self.env, "config", None) is None:
+            raise ValueError(
+                "MPRSPPO with shaping needs the env from sb3_mprs.make_vec_env (it decodes the global "
+                "state with env.config); pass shaping='none' for other envs"
+            )
+
+    def learn(
+        self: SelfMPRSPPO,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "MPRSPPO",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfMPRSPPO:
+        """SB3's ``learn`` with the fusion shaping callback installed before the user's ``callback``."""
+        callbacks: list[BaseCallback] = [FusionShapingCallback(verbose=self.verbose)]
+        if isinstance(callback, list):
+            callbacks.extend(callback)
+        elif callback is not None:
+            callbacks.append(callback)  # type: ignore[arg-type]
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callbacks,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def fusion_weights(self) -> dict[str, float]:
+        """Current fusion weights of the three fields (0 for a field not fused)."""
+        weights = dict.fromkeys(FIELDS, 0.0)
+        for name, w in zip(self.fusion_state.fields, self.fusion_state.weights, strict=True):
+            weights[name] = float(w)
+        return weights

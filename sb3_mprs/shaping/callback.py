@@ -1,0 +1,194 @@
+"""``FusionShapingCallback``: fusion reward shaping and adaptive Dirichlet weights as an SB3 callback.
+
+Where it hooks into SB3's ``OnPolicyAlgorithm.collect_rollouts``:
+
+- ``on_step`` runs right after ``env.step`` and *before* the timeout bootstrap and
+  ``rollout_buffer.add``; it adds the shaping term to ``locals["rewards"]`` in place, so the
+  buffer stores ``R_base + F``.  The potential of every state is computed once, when the state
+  is visited, and cached (dynamic PBRS, Devlin & Kudenko 2012): a state's fused potential is
+  never recomputed with newer weights.  ``phi(terminal) = 0`` on true termination; on
+  truncation the potential of the ``terminal_observation`` is used (the state is not terminal).
+- ``on_rollout_end`` runs after SB3 computed the GAE advantages; it correlates each field's
+  potential ``phi_f(s_t)`` with the advantages ``A_t`` of the same buffer entries and updates
+  the Dirichlet parameters.  Weights are frozen within a rollout.
+
+It also reports the per-team search metrics (``search/*``) and the fusion state
+(``shaping/*``) through SB3's logger.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_mprs.envs.state import StateLayout
+from sb3_mprs.shaping import fusion
+from sb3_mprs.shaping.config import ShapingConfig
+from sb3_mprs.shaping.potentials import FIELDS, compute_potentials
+
+SEARCH_METRICS = ("detection_rate", "global_return", "episode_length", "false_confirmations")
+
+
+@dataclass
+class FusionState:
+    """Everything the adaptive fusion has learned; saved and loaded with the model.
+
+    :param fields: the fused fields, in order
+    :param alpha: Dirichlet parameters, one per field
+    :param rollouts: rollouts collected so far (warm-up ones included)
+    :param updates: weight updates made so far
+    :param last_rho: the raw Pearson correlations of the last update
+    """
+
+    fields: tuple[str, ...]
+    alpha: np.ndarray
+    rollouts: int = 0
+    updates: int = 0
+    last_rho: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @classmethod
+    def initial(cls, config: ShapingConfig) -> FusionState:
+        n = len(config.fields)
+        return cls(fields=config.fields, alpha=np.full(n, float(config.alpha_init)), last_rho=np.zeros(n))
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Dirichlet mean ``alpha / sum(alpha)``."""
+        return fusion.dirichlet_mean(self.alpha) if len(self.alpha) else np.zeros(0)
+
+    def warmup_done(self, config: ShapingConfig) -> bool:
+        return self.rollouts >= config.warmup_rollouts
+
+
+class FusionShapingCallback(BaseCallback):
+    """Shapes the rewards of an :class:`~sb3_mprs.MPRSPPO` run and adapts the fusion weights.
+
+    :class:`~sb3_mprs.MPRSPPO` installs it in ``learn()``; it reads the model's ``shaping``
+    config and ``fusion_state`` and the env's ``config`` / ``n_agents`` (set by
+    :func:`~sb3_mprs.make_vec_env`).
+
+    :param verbose: verbosity
+    """
+
+    def __init__(self, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self._search_buffer: deque[dict[str, float]] = deque(maxlen=100)
+
+    # ------------------------------------------------------------------ set-up
+    def _init_callback(self) -> None:
+        self.shaping: ShapingConfig = self.model.shaping  # type: ignore[attr-defined]
+        self.state: FusionState = self.model.fusion_state  # type: ignore[attr-defined]
+        env = self.training_env
+        self.n_agents = int(getattr(env, "n_agents", 1))
+        env_config = getattr(env, "config", None)
+        self.layout = StateLayout.from_config(env_config) if env_config is not None else None
+        self.gamma = float(self.model.gamma)  # type: ignore[attr-defined]
+        self._field_idx = np.array([FIELDS.index(f) for f in self.shaping.fields], dtype=np.int64)
+        if self.shaping.enabled and self.layout is None:
+            raise ValueError(
+                "MPRSPPO shaping needs an env built by sb3_mprs.make_vec_env (it reads the SearchConfig "
+                "from env.config to decode the global state); use shaping='none' for other envs"
+            )
+
+    def _on_training_start(self) -> None:
+        self._phi = self._fields_of(self.model._last_obs["state"])  # type: ignore[index]
+        # the fused potential of each copy's current state, cached when the state was visited
+        # (during the warm-up the potential is identically 0)
+        active = self.shaping.enabled and self.state.warmup_done(self.shaping)
+        self._fused = self._phi @ self.state.weights if active else np.zeros(len(self._phi))
+
+    def _on_rollout_start(self) -> None:
+        self._active = self.shaping.enabled and self.state.warmup_done(self.shaping)
+        self._weights = self.state.weights.copy() if self._active else np.zeros(len(self.shaping.fields))
+        self._rollout_phi: list[np.ndarray] = []
+        self._rollout_shaping: list[np.ndarray] = []
+
+    # --------------------------------------------------------------- each step
+    def _fields_of(self, states: np.ndarray) -> np.ndarray:
+        """Potentials ``(n_copies, n_fields)`` of the copies' global states (one row per slot group)."""
+        states = np.asarray(states)[:: self.n_agents]
+        if not self.shaping.enabled:
+            return np.zeros((len(states), 0))
+        decoded = self.layout.decode(states)  # type: ignore[union-attr]
+        phi = compute_potentials(
+            decoded.uav_positions,
+            decoded.beliefs,
+            c0=self.shaping.c0,
+            steepness=self.shaping.steepness,
+            centre=self.shaping.centre,
+            support_threshold=self.shaping.support_threshold,
+        )
+        return phi[:, self._field_idx]
+
+    def _on_step(self) -> bool:
+        infos = self.locals["infos"]
+        n = self.n_agents
+        for info in infos[::n]:
+            if "search" in info:
+                self._search_buffer.append({k: float(info["search"][k]) for k in SEARCH_METRICS})
+        if not self.shaping.enabled:
+            return True
+        new_obs, dones = self.locals["new_obs"], self.locals["dones"]
+        phi_next = self._fields_of(new_obs["state"])  # next states (reset states for finished copies)
+        phi_target = phi_next.copy()  # potential of s' in the shaping term
+        for c in np.flatnonzero(dones[::n]):
+            info = infos[c * n]
+            if info.get("TimeLimit.truncated", False):
+                phi_target[c] = self._fields_of(info["terminal_observation"]["state"][None])[0]
+            else:
+                phi_target[c] = 0.0  # true termination: phi(terminal) = 0
+        if self._active:
+            target = phi_target @ self._weights
+            term = self.shaping.scale * (self.gamma * target - self._fused)
+            self.locals["rewards"] += np.repeat(term, n).astype(self.locals["rewards"].dtype)
+            self._fused = phi_next @ self._weights
+        else:
+            term = np.zeros(len(phi_next))
+        self._rollout_phi.append(self._phi)
+        self._rollout_shaping.append(term)
+        self._phi = phi_next
+        return True
+
+    # ------------------------------------------------------------- rollout end
+    def _on_rollout_end(self) -> None:
+        if self._search_buffer:
+            for key in SEARCH_METRICS:
+                self.logger.record(f"search/{key}", float(np.mean([m[key] for m in self._search_buffer])))
+        if self.shaping.enabled:
+            self._update_weights()
+            shaping = np.asarray(self._rollout_shaping)
+            self.logger.record("shaping/reward_mean", float(shaping.mean()) if shaping.size else 0.0)
+            self.logger.record("shaping/active", float(self._active))
+            for name, w, a, r in zip(
+                self.shaping.fields, self.state.weights, self.state.alpha, self.state.last_rho, strict=True
+            ):
+                self.logger.record(f"shaping/weight_{name}", float(w))
+                self.logger.record(f"shaping/alpha_{name}", float(a))
+                self.logger.record(f"shaping/rho_{name}", float(r))
+        self.state.rollouts += 1
+
+    def _update_weights(self) -> None:
+        if not (self.shaping.adaptive and self._active and len(self.shaping.fields) > 1 and self._rollout_phi):
+            return
+        buffer = self.model.rollout_buffer  # type: ignore[attr-defined]
+        phi = np.repeat(np.asarray(self._rollout_phi), self.n_agents, axis=1)  # (n_steps, n_envs, F)
+        advantages = self._advantages(buffer)
+        new_alpha, rho = fusion.fusion_update(
+            self.state.alpha, phi.reshape(-1, phi.shape[-1]), advantages.reshape(-1), self.shaping.eta
+        )
+        self.state.alpha, self.state.last_rho = new_alpha, rho
+        self.state.updates += 1
+
+    def _advantages(self, buffer) -> np.ndarray:
+        if self.shaping.advantage == "shaped":
+            return buffer.advantages
+        # GAE of the base reward: the buffer's rewards less the shaping term, same values and bootstraps
+        base = copy.copy(buffer)
+        base.rewards = buffer.rewards - np.repeat(np.asarray(self._rollout_shaping), self.n_agents, axis=1)
+        base.advantages = np.zeros_like(buffer.advantages)
+        base.compute_returns_and_advantage(last_values=self.locals["values"], dones=self.locals["dones"])
+        return base.advantages

@@ -1,0 +1,126 @@
+"""``ShapingConfig`` and the paper's Table 4 ablations as named presets."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from sb3_mprs.shaping.potentials import FIELDS
+
+ADVANTAGE_READINGS = ("shaped", "base")
+
+
+@dataclass(frozen=True)
+class ShapingConfig:
+    """Multi-potential-field fusion reward shaping (Hong et al. 2025, Section 3.3; Algorithm 1).
+
+    ``R_total = R_base + scale * sum_f w_f (gamma * phi_f(s') - phi_f(s))`` with the weights
+    ``w = alpha / sum(alpha)`` (the mean of a Dirichlet), ``alpha_f += eta * rho_f`` after every
+    rollout past the warm-up, ``rho`` the clipped, normalised Pearson correlations between each
+    field's potential and the rollout advantages.
+    """
+
+    fields: tuple[str, ...] = FIELDS
+    """Potential fields to fuse, a subset of ``("edge", "pmax", "pcov")``; empty = no shaping."""
+    warmup_rollouts: int = 40
+    """Rollouts trained on the base reward only before shaping starts (paper: 40)."""
+    adaptive: bool = True
+    """Adapt the fusion weights after the warm-up (False: keep the initial weights)."""
+    eta: float = 0.5
+    """Learning rate of the Dirichlet parameters."""
+    alpha_init: float = 1.0
+    """Initial Dirichlet parameter of every field (uniform start)."""
+    scale: float = 10.0
+    """Shaping scale ``k`` (the base reward is 20 x coverage per step plus 50 per find)."""
+    c0: float = 1.0
+    """Scale factor of the per-UAV potential ``C0 / (d + 1)``."""
+    steepness: float = 10.0
+    """Steepness ``a`` of the sigmoid ``1 / (1 + exp(-a (x - c)))`` applied to the mean per-UAV potential."""
+    centre: float = 0.3
+    """Centre ``c`` of that sigmoid (0.3: a mean distance of about 2.3 cells maps to 0.5)."""
+    support_threshold: float = 0.005
+    """A cell belongs to a target's probability region (``phi_edge``) when its belief is at least this."""
+    advantage: str = "shaped"
+    """Advantages the correlation reads: ``"shaped"`` (those PPO trains on, the paper's) or ``"base"``
+    (GAE of the base reward with the same critic, not moved by the shaping itself)."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.fields, str):
+            raise TypeError(f"ShapingConfig.fields must be a tuple of field names, got the string {self.fields!r}")
+        object.__setattr__(self, "fields", tuple(self.fields))
+        unknown = [f for f in self.fields if f not in FIELDS]
+        if unknown or len(set(self.fields)) != len(self.fields):
+            raise ValueError(f"ShapingConfig.fields must be distinct names from {FIELDS}, got {self.fields!r}")
+        if isinstance(self.warmup_rollouts, bool) or not isinstance(self.warmup_rollouts, int):
+            raise TypeError(f"ShapingConfig.warmup_rollouts must be an int, got {self.warmup_rollouts!r}")
+        if self.warmup_rollouts < 0:
+            raise ValueError(f"ShapingConfig.warmup_rollouts must be >= 0, got {self.warmup_rollouts}")
+        if not isinstance(self.adaptive, bool):
+            raise TypeError(f"ShapingConfig.adaptive must be a bool, got {self.adaptive!r}")
+        for name, low, low_open in (
+            ("eta", 0.0, False),
+            ("alpha_init", 0.0, True),
+            ("scale", 0.0, False),
+            ("c0", 0.0, True),
+            ("steepness", 0.0, True),
+            ("centre", -math.inf, False),
+        ):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise TypeError(f"ShapingConfig.{name} must be a finite number, got {value!r}")
+            if value < low or (low_open and value == low):
+                bound = f"> {low}" if low_open else f">= {low}"
+                raise ValueError(f"ShapingConfig.{name} must be {bound}, got {value!r}")
+        if not 0.0 < self.support_threshold <= 1.0:
+            raise ValueError(f"ShapingConfig.support_threshold must be in (0, 1], got {self.support_threshold!r}")
+        if self.advantage not in ADVANTAGE_READINGS:
+            raise ValueError(f"ShapingConfig.advantage must be one of {ADVANTAGE_READINGS}, got {self.advantage!r}")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether any shaping reward is added."""
+        return bool(self.fields) and self.scale > 0.0
+
+    def replace(self, **overrides: Any) -> ShapingConfig:
+        """A validated copy with ``overrides`` applied."""
+        return dataclasses.replace(self, **overrides)
+
+
+#: The paper's Table 4 (plus IPPO): preset name -> (shaping, centralised critic).
+PRESETS: dict[str, tuple[ShapingConfig, bool]] = {
+    "mprs": (ShapingConfig(), True),
+    "no_warmup": (ShapingConfig(warmup_rollouts=0), True),
+    "fixed": (ShapingConfig(adaptive=False), True),
+    "edge": (ShapingConfig(fields=("edge",)), True),
+    "pmax": (ShapingConfig(fields=("pmax",)), True),
+    "pcov": (ShapingConfig(fields=("pcov",)), True),
+    "none": (ShapingConfig(fields=()), True),
+    "ippo": (ShapingConfig(fields=()), False),
+}
+
+#: Display names of the presets, as in the paper's tables.
+PRESET_NAMES = {
+    "mprs": "MPRS-MAPPO",
+    "no_warmup": "NoWarmup",
+    "fixed": "Multi-PF-Fixed",
+    "edge": "Single-PF1 (edge)",
+    "pmax": "Single-PF2 (pmax)",
+    "pcov": "Single-PF3 (pcov)",
+    "none": "MAPPO (no shaping)",
+    "ippo": "IPPO",
+}
+
+
+def resolve_preset(shaping: str | ShapingConfig | None) -> tuple[ShapingConfig, bool | None]:
+    """A preset name or a config -> (config, centralised critic or None when the caller decides)."""
+    if shaping is None:
+        shaping = "mprs"
+    if isinstance(shaping, ShapingConfig):
+        return shaping, None
+    if isinstance(shaping, str):
+        if shaping not in PRESETS:
+            raise ValueError(f"unknown shaping preset {shaping!r}; choose one of {sorted(PRESETS)} or pass a ShapingConfig")
+        return PRESETS[shaping]
+    raise TypeError(f"shaping must be a preset name or a ShapingConfig, got {type(shaping).__name__}")
