@@ -25,16 +25,19 @@ A field with no cell at all (every map zero, or no support) gives ``d_i = inf``.
 .. math:: \phi(s) = \sigma\Big(\frac{1}{N} \sum_i \phi_i\Big), \qquad
           \sigma(x) = \frac{1}{1 + e^{-a (x - c)}}
 
-with ``a = steepness`` and ``c = centre``, clipped to ``[0, 1]``.  A field with no cell has
-potential exactly 0 (there is nothing to guide towards), not ``sigma(0)``.
+with ``a = steepness`` and ``c = centre``; the value lies in ``[0, 1]``.  A field with no cell
+has potential exactly 0 (there is nothing to guide towards), not ``sigma(0)``.
 
-The cell-to-cell distance table of a grid is computed once per ``G`` and cached
-(:func:`distance_table`).
+**Implementation.** The squared cell-to-cell distances of a grid are exact integers, tabulated
+once per ``G`` (cached, with a sentinel column for "no cell"); a square root is taken only of the
+``(B, N, 3)`` minima.  There is no Python loop: the support boundary comes from four shifts of
+the flattened support maps, the minima from one masked reduction per field.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 
@@ -43,25 +46,7 @@ FIELDS: tuple[str, ...] = ("edge", "pmax", "pcov")
 
 _N_FIELDS = len(FIELDS)
 _BELIEF_TOL = 1e-9  # beliefs may exceed 1 by rounding only
-_EXP_CLIP = 700.0  # |exponent| beyond which np.exp overflows float64
-
-
-@functools.lru_cache(maxsize=32)
-def distance_table(grid_size: int) -> np.ndarray:
-    """Euclidean distances between all pairs of cells of a ``grid_size x grid_size`` grid.
-
-    Cell ``(x, y)`` has flat index ``x * grid_size + y`` (row-major, as ``np.ravel``).  The result
-    is cached per ``grid_size`` and read-only.
-
-    :param grid_size: cells per side, ``>= 1``
-    :return: float array ``(grid_size**2, grid_size**2)``
-    """
-    if not isinstance(grid_size, (int, np.integer)) or grid_size < 1:
-        raise ValueError(f"grid_size must be an integer >= 1, got {grid_size!r}")
-    xs, ys = np.divmod(np.arange(grid_size * grid_size), grid_size)
-    table = np.hypot(xs[:, None] - xs[None, :], ys[:, None] - ys[None, :])
-    table.setflags(write=False)
-    return table
+_EXP_CAP = 700.0  # exp(700) ~ 1e304 is finite in float64
 
 
 @functools.lru_cache(maxsize=32)
@@ -73,20 +58,58 @@ def _inner_mask(grid_size: int) -> np.ndarray:
     return mask
 
 
+@functools.lru_cache(maxsize=32)
+def _squared_distance_table(grid_size: int) -> np.ndarray:
+    """Exact squared distances between cells as unsigned ints, ``(G*G, G*G + 1)`` (read-only, cached).
+
+    The extra last column holds the dtype's maximum, the index of "no cell"; no true squared
+    distance (at most ``2 (G - 1)**2``) reaches it.
+    """
+    n_cells = grid_size * grid_size
+    dtype = np.uint16 if 2 * (grid_size - 1) ** 2 < np.iinfo(np.uint16).max else np.uint32
+    xs, ys = np.divmod(np.arange(n_cells), grid_size)
+    table = np.full((n_cells, n_cells + 1), np.iinfo(dtype).max, dtype=dtype)
+    table[:, :n_cells] = (xs[:, None] - xs[None, :]) ** 2 + (ys[:, None] - ys[None, :]) ** 2
+    table.setflags(write=False)
+    return table
+
+
+@functools.lru_cache(maxsize=32)
+def _map_offsets(n_maps: int, n_cells: int) -> np.ndarray:
+    """Offsets ``k * n_cells`` of the flattened maps, ``(n_maps,)`` (read-only, cached)."""
+    offsets = np.arange(n_maps) * n_cells
+    offsets.setflags(write=False)
+    return offsets
+
+
 def sigmoid(x: np.ndarray | float, steepness: float, centre: float) -> np.ndarray:
     """The sigmoid-like fuzzy function ``1 / (1 + exp(-steepness * (x - centre)))``.
 
-    The exponent is clipped so that extreme arguments saturate at 0 or 1 without overflow.
+    The exponent is capped at 700 so that very negative arguments give a tiny positive value
+    (about ``1e-304``) instead of an overflow warning.
 
     :param x: argument, any shape
     :param steepness: ``a > 0``, slope parameter
     :param centre: ``c``, the point where the value is 1/2
-    :return: float array of the shape of ``x``, in ``[0, 1]``
+    :return: float array of the shape of ``x`` (a numpy scalar for a scalar ``x``), in ``[0, 1]``
     """
     _check_positive("steepness", steepness)
     _check_finite("centre", centre)
-    z = np.clip(-steepness * (np.asarray(x, dtype=np.float64) - centre), -_EXP_CLIP, _EXP_CLIP)
-    return 1.0 / (1.0 + np.exp(z))
+    neg_ax = np.array(x, dtype=np.float64)
+    neg_ax *= -steepness
+    return _sigmoid_of_scaled(neg_ax, steepness, centre)[()]
+
+
+def _sigmoid_of_scaled(neg_ax: np.ndarray, steepness: float, centre: float) -> np.ndarray:
+    """``sigmoid(x)`` given ``neg_ax = -steepness * x``, an array overwritten with the result.
+
+    The result ``1 / (1 + e)`` with ``e >= 0`` lies in ``[0, 1]`` exactly in floating point.
+    """
+    neg_ax += steepness * centre  # -a (x - c)
+    np.minimum(neg_ax, _EXP_CAP, out=neg_ax)
+    np.exp(neg_ax, out=neg_ax)
+    neg_ax += 1.0
+    return np.divide(1.0, neg_ax, out=neg_ax)
 
 
 def field_distances(uav_positions: np.ndarray, beliefs: np.ndarray, support_threshold: float) -> np.ndarray:
@@ -102,24 +125,10 @@ def field_distances(uav_positions: np.ndarray, beliefs: np.ndarray, support_thre
     flat_pos = _validate_inputs(uav_positions, beliefs)
     n_copies, n_targets, grid, _ = beliefs.shape
     n_cells = grid * grid
-    table = distance_table(grid)
+    table = _squared_distance_table(grid)  # exact ints; column n_cells is the "no cell" sentinel
+    no_cell = np.iinfo(table.dtype).max
     flat = beliefs.reshape(n_copies, n_targets, n_cells)
-    out = np.empty((n_copies, flat_pos.shape[1], _N_FIELDS))
-
-    # pmax: per-target argmax cells of the targets with mass
-    peak = flat.argmax(axis=-1)  # (B, n_t)
-    peak_value = np.take_along_axis(flat, peak[..., None], axis=-1)[..., 0]  # per-target max
-    b_lo, b_hi = flat.min(), peak_value.max()
-    if not (b_lo >= 0.0 and b_hi <= 1.0 + _BELIEF_TOL):  # also catches NaN
-        raise ValueError(f"beliefs must be finite probabilities in [0, 1], got values in [{b_lo}, {b_hi}]")
-    to_peaks = table[flat_pos[:, :, None], peak[:, None, :]]  # (B, N, n_t)
-    out[..., 1] = np.where(peak_value[:, None, :] > 0.0, to_peaks, np.inf).min(axis=-1)
-
-    # pcov: argmax of the coverage map
-    coverage = flat.sum(axis=1)  # (B, G*G)
-    cov_peak = coverage.argmax(axis=-1)  # (B,)
-    cov_alive = coverage[np.arange(n_copies), cov_peak] > 0.0
-    out[..., 2] = np.where(cov_alive[:, None], table[flat_pos, cov_peak[:, None]], np.inf)
+    squared = np.empty((n_copies, flat_pos.shape[1], _N_FIELDS), dtype=table.dtype)
 
     # edge: a support cell is interior when it is off the map border and its 4 neighbours are in
     # the support.  On the flattened maps the shifts by +-1 and +-G wrap only onto border cells,
@@ -132,7 +141,31 @@ def field_distances(uav_positions: np.ndarray, beliefs: np.ndarray, support_thre
     i[1:-1] &= s[:-2]
     i[1:-1] &= s[2:]
     boundary = np.greater(support, interior).reshape(n_copies, n_targets, n_cells).any(axis=1)  # S & ~I
-    out[..., 0] = np.where(boundary[:, None, :], table[flat_pos], np.inf).min(axis=-1)
+    penalty = np.logical_not(boundary).astype(table.dtype)
+    penalty *= no_cell  # 0 on boundary cells, the sentinel elsewhere
+    to_cells = table[flat_pos][..., :n_cells]  # (B, N, G*G)
+    squared[..., 0] = np.maximum(to_cells, penalty[:, None, :], out=to_cells).min(axis=-1)
+
+    # pmax: per-target argmax cells; a target without mass points to the sentinel column
+    peak = flat.argmax(axis=-1)  # (B, n_t)
+    peak_value = np.take(flat, peak + _map_offsets(n_copies * n_targets, n_cells).reshape(peak.shape))
+    b_lo, b_hi = flat.min(), peak_value.max()
+    if not (b_lo >= 0.0 and b_hi <= 1.0 + _BELIEF_TOL):  # also catches NaN
+        raise ValueError(
+            f"beliefs must be finite probabilities in [0, 1], got values in [{b_lo}, {b_hi}]; "
+            "pass the env's belief maps (a found target's map is all zeros)"
+        )
+    alive = peak_value > 0.0
+    peak[~alive] = n_cells
+    squared[..., 1] = table[flat_pos[:, :, None], peak[:, None, :]].min(axis=-1)
+
+    # pcov: argmax of the coverage map, which has mass iff some target has
+    cov_peak = flat.sum(axis=1).argmax(axis=-1)  # (B,)
+    cov_peak[~alive.any(axis=1)] = n_cells
+    squared[..., 2] = table[flat_pos, cov_peak[:, None]]
+
+    out = np.sqrt(squared, dtype=np.float64)
+    out[squared == no_cell] = np.inf
     return out
 
 
@@ -160,43 +193,57 @@ def compute_potentials(
     _check_positive("steepness", steepness)
     _check_finite("centre", centre)
     dist = field_distances(uav_positions, beliefs, support_threshold)  # (B, N, F)
-    per_uav = c0 / (dist + 1.0)  # 0 where dist is inf
-    phi = sigmoid(per_uav.mean(axis=1), steepness, centre)  # (B, F)
-    # a field has a cell for every UAV or for none, so the first UAV decides
-    phi[np.isinf(dist[:, 0, :])] = 0.0
-    return np.clip(phi, 0.0, 1.0, out=phi)
+    no_cell = np.isinf(dist[:, 0, :])  # a field has a cell for every UAV or for none
+    dist += 1.0
+    # -a * phi_i / N with phi_i = c0 / (d_i + 1), 0 where d_i is inf
+    scaled = np.divide(-steepness * c0 / dist.shape[1], dist, out=dist)
+    phi = _sigmoid_of_scaled(scaled.sum(axis=1), steepness, centre)  # sigma(mean_i phi_i), (B, F)
+    phi[no_cell] = 0.0
+    return phi  # in [0, 1] by construction, see _sigmoid_of_scaled
 
 
 def _validate_inputs(uav_positions: np.ndarray, beliefs: np.ndarray) -> np.ndarray:
     """Check shapes, dtypes and ranges; return the flat cell index ``x * G + y`` of each UAV ``(B, N)``."""
-    if not isinstance(beliefs, np.ndarray) or not np.issubdtype(beliefs.dtype, np.floating):
-        raise TypeError(f"beliefs must be a float numpy array, got {type(beliefs).__name__} "
-                        f"of dtype {getattr(beliefs, 'dtype', None)}")
+    if not isinstance(beliefs, np.ndarray) or beliefs.dtype.kind != "f":
+        raise TypeError(
+            f"beliefs must be a float numpy array, got {type(beliefs).__name__} "
+            f"of dtype {getattr(beliefs, 'dtype', None)}"
+        )
     if beliefs.ndim != 4 or beliefs.shape[2] != beliefs.shape[3] or min(beliefs.shape) < 1:
-        raise ValueError(f"beliefs must have shape (B, n_targets, G, G) with every size >= 1, "
-                         f"got {beliefs.shape}")
-    if not isinstance(uav_positions, np.ndarray) or not np.issubdtype(uav_positions.dtype, np.integer):
-        raise TypeError(f"uav_positions must be an integer numpy array, got "
-                        f"{type(uav_positions).__name__} of dtype {getattr(uav_positions, 'dtype', None)}")
+        raise ValueError(f"beliefs must have shape (B, n_targets, G, G) with every size >= 1, got {beliefs.shape}")
+    if not isinstance(uav_positions, np.ndarray) or uav_positions.dtype.kind not in "iu":
+        raise TypeError(
+            f"uav_positions must be an integer numpy array, got {type(uav_positions).__name__} "
+            f"of dtype {getattr(uav_positions, 'dtype', None)}"
+        )
     n_copies, _, grid, _ = beliefs.shape
-    if uav_positions.ndim != 3 or uav_positions.shape[0] != n_copies or uav_positions.shape[2] != 2 \
-            or uav_positions.shape[1] < 1:
-        raise ValueError(f"uav_positions must have shape (B, N, 2) with B = {n_copies} (from beliefs) "
-                         f"and N >= 1, got {uav_positions.shape}")
-    lo, hi = uav_positions.min(), uav_positions.max()
-    if lo < 0 or hi >= grid:
-        raise ValueError(f"uav_positions must be cells in 0..{grid - 1} (G = {grid} from beliefs), "
-                         f"got values in [{lo}, {hi}]")
-    return uav_positions[..., 0] * grid + uav_positions[..., 1]
+    if not (
+        uav_positions.ndim == 3
+        and uav_positions.shape[0] == n_copies
+        and uav_positions.shape[1] >= 1
+        and uav_positions.shape[2] == 2
+    ):
+        raise ValueError(
+            f"uav_positions must have shape (B, N, 2) with B = {n_copies} (from beliefs) and N >= 1, "
+            f"got {uav_positions.shape}"
+        )
+    # viewed as unsigned, a negative coordinate is huge: one reduction checks both ends
+    if uav_positions.view(f"u{uav_positions.itemsize}").max() >= grid:
+        lo, hi = uav_positions.min(), uav_positions.max()
+        raise ValueError(
+            f"uav_positions must be cells in 0..{grid - 1} (G = {grid} from beliefs), got values in [{lo}, {hi}]"
+        )
+    pos = uav_positions.astype(np.intp, copy=False)  # a small int dtype could overflow x * G
+    return pos[..., 0] * grid + pos[..., 1]
 
 
 def _check_finite(name: str, value: float) -> None:
-    if not np.isfinite(value):
+    if not math.isfinite(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
 
 
 def _check_positive(name: str, value: float) -> None:
-    if not (np.isfinite(value) and value > 0):
+    if not (math.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
 
 
