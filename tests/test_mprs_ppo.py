@@ -1,0 +1,204 @@
+"""MPRSPPO: presets, the centralised critic, shaping through the callback, save/load, logging."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
+
+from sb3_mprs import MPRSPPO, PRESETS, CentralisedCriticPolicy, ShapingConfig, make_vec_env
+from sb3_mprs.envs.state import StateLayout
+from sb3_mprs.shaping.potentials import compute_potentials
+
+th.set_num_threads(1)
+
+TINY = dict(n_steps=16, batch_size=64, n_epochs=2)
+
+
+def tiny_env(n_envs: int = 2, seed: int = 0, **overrides):
+    overrides.setdefault("grid_size", 8)
+    overrides.setdefault("max_steps", 30)
+    return make_vec_env("2v3", n_envs=n_envs, seed=seed, **overrides)
+
+
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+def test_learn_smoke_every_preset(preset):
+    model = MPRSPPO("MlpPolicy", tiny_env(), shaping=preset, seed=0, **TINY)
+    model.learn(128)
+    weights = model.fusion_weights()
+    assert set(weights) == {"edge", "pmax", "pcov"}
+    assert sum(weights.values()) == pytest.approx(1.0 if model.shaping.fields else 0.0)
+    assert model.fusion_state.rollouts == 128 // (16 * model.n_envs) + (128 % (16 * model.n_envs) > 0)
+
+
+def test_ippo_preset_uses_local_critic_and_mappo_state_critic():
+    ippo = MPRSPPO("MlpPolicy", tiny_env(), shaping="ippo", **TINY)
+    mappo = MPRSPPO("MlpPolicy", tiny_env(), shaping="none", **TINY)
+    assert ippo.policy.critic_key == "local" and mappo.policy.critic_key == "state"
+    assert ippo.shaping == mappo.shaping  # one algorithm: only the critic differs
+
+
+def test_unknown_preset_and_bad_env_rejected():
+    with pytest.raises(ValueError, match="unknown shaping preset 'fancy'"):
+        MPRSPPO("MlpPolicy", tiny_env(), shaping="fancy")
+    with pytest.raises(TypeError, match="shaping must be a preset name or a ShapingConfig"):
+        MPRSPPO("MlpPolicy", tiny_env(), shaping=3)
+    with pytest.raises(ValueError, match="warmup_rollouts must be >= 0"):
+        ShapingConfig(warmup_rollouts=-1)
+
+
+def test_string_scenario_builds_env():
+    model = MPRSPPO("MlpPolicy", "2v3", seed=1, **TINY)
+    assert model.n_envs == 8 * 2
+
+
+def test_decentralised_execution_state_never_changes_actions():
+    env = tiny_env()
+    model = MPRSPPO("MlpPolicy", env, seed=0, **TINY)
+    obs = env.reset()
+    obs_t, _ = model.policy.obs_to_tensor(obs)
+    probs = model.policy.get_distribution(obs_t).distribution.probs
+    scrambled = {"local": obs_t["local"], "state": th.rand_like(obs_t["state"]) * 5}
+    probs2 = model.policy.get_distribution(scrambled).distribution.probs
+    assert th.equal(probs, probs2)
+    # ...while the critic does read the state
+    assert not th.allclose(model.policy.predict_values(obs_t), model.policy.predict_values(scrambled))
+    # the actor's parameters never see the state: its extractor reads only "local"
+    assert model.policy.pi_features_extractor.key == "local"
+    assert model.policy.vf_features_extractor.key == "state"
+
+
+def test_none_preset_reproduces_plain_ppo():
+    kwargs = dict(seed=3, **TINY, learning_rate=5e-4, ent_coef=0.01)
+    ours = MPRSPPO("MlpPolicy", tiny_env(seed=3), shaping="none", **kwargs)
+    ours.learn(96)
+    plain = PPO(CentralisedCriticPolicy, tiny_env(seed=3), **kwargs)
+    plain.learn(96)
+    for (name, a), (_, b) in zip(ours.policy.state_dict().items(), plain.policy.state_dict().items(), strict=True):
+        assert th.equal(a, b), name
+
+
+class Recorder(BaseCallback):
+    """Records what reaches the rollout buffer (it runs after the shaping callback)."""
+
+    def __init__(self):
+        super().__init__()
+        self.steps = []
+
+    def _on_training_start(self):
+        self.first_states = np.array(self.model._last_obs["state"])
+
+    def _on_step(self):
+        infos = self.locals["infos"]
+        self.steps.append(
+            dict(
+                rewards=np.array(self.locals["rewards"]),
+                dones=np.array(self.locals["dones"]),
+                states=np.array(self.locals["new_obs"]["state"]),
+                truncated=[i.get("TimeLimit.truncated", False) for i in infos],
+                terminal=[i["terminal_observation"]["state"] if "terminal_observation" in i else None for i in infos],
+            )
+        )
+        return True
+
+
+@pytest.mark.parametrize("max_steps", [6, 200])
+def test_pbrs_telescoping_over_whole_episodes(max_steps):
+    """With a zero base reward, an episode's discounted shaped return is gamma^T Phi(s_T) - Phi(s_0).
+
+    Phi(s_T) = 0 on termination and the potential of the terminal observation on truncation.
+    """
+    # grid 5 with 1 target and a 1-cell search: episodes end by termination (finds/escapes) or truncation
+    env = make_vec_env(
+        "2v3", n_envs=3, seed=5, grid_size=5, n_targets=2, max_steps=max_steps, find_reward=0.0, prior_reward_scale=0.0
+    )
+    shaping = ShapingConfig(warmup_rollouts=0, adaptive=False, scale=3.0)
+    model = MPRSPPO("MlpPolicy", env, shaping=shaping, gamma=0.9, seed=0, **TINY)
+    rec = Recorder()
+    model.learn(16 * 6 * 3, callback=rec)
+    layout = StateLayout.from_config(env.config)
+    n = env.n_agents
+    w = model.fusion_state.weights
+
+    def phi(state):
+        d = layout.decode(state)
+        p = compute_potentials(d.uav_positions, d.beliefs, c0=1.0, steepness=10.0, centre=0.3, support_threshold=0.005)
+        return float(shaping.scale * p[0] @ w)  # the scaled fused potential k * sum_f w_f phi_f
+
+    gamma, checked = 0.9, {"terminated": 0, "truncated": 0}
+    for c in range(env.n_copies):
+        slot = c * n
+        start_state, ret, t = rec.first_states[slot], 0.0, 0
+        for step in rec.steps:
+            ret += gamma**t * step["rewards"][slot]
+            assert step["rewards"][slot] == step["rewards"][slot + 1]  # one team, one shaping term
+            t += 1
+            if step["dones"][slot]:
+                if step["truncated"][slot]:
+                    end, kind = phi(step["terminal"][slot]), "truncated"
+                else:
+                    end, kind = 0.0, "terminated"
+                assert ret == pytest.approx(gamma**t * end - phi(start_state), abs=1e-4)
+                checked[kind] += 1
+                start_state, ret, t = step["states"][slot], 0.0, 0
+    assert checked["terminated"] + checked["truncated"] >= 3
+    if max_steps == 6:
+        assert checked["truncated"] >= 1
+
+
+def test_weights_frozen_during_warmup_then_move():
+    shaping = ShapingConfig(warmup_rollouts=2, advantage="base", eta=1.0)
+    model = MPRSPPO("MlpPolicy", tiny_env(), shaping=shaping, seed=0, **TINY)
+    model.learn(16 * 4 * 2)  # 2 warm-up rollouts
+    assert model.fusion_state.updates == 0
+    assert np.allclose(model.fusion_state.alpha, 1.0)
+    model.learn(16 * 4 * 6, reset_num_timesteps=False)
+    assert model.fusion_state.rollouts == 8
+    assert model.fusion_state.updates >= 1 or np.all(model.fusion_state.last_rho <= 0)
+    assert sum(model.fusion_weights().values()) == pytest.approx(1.0)
+
+
+def test_shaping_needs_search_env():
+    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+    import gymnasium
+
+    env = sb3_make_vec_env(lambda: gymnasium.wrappers.TransformObservation(
+        gymnasium.make("CartPole-v1"), lambda o: {"local": o, "state": o},
+        gymnasium.spaces.Dict({"local": gymnasium.make("CartPole-v1").observation_space,
+                               "state": gymnasium.make("CartPole-v1").observation_space})), n_envs=1)
+    with pytest.raises(ValueError, match="make_vec_env"):
+        MPRSPPO("MlpPolicy", env, shaping="mprs", **TINY)
+    MPRSPPO("MlpPolicy", env, shaping="none", **TINY).learn(32)  # no shaping: any Dict env works
+
+
+def test_save_load_keeps_fusion_state_and_skips_warmup(tmp_path):
+    shaping = ShapingConfig(warmup_rollouts=2, advantage="base", eta=1.0)
+    model = MPRSPPO("MlpPolicy", tiny_env(n_envs=2), shaping=shaping, seed=0, **TINY)
+    model.learn(16 * 4 * 5)
+    model.fusion_state.alpha = model.fusion_state.alpha + np.array([0.5, 0.0, 0.25])  # make it distinctive
+    before = model.fusion_weights()
+    model.save(tmp_path / "m.zip")
+    loaded = MPRSPPO.load(tmp_path / "m.zip", env=tiny_env(n_envs=3))  # another n_envs
+    assert loaded.fusion_weights() == before
+    assert loaded.fusion_state.rollouts == 5 and loaded.shaping == shaping
+    assert loaded.n_envs == 6 and loaded.policy.critic_key == "state"
+    loaded.learn(16 * 6, reset_num_timesteps=False)  # one rollout: shaping active at once (no new warm-up)
+    assert loaded.fusion_state.rollouts == 6
+
+
+def test_logged_metrics_reach_csv(tmp_path):
+    model = MPRSPPO("MlpPolicy", tiny_env(max_steps=10), shaping="no_warmup", seed=0, **TINY)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(16 * 4 * 3)
+    with open(tmp_path / "progress.csv") as f:
+        rows = list(csv.DictReader(f))
+    keys = set(rows[-1])
+    for key in ("search/detection_rate", "search/global_return", "search/episode_length", "shaping/reward_mean",
+                "shaping/weight_edge", "shaping/alpha_pmax", "shaping/rho_pcov", "rollout/ep_rew_mean"):
+        assert key in keys, key
+    assert all(float(r["search/episode_length"]) <= 10 for r in rows if r["search/episode_length"])
