@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 MOTIONS = ("outward", "uniform")
 
@@ -109,7 +112,7 @@ class SearchConfig:
 
 def _check_int(cfg: SearchConfig, name: str, low: int, high: int) -> None:
     value = getattr(cfg, name)
-    if isinstance(value, bool) or not isinstance(value, int):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
         raise TypeError(f"SearchConfig.{name} must be an int, got {value!r} ({type(value).__name__})")
     if not low <= value <= high:
         raise ValueError(f"SearchConfig.{name} must be in [{low}, {high}], got {value!r}")
@@ -124,7 +127,7 @@ def _check_real(
     high_open: bool = False,
 ) -> None:
     value = getattr(cfg, name)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise TypeError(f"SearchConfig.{name} must be a number, got {value!r} ({type(value).__name__})")
     ok_low = value > low if low_open else value >= low
     ok_high = value < high if high_open else value <= high

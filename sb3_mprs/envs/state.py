@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sb3_mprs.envs.config import SearchConfig
-from sb3_mprs.envs.kinematics import N_HEADINGS
+from sb3_mprs.envs.kinematics import N_ACTIONS, N_HEADINGS
 
 
 @dataclass(frozen=True)
@@ -85,4 +85,75 @@ class StateLayout:
             time_fraction=states[:, 10 * n].astype(np.float64),
             found=states[:, 10 * n + 1 : 10 * n + 1 + nt] > 0.5,
             beliefs=states[:, 10 * n + 1 + nt :].reshape(b, nt, g, g).astype(np.float64),
+        )
+
+
+@dataclass(frozen=True)
+class DecodedLocal:
+    """A batch of decoded local observations (leading axis ``B``)."""
+
+    position: np.ndarray
+    """int ``(B, 2)``: the UAV's own cell"""
+    heading: np.ndarray
+    """int ``(B,)``"""
+    agent_index: np.ndarray
+    """int ``(B,)``: which UAV of the team this is"""
+    time_fraction: np.ndarray
+    """``(B,)``"""
+    remaining_fraction: np.ndarray
+    """``(B,)``: fraction of targets not yet found"""
+    lookahead: np.ndarray
+    """``(B, 2, 5)``: per action, the coverage of the cell it leads to, and the coverage mass
+    around that cell weighted by ``1 / (1 + d)^2`` (as a fraction of the total mass)"""
+    teammates: np.ndarray
+    """int ``(B, N-1, 2)`` teammates' cells in index order (``(B, 0, 2)`` if positions are not shared)"""
+    coverage: np.ndarray
+    """``(B, G, G)``: the fused coverage map ``C(g) = sum_j b_j(g)``"""
+
+
+@dataclass(frozen=True)
+class LocalLayout:
+    """Offsets of each block of a UAV's local observation (``obs[agent]["local"]``)::
+
+    [ own xy / (G-1) (2) | heading one-hot (8) | agent one-hot (N) | step / max_steps (1) |
+      remaining targets fraction (1) | per-action lookahead (2 x 5) |
+      teammates' xy / (G-1) (2(N-1), if shared) | coverage map (G*G) ]
+    """
+
+    n_uavs: int
+    grid_size: int
+    share_positions: bool
+
+    @classmethod
+    def from_config(cls, config: SearchConfig) -> LocalLayout:
+        return cls(config.n_uavs, config.grid_size, config.share_positions)
+
+    @property
+    def n_teammate_values(self) -> int:
+        return 2 * (self.n_uavs - 1) if self.share_positions else 0
+
+    @property
+    def size(self) -> int:
+        return 2 + N_HEADINGS + self.n_uavs + 2 + 2 * N_ACTIONS + self.n_teammate_values + self.grid_size**2
+
+    def decode(self, local: np.ndarray) -> DecodedLocal:
+        """Decode a batch ``(B, size)`` (or one ``(size,)`` observation, returned with ``B = 1``)."""
+        local = np.asarray(local)
+        if local.ndim == 1:
+            local = local[None]
+        if local.shape[-1] != self.size:
+            raise ValueError(f"local observations must have length {self.size} for {self}, got shape {local.shape}")
+        b, n, g = len(local), self.n_uavs, self.grid_size
+        col = 2 + N_HEADINGS + n
+        look = col + 2 + 2 * N_ACTIONS
+        mates = local[:, look : look + self.n_teammate_values].reshape(b, -1, 2)
+        return DecodedLocal(
+            position=np.rint(local[:, :2] * (g - 1)).astype(np.int64),
+            heading=local[:, 2 : 2 + N_HEADINGS].argmax(axis=1),
+            agent_index=local[:, 2 + N_HEADINGS : col].argmax(axis=1),
+            time_fraction=local[:, col].astype(np.float64),
+            remaining_fraction=local[:, col + 1].astype(np.float64),
+            lookahead=local[:, col + 2 : look].reshape(b, 2, N_ACTIONS).astype(np.float64),
+            teammates=np.rint(mates * (g - 1)).astype(np.int64),
+            coverage=local[:, look + self.n_teammate_values :].reshape(b, g, g).astype(np.float64),
         )

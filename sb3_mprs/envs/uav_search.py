@@ -10,9 +10,13 @@ Action space           ``Discrete(5)``: straight, left 45, left 90, right 45, ri
                        rule at the map's edge
 Observation space      ``Dict({"local": Box, "state": Box})``, float32
 ``"local"``            what the UAV's actor may act on: own ``(x, y)`` / (G-1), own heading
-                       one-hot (8), step / max_steps, fraction of targets not yet found,
+                       one-hot (8), own index one-hot (N), step / max_steps, fraction of
+                       targets not yet found, a per-action lookahead (for each of the 5
+                       actions: the coverage of the cell it leads to and the coverage mass
+                       around that cell weighted by 1/(1+d)^2, as a fraction of all mass),
                        teammates' ``(x, y)`` / (G-1) in index order (if ``share_positions``), and
-                       the fused coverage map ``C(g) = sum_j b_j(g)`` (G*G, row-major in x)
+                       the fused coverage map ``C(g) = sum_j b_j(g)`` (G*G, row-major in x);
+                       :class:`~sb3_mprs.envs.state.LocalLayout` decodes it
 ``"state"``            the global state for a centralised critic (also ``env.state()``): every
                        UAV's ``(x, y)`` / (G-1) and heading one-hot, step / max_steps, each
                        target's found flag, and every target's belief map (n_targets*G*G)
@@ -44,6 +48,7 @@ station).
 
 from __future__ import annotations
 
+import operator
 from typing import Any
 
 import gymnasium
@@ -54,7 +59,7 @@ from pettingzoo import ParallelEnv
 from sb3_mprs.envs import belief
 from sb3_mprs.envs.config import SearchConfig, make_config
 from sb3_mprs.envs.kinematics import DIRECTIONS, N_ACTIONS, N_HEADINGS, TURN_TABLE, edge_classes
-from sb3_mprs.envs.state import StateLayout
+from sb3_mprs.envs.state import LocalLayout, StateLayout
 
 ObsDict = dict[str, dict[str, np.ndarray]]
 
@@ -83,7 +88,8 @@ class UAVSearchEnv(ParallelEnv):
         self.agents: list[str] = []
         g = cfg.grid_size
         self._footprint, self._footprint_pd = belief.sensor_footprint(cfg.sensor_lambda, cfg.p_max, cfg.p_min)
-        n_local = 2 + N_HEADINGS + 2 + (2 * (cfg.n_uavs - 1) if cfg.share_positions else 0) + g * g
+        self.local_layout = LocalLayout.from_config(cfg)
+        n_local = self.local_layout.size
         self.state_layout = StateLayout.from_config(cfg)
         n_state = self.state_layout.size
         high = float(max(1, cfg.n_targets))
@@ -99,6 +105,10 @@ class UAVSearchEnv(ParallelEnv):
         self._cell_class = edge_classes(g)
         self._turn_table = TURN_TABLE.reshape(9, N_HEADINGS, N_ACTIONS)
         self._n_local = n_local
+        self._agent_ids = np.eye(cfg.n_uavs, dtype=np.float32)
+        cells = np.stack(np.meshgrid(np.arange(g), np.arange(g), indexing="ij"), axis=-1).reshape(-1, 2)
+        dist = np.sqrt(((cells[:, None, :] - cells[None, :, :]) ** 2).sum(-1))
+        self._gravity = 1.0 / (1.0 + dist) ** 2  # (G*G, G*G) weights of the lookahead mass
         self.np_random, self._np_random_seed = seeding.np_random(None)
         self._renderer: Any = None
         # a well-formed (empty) world before the first reset
@@ -194,13 +204,18 @@ class UAVSearchEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("step() called on a finished episode; call reset() first")
         cfg, rng = self.config, self.np_random
-        g = cfg.grid_size
         try:
-            act = np.array([int(actions[a]) for a in self.agents], dtype=np.int64)
+            act = np.array([operator.index(actions[a]) for a in self.agents], dtype=np.int64)
         except KeyError as err:
             raise KeyError(f"step() needs an action for every agent {self.agents}; missing {err}") from None
+        except TypeError:
+            raise ValueError(
+                f"actions must be integers in [0, {N_ACTIONS - 1}], got {[actions[a] for a in self.agents]}"
+            ) from None
         if act.min() < 0 or act.max() >= N_ACTIONS:
             raise ValueError(f"actions must be in [0, {N_ACTIONS - 1}], got {act.tolist()}")
+        if len(actions) != len(self.agents):
+            raise ValueError(f"step() got actions for unknown agents {sorted(set(actions) - set(self.agents))}")
         # (1) UAVs
         # same rule as kinematics.step_uavs, with the cell -> edge-class lookup precomputed
         cls = self._cell_class[self._uav_pos[:, 0], self._uav_pos[:, 1]]
@@ -232,7 +247,7 @@ class UAVSearchEnv(ParallelEnv):
         terminated = not self._active.any()
         truncated = (not terminated) and self._t >= cfg.max_steps
         obs = self._observations()
-        reward_d = {a: float(r) for a, r in zip(self.agents, rewards)}
+        reward_d = {a: float(r) for a, r in zip(self.agents, rewards, strict=True)}
         term_d = {a: terminated for a in self.agents}
         trunc_d = {a: truncated for a in self.agents}
         if terminated or truncated:
@@ -363,13 +378,25 @@ class UAVSearchEnv(ParallelEnv):
         local = np.empty((n, self._n_local), dtype=np.float32)
         local[:, 0:2] = pos
         local[:, 2:10] = self._eye[self._uav_heading]
-        local[:, 10] = self._t / cfg.max_steps
-        local[:, 11] = 1.0 - self._found.sum() / cfg.n_targets
-        col = 12
+        local[:, 10 : 10 + n] = self._agent_ids
+        col = 10 + n
+        local[:, col] = self._t / cfg.max_steps
+        local[:, col + 1] = 1.0 - self._found.sum() / cfg.n_targets
+        col += 2
+        cov = self._beliefs.sum(axis=0).ravel()
+        # per-action lookahead from the fused coverage: the cell each action leads to, and the
+        # distance-weighted mass around it (what a UAV can compute from the shared belief)
+        cls = self._cell_class[self._uav_pos[:, 0], self._uav_pos[:, 1]]
+        nxt = self._uav_pos[:, None, :] + DIRECTIONS[self._turn_table[cls, self._uav_heading]]  # (n, 5, 2)
+        lin = (nxt[..., 0] * cfg.grid_size + nxt[..., 1]).ravel()
+        local[:, col : col + N_ACTIONS] = cov[lin].reshape(n, N_ACTIONS)
+        mass = self._gravity[lin] @ cov / max(cov.sum(), 1e-12)
+        local[:, col + N_ACTIONS : col + 2 * N_ACTIONS] = mass.reshape(n, N_ACTIONS)
+        col += 2 * N_ACTIONS
         if cfg.share_positions:
             local[:, col : col + 2 * (n - 1)] = pos[self._others].reshape(n, -1)
             col += 2 * (n - 1)
-        local[:, col:] = self._beliefs.sum(axis=0).ravel()
+        local[:, col:] = cov
         return {agent: {"local": local[i], "state": state} for i, agent in enumerate(self.possible_agents)}
 
 

@@ -1,0 +1,270 @@
+"""SearchConfig validation, make_config, frozenness and the named scenarios (paper's Tables 2 and 7)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from sb3_mprs.envs.config import MOTIONS, SCENARIOS, SearchConfig, make_config
+
+NAN = float("nan")
+INF = float("inf")
+
+# (field, bad value, exception).  Every message must name the field and show the value.
+BAD_VALUES = [
+    # grid_size: int in [3, 1024]
+    ("grid_size", 2, ValueError),
+    ("grid_size", 0, ValueError),
+    ("grid_size", -15, ValueError),
+    ("grid_size", 1025, ValueError),
+    ("grid_size", 15.0, TypeError),
+    ("grid_size", True, TypeError),  # bool is an int subclass: must still be refused
+    ("grid_size", "15", TypeError),
+    ("grid_size", None, TypeError),
+    # cell_size_m: finite, > 0
+    ("cell_size_m", 0.0, ValueError),
+    ("cell_size_m", -1000.0, ValueError),
+    ("cell_size_m", INF, ValueError),
+    ("cell_size_m", NAN, ValueError),
+    ("cell_size_m", "1000", TypeError),
+    ("cell_size_m", True, TypeError),
+    # n_uavs: int in [1, 64]
+    ("n_uavs", 0, ValueError),
+    ("n_uavs", -4, ValueError),
+    ("n_uavs", 65, ValueError),
+    ("n_uavs", 4.0, TypeError),
+    ("n_uavs", True, TypeError),
+    # n_targets: int in [1, 256]
+    ("n_targets", 0, ValueError),
+    ("n_targets", 257, ValueError),
+    ("n_targets", 1.5, TypeError),
+    ("n_targets", False, TypeError),
+    # uav_speed: finite, > 0
+    ("uav_speed", 0.0, ValueError),
+    ("uav_speed", -60.0, ValueError),
+    ("uav_speed", INF, ValueError),
+    ("uav_speed", NAN, ValueError),
+    ("uav_speed", None, TypeError),
+    # target_speed: finite, >= 0, <= uav_speed (60)
+    ("target_speed", -1.0, ValueError),
+    ("target_speed", 60.5, ValueError),  # faster than the UAV: more than one cell a step
+    ("target_speed", INF, ValueError),
+    ("target_speed", NAN, ValueError),
+    ("target_speed", "20", TypeError),
+    # max_steps: int in [1, 1e6]
+    ("max_steps", 0, ValueError),
+    ("max_steps", -200, ValueError),
+    ("max_steps", 1_000_001, ValueError),
+    ("max_steps", 200.0, TypeError),
+    ("max_steps", True, TypeError),
+    # p_max: in (0, 1)
+    ("p_max", 0.0, ValueError),
+    ("p_max", 1.0, ValueError),
+    ("p_max", 1.5, ValueError),
+    ("p_max", -0.1, ValueError),
+    ("p_max", NAN, ValueError),
+    ("p_max", "0.95", TypeError),
+    # p_fa: in (0, 1) and < p_max (0.95)
+    ("p_fa", 0.0, ValueError),
+    ("p_fa", 1.0, ValueError),
+    ("p_fa", 1.2, ValueError),
+    ("p_fa", -0.05, ValueError),
+    ("p_fa", 0.95, ValueError),  # == p_max: a detection would carry no evidence
+    ("p_fa", 0.96, ValueError),  # > p_max
+    ("p_fa", NAN, ValueError),
+    ("p_fa", True, TypeError),
+    # sensor_lambda: finite, > 0
+    ("sensor_lambda", 0.0, ValueError),
+    ("sensor_lambda", -0.5, ValueError),
+    ("sensor_lambda", INF, ValueError),
+    ("sensor_lambda", NAN, ValueError),
+    ("sensor_lambda", "0.5", TypeError),
+    # p_min: in (0, p_max]
+    ("p_min", 0.0, ValueError),
+    ("p_min", -0.2, ValueError),
+    ("p_min", 0.96, ValueError),  # > p_max = 0.95: the footprint would be empty
+    ("p_min", 1.5, ValueError),
+    ("p_min", NAN, ValueError),
+    # eta_exist: in (0, 1]
+    ("eta_exist", 0.0, ValueError),
+    ("eta_exist", -0.3, ValueError),
+    ("eta_exist", 1.01, ValueError),
+    ("eta_exist", NAN, ValueError),
+    ("eta_exist", None, TypeError),
+    # motion: one of MOTIONS
+    ("motion", "random", ValueError),
+    ("motion", "", ValueError),
+    ("motion", "Outward", ValueError),
+    # bools
+    ("shared_reward", 1, TypeError),
+    ("shared_reward", "yes", TypeError),
+    ("shared_reward", None, TypeError),
+    ("share_positions", 0, TypeError),
+    ("share_positions", "False", TypeError),
+    # rewards: finite, >= 0
+    ("find_reward", -50.0, ValueError),
+    ("find_reward", NAN, ValueError),
+    ("find_reward", INF, ValueError),
+    ("find_reward", "50", TypeError),
+    ("prior_reward_scale", -0.1, ValueError),
+    ("prior_reward_scale", NAN, ValueError),
+    ("prior_reward_scale", True, TypeError),
+]
+
+
+@pytest.mark.parametrize(("field", "value", "error"), BAD_VALUES, ids=lambda v: repr(v)[:20])
+def test_invalid_field_value_is_rejected_with_a_message_naming_field_and_value(field, value, error):
+    with pytest.raises(error) as info:
+        SearchConfig(**{field: value})
+    message = str(info.value)
+    assert field in message
+    assert repr(value) in message
+
+
+@pytest.mark.parametrize(("field", "value", "error"), BAD_VALUES[::7], ids=lambda v: repr(v)[:20])
+def test_replace_and_make_config_validate_too(field, value, error):
+    with pytest.raises(error, match=field):
+        SearchConfig().replace(**{field: value})
+    with pytest.raises(error, match=field):
+        make_config("2v3", **{field: value})
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"grid_size": 3},
+        {"grid_size": 1024},
+        {"n_uavs": 1, "n_targets": 1},
+        {"n_uavs": 64, "n_targets": 256},
+        {"target_speed": 0.0},  # static targets
+        {"target_speed": 60.0},  # == uav_speed: a target moves every step
+        {"p_max": 0.999, "p_fa": 0.998},
+        {"p_min": 0.95},  # == p_max: closed bound
+        {"eta_exist": 1.0},  # closed bound
+        {"find_reward": 0, "prior_reward_scale": 0},  # ints are fine for reals
+        {"cell_size_m": np.float64(10.0), "uav_speed": np.float64(15.0), "target_speed": np.float64(5.0)},
+        {"motion": "uniform"},
+        {"shared_reward": True, "share_positions": False},
+        {"max_steps": 1},
+    ],
+)
+def test_boundary_values_are_accepted(overrides):
+    cfg = SearchConfig(**overrides)
+    for name, value in overrides.items():
+        assert getattr(cfg, name) == value
+
+
+def test_every_motion_is_accepted():
+    for motion in MOTIONS:
+        assert SearchConfig(motion=motion).motion == motion
+    assert set(MOTIONS) == {"outward", "uniform"}
+
+
+def test_target_speed_check_names_both_speeds():
+    with pytest.raises(ValueError) as info:
+        SearchConfig(uav_speed=15.0, target_speed=20.0)
+    message = str(info.value)
+    assert "target_speed=20.0" in message and "uav_speed=15.0" in message
+
+
+def test_p_fa_check_names_both_probabilities():
+    with pytest.raises(ValueError) as info:
+        SearchConfig(p_max=0.5, p_fa=0.5)
+    message = str(info.value)
+    assert "p_fa=0.5" in message and "p_max=0.5" in message
+
+
+# ------------------------------------------------------------------------------------ make_config
+def test_make_config_unknown_scenario():
+    with pytest.raises(ValueError, match="'8v12'") as info:
+        make_config("8v12")
+    for name in SCENARIOS:  # the message lists the choices
+        assert name in str(info.value)
+
+
+def test_make_config_unknown_override_field():
+    with pytest.raises(TypeError, match="grid_sise"):
+        make_config("4v6", grid_sise=10)
+    with pytest.raises(TypeError, match="n_agents"):
+        SearchConfig().replace(n_agents=3)
+
+
+@pytest.mark.parametrize("bad", [3, None, 4.6, ["4v6"]])
+def test_make_config_rejects_non_scenario_non_config(bad):
+    with pytest.raises(TypeError, match=type(bad).__name__):
+        make_config(bad)
+
+
+def test_make_config_resolves_names_configs_and_overrides():
+    assert make_config() == SearchConfig()  # default = 4v6 = the dataclass defaults
+    assert make_config("4v6") == SearchConfig()
+    cfg = SearchConfig(grid_size=7)
+    assert make_config(cfg) is cfg
+    over = make_config("2v3", grid_size=9, motion="uniform")
+    assert (over.grid_size, over.motion, over.n_uavs, over.n_targets) == (9, "uniform", 2, 3)
+    assert SCENARIOS["2v3"].grid_size == 15  # overriding never touches the registry
+
+
+# -------------------------------------------------------------------------------------- frozen
+@pytest.mark.parametrize("field", [f.name for f in dataclasses.fields(SearchConfig)])
+def test_config_is_frozen(field):
+    cfg = SearchConfig()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(cfg, field, getattr(cfg, field))
+
+
+def test_config_is_hashable_and_compares_by_value():
+    assert hash(SearchConfig(grid_size=5)) == hash(SearchConfig(grid_size=5))
+    assert SearchConfig(grid_size=5) != SearchConfig(grid_size=6)
+
+
+# ------------------------------------------------------------------------------------ scenarios
+def test_scenario_names():
+    assert set(SCENARIOS) == {"2v3", "4v6", "6v9", "field"}
+
+
+@pytest.mark.parametrize(("name", "n_uavs", "n_targets"), [("2v3", 2, 3), ("4v6", 4, 6), ("6v9", 6, 9)])
+def test_paper_table_2_scenarios(name, n_uavs, n_targets):
+    cfg = SCENARIOS[name]
+    assert (cfg.n_uavs, cfg.n_targets) == (n_uavs, n_targets)
+    # 15 km x 15 km area, 1 km cells
+    assert cfg.grid_size == 15 and cfg.cell_size_m == 1000.0
+    assert cfg.grid_size * cfg.cell_size_m == 15_000.0
+    assert cfg.uav_speed == 60.0 and cfg.target_speed == 20.0
+    assert cfg.max_steps == 200
+    assert cfg.p_max == 0.95 and cfg.p_fa == 0.05
+    # dt = 1000 m / 60 m/s = 16.67 s; a target covers 20 * 16.67 = 333 m = 1/3 cell a step
+    assert cfg.dt == pytest.approx(1000.0 / 60.0)
+    assert cfg.move_prob == pytest.approx(1.0 / 3.0)
+    assert cfg.motion == "outward"
+
+
+def test_field_scenario_is_paper_table_7():
+    cfg = SCENARIOS["field"]
+    assert cfg.grid_size * cfg.cell_size_m == pytest.approx(100.0)  # 100 m x 100 m
+    assert (cfg.n_uavs, cfg.n_targets) == (1, 1)
+    assert cfg.uav_speed == 15.0 and cfg.target_speed == 5.0
+    # 10 m cells at 15 m/s: dt = 2/3 s; the car moves 5 * 2/3 = 3.33 m = 1/3 cell a step
+    assert cfg.dt == pytest.approx(10.0 / 15.0)
+    assert cfg.move_prob == pytest.approx(1.0 / 3.0)
+    assert cfg.p_max == 0.95 and cfg.p_fa == 0.05
+
+
+@pytest.mark.parametrize(
+    ("uav_speed", "target_speed", "cell", "move_prob", "dt"),
+    [
+        (60.0, 20.0, 1000.0, 1 / 3, 1000 / 60),
+        (60.0, 60.0, 500.0, 1.0, 500 / 60),
+        (10.0, 0.0, 100.0, 0.0, 10.0),
+        (40.0, 10.0, 1000.0, 0.25, 25.0),  # 10 m/s * 25 s = 250 m = 1/4 cell
+    ],
+)
+def test_move_prob_and_dt(uav_speed, target_speed, cell, move_prob, dt):
+    cfg = SearchConfig(uav_speed=uav_speed, target_speed=target_speed, cell_size_m=cell)
+    assert math.isclose(cfg.move_prob, move_prob)
+    assert math.isclose(cfg.dt, dt)
+    # move_prob = target_speed * dt / cell (the spec's definition)
+    assert math.isclose(cfg.move_prob, target_speed * cfg.dt / cell, abs_tol=1e-15)
