@@ -80,6 +80,53 @@ class CentralisedMlpExtractor(nn.Module):
         return self.value_net(features)
 
 
+class PopArtValueHead(nn.Module):
+    """A linear value head whose output is de-normalised by running return statistics (PopArt).
+
+    ``V(s) = sigma * (w . h + b) + mu``.  :meth:`update` moves ``(mu, sigma)`` towards the
+    statistics of new value targets and rescales ``w, b`` so that every output is unchanged
+    ("preserving outputs precisely", van Hasselt et al. 2016): SB3's value loss then trains the
+    head on targets of unit scale while the values SB3 reads stay in the return's units.  This is
+    the value normalisation of the reference MAPPO (Yu et al. 2022), which SB3 lacks.
+
+    :param linear: the head SB3 built (``nn.Linear(latent_dim_vf, 1)``)
+    :param beta: weight of the old statistics in each update (exponential moving average)
+    """
+
+    def __init__(self, linear: nn.Linear, beta: float = 0.9) -> None:
+        super().__init__()
+        if not 0.0 <= beta < 1.0:
+            raise ValueError(f"PopArtValueHead beta must be in [0, 1), got {beta!r}")
+        self.linear = linear
+        self.beta = beta
+        self.register_buffer("mu", th.zeros(1))
+        self.register_buffer("sigma", th.ones(1))
+        self.register_buffer("first_moment", th.zeros(1))
+        self.register_buffer("second_moment", th.zeros(1))
+        self.register_buffer("debias", th.zeros(1))
+
+    def forward(self, latent: th.Tensor) -> th.Tensor:
+        return self.linear(latent) * self.sigma + self.mu
+
+    @th.no_grad()
+    def update(self, targets: th.Tensor) -> None:
+        """Fold a batch of value targets into the statistics, preserving every output."""
+        targets = targets.reshape(-1).to(self.mu.dtype)
+        if targets.numel() == 0 or not th.isfinite(targets).all():
+            raise ValueError("PopArtValueHead.update needs a non-empty batch of finite targets")
+        old_mu, old_sigma = self.mu.clone(), self.sigma.clone()
+        # exponential moving averages of the first two moments, debiased as in Adam
+        self.debias.mul_(self.beta).add_(1.0 - self.beta)
+        self.first_moment.mul_(self.beta).add_((1.0 - self.beta) * targets.mean())
+        self.second_moment.mul_(self.beta).add_((1.0 - self.beta) * (targets**2).mean())
+        mean = self.first_moment / self.debias
+        var = (self.second_moment / self.debias - mean**2).clamp_min(1e-4)
+        self.mu.copy_(mean)
+        self.sigma.copy_(var.sqrt())
+        self.linear.weight.mul_(old_sigma / self.sigma)
+        self.linear.bias.mul_(old_sigma).add_(old_mu - self.mu).div_(self.sigma)
+
+
 class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
     """Actor on ``obs[actor_key]``, critic on ``obs[critic_key]`` (the ``"MlpPolicy"`` of :class:`~sb3_mprs.MPRSPPO`).
 
@@ -88,6 +135,8 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
     :param actor_key: observation entry the actor reads (default ``"local"``)
     :param critic_key: observation entry the critic reads (default ``"state"``: a centralised
         critic, MAPPO; ``"local"`` gives IPPO)
+    :param value_normalization: de-normalise the value head by running return statistics
+        (:class:`PopArtValueHead`; :class:`~sb3_mprs.MPRSPPO` updates them before each ``train()``)
     """
 
     def __init__(
@@ -98,6 +147,7 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
         *args: Any,
         actor_key: str = "local",
         critic_key: str = "state",
+        value_normalization: bool = False,
         **kwargs: Any,
     ) -> None:
         for name, key in (("actor_key", actor_key), ("critic_key", critic_key)):
@@ -114,6 +164,7 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
         kwargs.setdefault("features_extractor_kwargs", {"key": actor_key})
         self.actor_key = actor_key
         self.critic_key = critic_key
+        self.value_normalization = value_normalization
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -123,6 +174,9 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
             critic_kwargs["key"] = self.critic_key
         self.vf_features_extractor = self.features_extractor_class(self.observation_space, **critic_kwargs)
         super()._build(lr_schedule)
+        if self.value_normalization:
+            # wraps the Linear the optimizer already holds: same parameters, de-normalised output
+            self.value_net = PopArtValueHead(self.value_net)  # type: ignore[assignment]
 
     def _build_mlp_extractor(self) -> None:
         self.mlp_extractor = CentralisedMlpExtractor(  # type: ignore[assignment]
@@ -135,7 +189,7 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(actor_key=self.actor_key, critic_key=self.critic_key)
+        data.update(actor_key=self.actor_key, critic_key=self.critic_key, value_normalization=self.value_normalization)
         return data
 
 

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from typing import Any, ClassVar, TypeVar
 
+import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
 from sb3_mprs.envs.config import SCENARIOS
-from sb3_mprs.policies import CentralisedCriticPolicy
+from sb3_mprs.policies import CentralisedCriticPolicy, PopArtValueHead
 from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState
 from sb3_mprs.shaping.config import ShapingConfig, resolve_preset
 from sb3_mprs.shaping.potentials import FIELDS
@@ -44,6 +45,8 @@ class MPRSPPO(PPO):
     :param batch_size: minibatch size
     :param n_epochs: epochs per rollout
     :param ent_coef: entropy coefficient
+    :param value_norm: normalise the critic's targets by running return statistics (PopArt, as the
+        reference MAPPO's value normalisation); sets the policy's ``value_normalization``
     :param kwargs: any other argument of SB3's ``PPO`` (``gamma``, ``gae_lambda``,
         ``clip_range``, ``normalize_advantage``, ``seed``, ``tensorboard_log``, ``verbose``...)
     """
@@ -65,6 +68,7 @@ class MPRSPPO(PPO):
         batch_size: int = 512,
         n_epochs: int = 5,
         ent_coef: float = 0.01,
+        value_norm: bool = False,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
@@ -82,6 +86,9 @@ class MPRSPPO(PPO):
         policy_class = self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
         if isinstance(policy_class, type) and issubclass(policy_class, CentralisedCriticPolicy):
             policy_kwargs.setdefault("critic_key", "state" if centralised_critic else "local")
+            policy_kwargs.setdefault("value_normalization", value_norm)
+        elif value_norm:
+            raise ValueError("value_norm=True needs a CentralisedCriticPolicy (the 'MlpPolicy' of MPRSPPO)")
         self.fusion_state = FusionState.initial(self.shaping)
         super().__init__(
             # pass the class: SB3 rejects the *name* "MlpPolicy" with a Dict observation space
@@ -101,6 +108,14 @@ class MPRSPPO(PPO):
                 "MPRSPPO with shaping needs the env from sb3_mprs.make_vec_env (it decodes the global "
                 "state with env.config); pass shaping='none' for other envs"
             )
+
+    def train(self) -> None:
+        """SB3's PPO update, after folding this rollout's returns into the value normalisation (if on)."""
+        value_net = getattr(self.policy, "value_net", None)
+        if isinstance(value_net, PopArtValueHead):
+            value_net.update(th.as_tensor(self.rollout_buffer.returns, device=self.device))
+            # the update preserves every output, so the buffer's old values stay valid (value clipping)
+        super().train()
 
     def learn(
         self: SelfMPRSPPO,
