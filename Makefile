@@ -15,7 +15,7 @@ $(VENV)/.installed: setup.cfg pyproject.toml
 install: $(VENV)/.installed
 
 demo: install
-	$(PY) examples/render_episode.py
+	$(PY) examples/train.py --scenario 2v3 --timesteps 300000
 
 test: install
 	$(PY) -m pytest -q
