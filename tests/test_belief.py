@@ -434,3 +434,20 @@ def test_env_belief_trajectory_equals_the_spec_filter(motion, grid, n_uavs):
             np.testing.assert_allclose(env.beliefs, expected, rtol=1e-8, atol=1e-14)
         assert env.episode_metrics()["false_confirmations"] == 0
     assert duplicates > 0 and finds > 0  # both paths were exercised
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_update_at_equals_full_update(seed):
+    """The sparse update used by the env gives the exact posterior of the full-map update."""
+    rng = np.random.default_rng(seed)
+    n, g = 3, 6
+    b = rng.random((n, g, g))
+    b *= rng.uniform(0.3, 1.0, size=(n, 1, 1)) / b.reshape(n, -1).sum(axis=1)[:, None, None]  # escape mass
+    cells = rng.choice(g * g, size=4, replace=False)
+    ratios = rng.uniform(0.05, 19.0, size=(n, 4))
+    full = np.ones((n, g * g))
+    full[:, cells] = ratios
+    expected = belief.update(b, full.reshape(n, g, g))
+    post, post_at = belief.update_at(b, cells, ratios)
+    np.testing.assert_allclose(post, expected, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(post_at, expected.reshape(n, -1)[:, cells], rtol=1e-12)

@@ -166,3 +166,22 @@ def update(beliefs: np.ndarray, ratios: np.ndarray) -> np.ndarray:
     # norm > 0 always: L > 0 everywhere since 0 < p_fa, pD < 1; guard a fully zeroed map
     norm = np.where(norm > 0.0, norm, 1.0)
     return weighted / norm[:, None, None]
+
+
+def update_at(beliefs: np.ndarray, cells: np.ndarray, ratios: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`update` when only a few cells were observed (the same posterior, without a full ratio map).
+
+    Uses ``sum_h b(h) L(h) + 1 - sum_h b(h) = 1 + sum_c b(c) (L(c) - 1)`` over the observed cells.
+
+    :param beliefs: ``(n_targets, G, G)``
+    :param cells: flat indices ``x * G + y`` of the observed cells, all distinct
+    :param ratios: ``(n_targets, len(cells))`` likelihood ratio of each target at each observed cell
+    :return: the posterior (a new array) and its values at the observed cells ``(n_targets, len(cells))``
+    """
+    flat = beliefs.reshape(len(beliefs), -1)
+    at = flat[:, cells]
+    norm = 1.0 + (at * (ratios - 1.0)).sum(axis=1, keepdims=True)
+    out = flat / norm
+    post_at = at * ratios / norm
+    out[:, cells] = post_at
+    return out.reshape(beliefs.shape), post_at

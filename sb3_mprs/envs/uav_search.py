@@ -347,14 +347,15 @@ class UAVSearchEnv(ParallelEnv):
         unfound = ~self._found
         ratio_obs = belief.likelihood_ratios(z, pd[None], cfg.p_fa)
         ratio_obs[~unfound] = 1.0
-        ratios = np.ones((n_t, g * g))
-        if len(set(lin.tolist())) == lin.size:
-            ratios[:, lin] = ratio_obs
-        else:  # two readings of one cell (overlapping footprints): independent, so they multiply
+        if len(set(lin.tolist())) == lin.size:  # no two readings of one cell: the usual case
+            posterior, post_at = belief.update_at(prior, lin, ratio_obs)
+        else:  # overlapping footprints: readings of one cell are independent, so their ratios multiply
+            cells_u, inverse = np.unique(lin, return_inverse=True)
+            combined = np.ones((n_t, cells_u.size))
             for o in range(lin.size):
-                ratios[:, lin[o]] *= ratio_obs[:, o]
-        posterior = belief.update(prior, ratios.reshape(prior.shape))
-        post_at = posterior.reshape(n_t, -1)[:, lin]  # (n_t, n_obs)
+                combined[:, inverse[o]] *= ratio_obs[:, o]
+            posterior, post_u = belief.update_at(prior, cells_u, combined)
+            post_at = post_u[:, inverse]
         confirmed = z & (post_at >= cfg.eta_exist) & unfound[:, None]
         true_conf = confirmed & present
         self._false_confirmations += int((confirmed & ~present).sum())
