@@ -45,8 +45,12 @@ class SearchConfig:
     """Attenuation of ``pD(d) = p_max * exp(-d / sensor_lambda)``, ``d`` in cells."""
     p_min: float = 0.2
     """Cells with ``pD < p_min`` are outside the footprint (default: the UAV's own cell only)."""
-    eta_exist: float = 0.3
-    """Posterior threshold: a true detection confirms a find when the cell's posterior reaches it."""
+    eta_exist: float = 0.5
+    """Posterior threshold: a true detection confirms a find when the cell's posterior reaches it.
+
+    0.5 (posterior odds above 1) was chosen with ``benchmarks/eta_sweep.py`` on 4v6, 100 episodes:
+    the greedy planner's true finds minus false confirmations per episode are -0.14 / 0.71 / 1.25 /
+    1.28 at eta = 0.2 / 0.3 / 0.5 / 0.8, and 0.5 keeps more finds than 0.8 (detection 0.35 vs 0.24)."""
     motion: str = "outward"
     """Target motion kernel: ``"outward"`` (never towards the start) or ``"uniform"`` (8 neighbours)."""
     shared_reward: bool = False
