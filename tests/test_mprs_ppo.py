@@ -152,17 +152,45 @@ def test_pbrs_telescoping_over_whole_episodes(max_steps):
 
 
 def test_weights_frozen_during_warmup_then_move():
-    shaping = ShapingConfig(warmup_rollouts=2, advantage="base", eta=1.0)
+    shaping = ShapingConfig(warmup_rollouts=2, eta=1.0)
     model = MPRSPPO("MlpPolicy", tiny_env(), shaping=shaping, seed=0, **TINY)
     model.learn(16 * 4 * 2)  # 2 warm-up rollouts
     assert model.fusion_state.updates == 0
     assert np.allclose(model.fusion_state.alpha, 1.0)
-    model.learn(16 * 4 * 6, reset_num_timesteps=False)
-    assert model.fusion_state.rollouts == 8
-    assert model.fusion_state.updates >= 1 or np.all(model.fusion_state.last_rho <= 0)
+    model.learn(16 * 4 * 8, reset_num_timesteps=False)
+    assert model.fusion_state.rollouts == 10
+    # base-reward advantages (the default reading) give some positive correlation: the weights move
+    assert model.fusion_state.updates >= 1
+    assert not np.allclose(model.fusion_state.weights, 1 / 3)
+    assert model.fusion_state.alpha.sum() == pytest.approx(3.0 + model.fusion_state.updates * 1.0)
     assert sum(model.fusion_weights().values()) == pytest.approx(1.0)
 
 
+def test_shaped_reading_uses_buffer_advantages_and_base_reading_removes_shaping():
+    """The two readings of "advantage": shaped = the buffer's; base = GAE of buffer rewards minus shaping."""
+    from sb3_mprs.shaping.callback import FusionShapingCallback
+
+    seen = {}
+
+    class Spy(FusionShapingCallback):
+        def _advantages(self, buffer):
+            adv = super()._advantages(buffer)
+            seen[self.shaping.advantage] = (adv.copy(), buffer.advantages.copy())
+            return adv
+
+    for reading in ("shaped", "base"):
+        model = MPRSPPO(
+            "MlpPolicy", tiny_env(), shaping=ShapingConfig(warmup_rollouts=0, advantage=reading), seed=0, **TINY
+        )
+        spy = Spy()
+        model.learn(16 * 4, callback=[])  # install the normal callback once to set up the model
+        spy.init_callback(model)
+        spy.on_training_start(locals(), globals())
+        model.collect_rollouts(model.env, spy, model.rollout_buffer, n_rollout_steps=16)
+    shaped_adv, shaped_buf = seen["shaped"]
+    base_adv, base_buf = seen["base"]
+    assert np.array_equal(shaped_adv, shaped_buf)
+    assert not np.allclose(base_adv, base_buf)  # shaping was active, so removing it changes the GAE
 def test_shaping_needs_search_env():
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
     import gymnasium

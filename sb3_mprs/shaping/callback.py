@@ -40,7 +40,7 @@ class FusionState:
     :param fields: the fused fields, in order
     :param alpha: Dirichlet parameters, one per field
     :param rollouts: rollouts collected so far (warm-up ones included)
-    :param updates: weight updates made so far
+    :param updates: rollouts whose correlations moved the weights (not those with every rho <= 0)
     :param last_rho: the raw Pearson correlations of the last update
     """
 
@@ -163,6 +163,7 @@ class FusionShapingCallback(BaseCallback):
             shaping = np.asarray(self._rollout_shaping)
             self.logger.record("shaping/reward_mean", float(shaping.mean()) if shaping.size else 0.0)
             self.logger.record("shaping/active", float(self._active))
+            self.logger.record("shaping/updates", self.state.updates)
             for name, w, a, r in zip(
                 self.shaping.fields, self.state.weights, self.state.alpha, self.state.last_rho, strict=True
             ):
@@ -180,8 +181,9 @@ class FusionShapingCallback(BaseCallback):
         new_alpha, rho = fusion.fusion_update(
             self.state.alpha, phi.reshape(-1, phi.shape[-1]), advantages.reshape(-1), self.shaping.eta
         )
+        if not np.array_equal(new_alpha, self.state.alpha):  # all rho <= 0: Algorithm 1 skips the update
+            self.state.updates += 1
         self.state.alpha, self.state.last_rho = new_alpha, rho
-        self.state.updates += 1
 
     def _advantages(self, buffer) -> np.ndarray:
         if self.shaping.advantage == "shaped":

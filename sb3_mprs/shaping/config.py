@@ -42,9 +42,16 @@ class ShapingConfig:
     """Centre ``c`` of that sigmoid (0.3: a mean distance of about 2.3 cells maps to 0.5)."""
     support_threshold: float = 0.005
     """A cell belongs to a target's probability region (``phi_edge``) when its belief is at least this."""
-    advantage: str = "shaped"
-    """Advantages the correlation reads: ``"shaped"`` (those PPO trains on, the paper's) or ``"base"``
-    (GAE of the base reward with the same critic, not moved by the shaping itself)."""
+    advantage: str = "base"
+    """Advantages the correlation reads: ``"base"`` (default: GAE of the base reward with the same
+    critic) or ``"shaped"`` (the advantages PPO trains on, the paper's literal reading).
+
+    Why ``"base"``: the shaped reward carries ``-k * phi(s_t)`` in every step, and GAE passes it to
+    ``A_t`` until the critic has absorbed the potential (PBRS: ``V' = V - k * phi``).  So the shaped
+    advantage is anti-correlated with every potential by construction: measured on 2v3
+    (``warmup_rollouts=10``, 60 rollouts) every rho stayed in [-0.65, -0.35], Algorithm 1 clipped
+    them all to 0 and never moved a weight.  With base advantages rho ranged over about +-0.15 and
+    the weights moved (pmax 0.54, pcov 0.42, edge 0.04 after 50 updates)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.fields, str):

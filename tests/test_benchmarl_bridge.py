@@ -1,0 +1,248 @@
+"""Tests of :mod:`sb3_mprs.baselines.benchmarl_bridge`: QMIX, MASAC and MAPPO from BenchMARL on our env.
+
+The pure parts (budget arithmetic, argument checks, the local-observation view, the ImportError)
+run everywhere; the rest needs the optional extra (``pip install sb3_mprs[benchmarl]``) and is
+skipped without it. Trainings are tiny (2v3 on a 7x7 grid, 2000 agent-steps, a few optimiser
+steps): they check that each algorithm runs end to end and is scored by our ``evaluate``, not that
+it learns.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from pettingzoo.test import parallel_api_test
+
+from sb3_mprs.baselines import benchmarl_bridge as bb
+from sb3_mprs.envs import make_config, parallel_env
+from sb3_mprs.evaluation import evaluate
+
+# one thread for the whole session: the networks are tiny, and switching the count back and forth
+# slows small ops down (see train_benchmarl's note)
+torch.set_num_threads(1)
+
+requires_benchmarl = pytest.mark.skipif(
+    not bb.benchmarl_available(),
+    reason="BenchMARL extra not installed (pip install sb3_mprs[benchmarl]; see benchmarl_bridge.INSTALL_HINT)",
+)
+
+WORLD = {"grid_size": 7, "max_steps": 50}
+TINY = {
+    "experiment_overrides": {"off_policy_n_optimizer_steps": 20, "on_policy_n_minibatch_iters": 2},
+    "model_overrides": {"num_cells": [64, 64]},
+}
+AGENT_STEPS = 2000
+
+
+# --------------------------------------------------------------------------- budget
+@pytest.mark.parametrize(
+    ("agent_steps", "n_agents", "max_batch", "n_envs", "frames_per_batch", "n_iters"),
+    [
+        (50_000, 2, 6000, 10, 5000, 5),  # divides exactly: 25000 frames in 5 batches
+        (100_000, 4, 6000, 10, 5000, 5),
+        (2000, 2, 6000, 10, 1000, 1),  # smaller than one batch
+        (2000, 3, 6000, 10, 670, 1),  # 667 frames, rounded up to a multiple of n_envs
+        (1, 6, 6000, 10, 10, 1),  # the smallest budget still steps every env copy once
+        (12_001, 1, 6000, 10, 4010, 3),
+    ],
+)
+def test_frame_budget(
+    agent_steps: int, n_agents: int, max_batch: int, n_envs: int, frames_per_batch: int, n_iters: int
+) -> None:
+    budget = bb.frame_budget(agent_steps, n_agents, max_batch, n_envs)
+    assert (budget.frames_per_batch, budget.n_iters) == (frames_per_batch, n_iters)
+    assert budget.frames_per_batch % n_envs == 0 and budget.frames_per_batch <= max(max_batch, n_envs)
+    assert budget.frames == n_iters * frames_per_batch
+    assert budget.agent_steps == budget.frames * n_agents
+    # never less than asked, and at most one env-step per copy per batch more (rounding up)
+    frames_needed = math.ceil(agent_steps / n_agents)
+    assert frames_needed <= budget.frames < frames_needed + n_iters * n_envs
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"agent_steps": 0},
+        {"agent_steps": 1.5},
+        {"agent_steps": True},
+        {"n_agents": 0},
+        {"n_envs": -1},
+        {"max_frames_per_batch": 5, "n_envs": 10},
+    ],
+)
+def test_frame_budget_rejects(kwargs: dict) -> None:
+    args = {"agent_steps": 100, "n_agents": 2, "max_frames_per_batch": 60, "n_envs": 10} | kwargs
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        bb.frame_budget(**args)
+
+
+# --------------------------------------------------------------------------- arguments
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"algorithm": "vdn"}, r"algorithm must be one of \('qmix', 'masac', 'mappo'\), got 'vdn'"),
+        ({"agent_steps": 0}, "agent_steps must be an int >= 1, got 0"),
+        ({"agent_steps": 10.0}, "agent_steps must be an int >= 1, got 10.0"),
+        ({"seed": -1}, "seed must be an int >= 0, got -1"),
+        ({"num_threads": 0}, "num_threads must be None or an int >= 1, got 0"),
+        ({"experiment_overrides": {"max_n_frames": 10}}, r"may not set \['max_n_frames'\]"),
+        ({"scenario_or_config": "9v9"}, "unknown scenario '9v9'"),
+    ],
+)
+def test_train_rejects_arguments(kwargs: dict, match: str) -> None:
+    args = {"algorithm": "qmix", "scenario_or_config": "2v3", "agent_steps": 100} | kwargs
+    with pytest.raises(ValueError, match=match):
+        bb.train_benchmarl(**args)
+
+
+def test_missing_extra_raises_import_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(bb, "_import_error", lambda: "ModuleNotFoundError: No module named 'benchmarl'")
+    assert not bb.benchmarl_available()
+    with pytest.raises(ImportError, match=r"pip install sb3_mprs\[benchmarl\].*torch==2\.13\.0.*benchmarl==1\.5\.2"):
+        bb.train_benchmarl("qmix", "2v3", 100)
+
+
+def test_env_seeds_distinct_and_reproducible() -> None:
+    seeds = bb.env_seeds(0, 10)
+    assert len(set(seeds)) == 10 and seeds == bb.env_seeds(0, 10) and seeds[:3] == bb.env_seeds(0, 3)
+    assert set(seeds).isdisjoint(bb.env_seeds(1, 10))
+
+
+# --------------------------------------------------------------------------- env view
+def test_local_observation_env_api() -> None:
+    env = bb.LocalObservationEnv(parallel_env("2v3", **WORLD))
+    parallel_api_test(env, num_cycles=100)
+
+
+def test_local_observation_env_matches_dict_env() -> None:
+    full, local = parallel_env("2v3", **WORLD), bb.LocalObservationEnv(parallel_env("2v3", **WORLD))
+    obs_full, _ = full.reset(seed=3)
+    obs_local, _ = local.reset(seed=3)
+    assert local.observation_space("uav_0") == full.observation_space("uav_0")["local"]
+    rng = np.random.default_rng(0)
+    while full.agents:
+        for a in full.possible_agents:
+            np.testing.assert_array_equal(obs_local[a], obs_full[a]["local"])
+        np.testing.assert_array_equal(local.state(), full.state())
+        actions = {a: int(rng.integers(5)) for a in full.agents}
+        obs_full, r_full, *_ = full.step(actions)
+        obs_local, r_local, *_ = local.step(actions)
+        assert r_full == r_local
+    assert local.agents == []
+
+
+@requires_benchmarl
+def test_torchrl_env_specs() -> None:
+    from torchrl.envs.utils import check_env_specs
+
+    env = bb.make_torchrl_env(make_config("2v3", **WORLD), seed=0)
+    check_env_specs(env, seed=0)
+    obs = env.observation_spec
+    assert obs["agents", "observation"].shape == (2, env.observation_spec["agents", "observation"].shape[-1])
+    assert obs["state"].shape == parallel_env("2v3", **WORLD).state_space.shape
+    assert env.full_action_spec["agents", "action"].space.n == 5
+
+
+# --------------------------------------------------------------------------- training
+@pytest.fixture(scope="module", params=bb.BENCHMARL_ALGORITHMS)
+def trained(request: pytest.FixtureRequest) -> tuple[bb.BenchMARLPolicy, int]:
+    """One tiny training per algorithm, and the number of env steps it took (counted in the env)."""
+    if not bb.benchmarl_available():
+        pytest.skip("BenchMARL extra not installed (pip install sb3_mprs[benchmarl])")
+    calls = {"steps": 0}
+    original = bb.UAVSearchEnv.step
+
+    def counting_step(self: bb.UAVSearchEnv, actions: dict) -> tuple:
+        calls["steps"] += 1
+        return original(self, actions)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(bb.UAVSearchEnv, "step", counting_step)
+        policy = bb.train_benchmarl(request.param, "2v3", agent_steps=AGENT_STEPS, seed=0, **WORLD, **TINY)
+    return policy, calls["steps"]
+
+
+@requires_benchmarl
+def test_trains_and_is_scored_by_evaluate(trained: tuple[bb.BenchMARLPolicy, int]) -> None:
+    policy, _ = trained
+    assert policy.algorithm in bb.BENCHMARL_ALGORITHMS and policy.train_seconds > 0
+    result = evaluate(policy, "2v3", n_episodes=5, seed=0, **WORLD)
+    for metric in ("detection_rate", "global_return", "episode_length"):
+        s = result.summary[metric]
+        assert s["n"] == 5 and all(math.isfinite(s[k]) for k in ("mean", "ci_low", "ci_high"))
+    assert 0.0 <= result.summary["detection_rate"]["mean"] <= 1.0
+    # greedy actions are deterministic: the same episodes score the same
+    again = evaluate(policy, "2v3", n_episodes=5, seed=0, **WORLD)
+    assert again.episodes == result.episodes
+
+
+@requires_benchmarl
+def test_budget_in_agent_steps(trained: tuple[bb.BenchMARLPolicy, int]) -> None:
+    """One BenchMARL frame is one env step carrying every UAV: agent-steps = env steps * n_uavs."""
+    policy, env_steps = trained
+    assert env_steps == policy.budget.frames == AGENT_STEPS // 2
+    assert policy.agent_steps == env_steps * policy.n_agents == AGENT_STEPS
+
+
+@requires_benchmarl
+def test_predict_forms(trained: tuple[bb.BenchMARLPolicy, int]) -> None:
+    policy, _ = trained
+    env = parallel_env("2v3", **WORLD)
+    obs, _ = env.reset(seed=0)
+    local = np.stack([obs[a]["local"] for a in env.possible_agents])
+    actions, state = policy.predict({"local": local, "state": np.zeros((2, 9))})
+    assert state is None and actions.shape == (2,) and actions.dtype == np.int64
+    assert set(actions.tolist()) <= set(range(5))
+    np.testing.assert_array_equal(policy.predict(local)[0], actions)
+    np.testing.assert_array_equal(policy(local), actions)
+    # two teams at once, each in agent order
+    np.testing.assert_array_equal(policy.predict(np.concatenate([local, local]))[0], np.concatenate([actions] * 2))
+    sampled, _ = policy.predict(local, deterministic=False)
+    assert sampled.shape == (2,)
+    with pytest.raises(ValueError, match="multiple of n_uavs=2"):
+        policy.predict(local[:1])
+
+
+@requires_benchmarl
+def test_qmix_acts_greedily(trained: tuple[bb.BenchMARLPolicy, int]) -> None:
+    policy, _ = trained
+    if policy.algorithm != "qmix":
+        pytest.skip("QMIX only")
+    import torch
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    rng = np.random.default_rng(0)
+    env = parallel_env("2v3", **WORLD)
+    local = rng.random((16, 2, env.observation_space("uav_0")["local"].shape[0]), dtype=np.float32)
+    td = TensorDict({"agents": TensorDict({"observation": torch.from_numpy(local)}, batch_size=(16, 2))}, [16])
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        out = policy.module(td)
+    greedy = out["agents", "action_value"].argmax(-1).reshape(-1).numpy()
+    np.testing.assert_array_equal(policy.predict(local.reshape(32, -1))[0], greedy)
+
+
+@requires_benchmarl
+def test_unknown_override_fields() -> None:
+    with pytest.raises(ValueError, match=r"unknown ExperimentConfig field\(s\) \['learning_rate'\]"):
+        bb.train_benchmarl("mappo", "2v3", 100, experiment_overrides={"learning_rate": 1e-3})
+    with pytest.raises(ValueError, match=r"unknown QmixConfig field\(s\) \['mixer'\]"):
+        bb.train_benchmarl("qmix", "2v3", 100, algorithm_overrides={"mixer": "vdn"})
+
+
+@requires_benchmarl
+def test_same_seed_same_policy(tmp_path: Path) -> None:
+    kwargs = {"agent_steps": 400, "seed": 5, **WORLD, **TINY}
+    first = bb.train_benchmarl("masac", "2v3", **kwargs)
+    second = bb.train_benchmarl("masac", "2v3", save_dir=tmp_path, **kwargs)
+    for (name, p), (_, q) in zip(first.module.named_parameters(), second.module.named_parameters(), strict=True):
+        assert bool((p == q).all()), name
+    # save_dir keeps BenchMARL's experiment folder: CSV logs and the final checkpoint
+    assert second.save_dir is not None and second.save_dir.parent == tmp_path
+    assert list(second.save_dir.glob("checkpoints/checkpoint_*.pt"))
+    assert list(second.save_dir.rglob("*.csv"))
+    assert first.save_dir is None
