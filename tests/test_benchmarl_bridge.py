@@ -147,6 +147,18 @@ def test_torchrl_env_specs() -> None:
     assert env.full_action_spec["agents", "action"].space.n == 5
 
 
+@requires_benchmarl
+def test_task_env_copies_get_distinct_seeds() -> None:
+    """BenchMARL builds every env copy from one seed; ours must not all face the same target starts."""
+    task = bb.task_for("2v3", **WORLD)
+    make = task.get_env_fun(num_envs=3, continuous_actions=False, seed=0, device="cpu")
+    states = [make().reset()["state"] for _ in range(3)]
+    assert not any(bool((states[0] == s).all()) for s in states[1:])
+    again = task.get_env_fun(num_envs=3, continuous_actions=False, seed=0, device="cpu")
+    assert bool((again().reset()["state"] == states[0]).all())  # reproducible
+    assert task.max_steps(None) == 50 and task.has_state() and not task.supports_continuous_actions()
+
+
 # --------------------------------------------------------------------------- training
 @pytest.fixture(scope="module", params=bb.BENCHMARL_ALGORITHMS)
 def trained(request: pytest.FixtureRequest) -> tuple[bb.BenchMARLPolicy, int]:

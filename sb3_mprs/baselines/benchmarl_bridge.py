@@ -35,8 +35,8 @@ agents in one group a frame is one step of one environment, carrying every agent
 ``frames = ceil(agent_steps / n_uavs)``; :func:`frame_budget` then splits them into
 ``n_iters`` collection batches of at most BenchMARL's ``*_collected_frames_per_batch``, each a
 multiple of ``n_envs_per_worker``, rounding *up*: the run collects at least the requested
-agent-steps and at most ``n_iters * n_envs * n_uavs`` more (SB3 overshoots to a full rollout
-the same way). The count actually collected is :attr:`BenchMARLPolicy.agent_steps`.
+agent-steps and fewer than ``(n_iters * n_envs + 1) * n_uavs`` more (SB3 overshoots to a full
+rollout the same way). The count actually collected is :attr:`BenchMARLPolicy.agent_steps`.
 
 Configuration
 -------------
@@ -45,8 +45,11 @@ BenchMARL's own YAML defaults (``ExperimentConfig.get_from_yaml()`` and the algo
 ``get_from_yaml()``; an MLP ``[256, 256]``, lr 5e-5, ...) except what this bridge must set: every
 device ``"cpu"``; BenchMARL's evaluation, rendering and JSON output off (we evaluate with ours); no
 logger, or ``["csv"]`` with ``save_dir``; checkpointing only at the end and only with ``save_dir``;
-the budget as above; the replay buffer no larger than the budget (BenchMARL preallocates it: its
-default of 10^6 frames of our state would take ~10 GB); minibatches no larger than a batch.
+the budget as above; the off-policy replay buffer no larger than the budget; minibatches no larger
+than a batch. The buffer matters: a frame holds observation, state and their successors, about
+9.7 / 19.5 / 29.5 KB for 2v3 / 4v6 / 6v9, so BenchMARL's default of 10^6 frames would be 10-30 GB,
+and even a 2M agent-step 4v6 run (500k frames) fills ~10 GB; set ``off_policy_memory_size`` for
+long runs.
 Change anything else through ``experiment_overrides`` / ``algorithm_overrides`` / ``model_overrides``.
 """
 
@@ -60,7 +63,7 @@ import tempfile
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium
 import numpy as np
@@ -76,7 +79,8 @@ INSTALL_HINT = (
     "pip install sb3_mprs[benchmarl]; on a CPU-only machine, in this order: pip install torch==2.13.0 (the CPU "
     "build, so that the resolver does not pull the CUDA one), pip install sb3_mprs, pip install benchmarl==1.5.2 "
     "torchrl==0.11.1 tensordict==0.11.0 torchvision==0.28.0, then pip uninstall -y torchvision av (BenchMARL "
-    "lists them for video logging only; they do not load beside the CPU torch)"
+    "needs them only for video logging, which this bridge turns off; PyPI's torchvision fails to import beside "
+    "the CPU torch)"
 )
 """How to install the extra (printed by the ``ImportError``)."""
 
@@ -132,7 +136,7 @@ class LocalObservationEnv(ParallelEnv):
         self.env = env
         self.possible_agents = list(env.possible_agents)
         self.state_space = env.state_space
-        local = env.observation_space(self.possible_agents[0])["local"]
+        local = cast(gymnasium.spaces.Box, env.observation_space(self.possible_agents[0])["local"])
         self._observation_space = local
         self.render_mode = None
 
