@@ -12,12 +12,22 @@ $(VENV)/.installed: setup.cfg pyproject.toml
 	$(PY) -m pip install --quiet -e ".[test,lint]"
 	touch $@
 
+# The BenchMARL extra (QMIX, MASAC).  torchvision==0.28.0 is the release built for torch 2.13:
+# unpinned, the resolver would replace the CPU torch.  torchvision and av do not load beside the
+# CPU torch and BenchMARL does not need them (video logging only), so they are removed again.
+$(VENV)/.benchmarl: $(VENV)/.installed
+	$(PY) -m pip install --quiet -e ".[benchmarl]" torchvision==0.28.0
+	$(PY) -m pip uninstall --quiet -y torchvision av
+	touch $@
+
+install-benchmarl: $(VENV)/.benchmarl
+
 install: $(VENV)/.installed
 
 demo: install
 	$(PY) examples/train.py --scenario 2v3 --timesteps 300000
 
-test: install
+test: install install-benchmarl
 	$(PY) -m pytest -q
 
 lint: install
@@ -29,4 +39,4 @@ type: install
 bench: install
 	$(PY) benchmarks/env_throughput.py
 
-.PHONY: install demo test lint type bench
+.PHONY: install install-benchmarl demo test lint type bench
