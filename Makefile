@@ -9,7 +9,7 @@ $(VENV)/.installed: setup.cfg pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet $(TORCH)
-	$(PY) -m pip install --quiet -e ".[test,lint]"
+	$(PY) -m pip install --quiet -e ".[test,lint,deploy,docs]"
 	touch $@
 
 # The BenchMARL extra (QMIX, MASAC).  torchvision==0.28.0 is the release built for torch 2.13:
@@ -33,10 +33,13 @@ test: install install-benchmarl
 lint: install
 	$(PY) -m ruff check sb3_mprs tests examples benchmarks
 
+doc: install
+	$(PY) -m sphinx -W --keep-going -b html docs docs/_build/html
+
 type: install
 	$(PY) -m mypy sb3_mprs
 
 bench: install
 	$(PY) benchmarks/env_throughput.py
 
-.PHONY: install install-benchmarl demo test lint type bench
+.PHONY: install install-benchmarl demo test lint doc type bench

@@ -8,12 +8,13 @@ from, so both sides read it through :class:`StateLayout`::
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from sb3_mprs.envs.config import SearchConfig
-from sb3_mprs.envs.kinematics import N_ACTIONS, N_HEADINGS
+from sb3_mprs.envs.kinematics import DIRECTIONS, N_ACTIONS, N_HEADINGS, TURN_TABLE, edge_classes
 
 
 @dataclass(frozen=True)
@@ -113,11 +114,11 @@ class DecodedLocal:
 
 @dataclass(frozen=True)
 class LocalLayout:
-    """Offsets of each block of a UAV's local observation (``obs[agent]["local"]``)::
+    """Offsets of each block of a UAV's local observation (``obs[agent]["local"]``).
 
-    [ own xy / (G-1) (2) | heading one-hot (8) | agent one-hot (N) | step / max_steps (1) |
-      remaining targets fraction (1) | per-action lookahead (2 x 5) |
-      teammates' xy / (G-1) (2(N-1), if shared) | coverage map (G*G) ]
+    The blocks, in order: own xy / (G-1) (2), heading one-hot (8), agent one-hot (N),
+    step / max_steps (1), remaining targets fraction (1), per-action lookahead (2 x 5),
+    teammates' xy / (G-1) (2(N-1), if shared), coverage map (G*G).
     """
 
     n_uavs: int
@@ -135,6 +136,52 @@ class LocalLayout:
     @property
     def size(self) -> int:
         return 2 + N_HEADINGS + self.n_uavs + 2 + 2 * N_ACTIONS + self.n_teammate_values + self.grid_size**2
+
+    def encode(
+        self,
+        uav_positions: np.ndarray,
+        uav_headings: np.ndarray,
+        time_fraction: float,
+        remaining_fraction: float,
+        beliefs: np.ndarray,
+    ) -> np.ndarray:
+        """Every UAV's local observation (float32 ``(N, size)``) from the world's arrays.
+
+        The env and :class:`~sb3_mprs.deploy.SearchMission` both build observations with this.
+
+        :param uav_positions: int ``(N, 2)`` cells
+        :param uav_headings: int ``(N,)`` in ``0..7``
+        :param time_fraction: step / max_steps
+        :param remaining_fraction: fraction of targets not yet found
+        :param beliefs: ``(n_targets, G, G)`` fused beliefs
+        """
+        n, g = self.n_uavs, self.grid_size
+        cache = _local_cache(n, g)
+        pos = uav_positions * (1.0 / (g - 1))
+        local = np.empty((n, self.size), dtype=np.float32)
+        local[:, 0:2] = pos
+        local[:, 2 : 2 + N_HEADINGS] = cache.eye_headings[uav_headings]
+        col = 2 + N_HEADINGS
+        local[:, col : col + n] = cache.eye_agents
+        col += n
+        local[:, col] = time_fraction
+        local[:, col + 1] = remaining_fraction
+        col += 2
+        cov = beliefs.sum(axis=0).ravel()
+        # per-action lookahead: the cell each action leads to (boundary rule applied) and the
+        # distance-weighted coverage mass around it
+        cls = cache.cell_class[uav_positions[:, 0], uav_positions[:, 1]]
+        nxt = uav_positions[:, None, :] + DIRECTIONS[cache.turn_table[cls, uav_headings]]  # (N, 5, 2)
+        lin = (nxt[..., 0] * g + nxt[..., 1]).ravel()
+        local[:, col : col + N_ACTIONS] = cov[lin].reshape(n, N_ACTIONS)
+        mass = cache.gravity[lin] @ cov / max(cov.sum(), 1e-12)
+        local[:, col + N_ACTIONS : col + 2 * N_ACTIONS] = mass.reshape(n, N_ACTIONS)
+        col += 2 * N_ACTIONS
+        if self.share_positions:
+            local[:, col : col + 2 * (n - 1)] = pos[cache.others].reshape(n, -1)
+            col += 2 * (n - 1)
+        local[:, col:] = cov
+        return local
 
     def decode(self, local: np.ndarray) -> DecodedLocal:
         """Decode a batch ``(B, size)`` (or one ``(size,)`` observation, returned with ``B = 1``)."""
@@ -157,3 +204,31 @@ class LocalLayout:
             teammates=np.rint(mates * (g - 1)).astype(np.int64),
             coverage=local[:, look + self.n_teammate_values :].reshape(b, g, g).astype(np.float64),
         )
+
+
+@dataclass(frozen=True)
+class _LocalCache:
+    eye_headings: np.ndarray
+    eye_agents: np.ndarray
+    cell_class: np.ndarray
+    turn_table: np.ndarray
+    gravity: np.ndarray
+    others: np.ndarray
+
+
+@functools.lru_cache(maxsize=16)
+def _local_cache(n_uavs: int, grid_size: int) -> _LocalCache:
+    """Constant arrays of :meth:`LocalLayout.encode` for one (team size, grid size)."""
+    cells = np.stack(np.meshgrid(np.arange(grid_size), np.arange(grid_size), indexing="ij"), axis=-1).reshape(-1, 2)
+    dist = np.sqrt(((cells[:, None, :] - cells[None, :, :]) ** 2).sum(-1))
+    arrays = _LocalCache(
+        eye_headings=np.eye(N_HEADINGS, dtype=np.float32),
+        eye_agents=np.eye(n_uavs, dtype=np.float32),
+        cell_class=edge_classes(grid_size),
+        turn_table=TURN_TABLE.reshape(9, N_HEADINGS, N_ACTIONS),
+        gravity=1.0 / (1.0 + dist) ** 2,  # (G*G, G*G) weights of the lookahead mass
+        others=np.array([np.delete(np.arange(n_uavs), i) for i in range(n_uavs)], dtype=np.int64).reshape(n_uavs, -1),
+    )
+    for a in vars(arrays).values():
+        a.flags.writeable = False
+    return arrays

@@ -98,17 +98,10 @@ class UAVSearchEnv(ParallelEnv):
         obs_space = gymnasium.spaces.Dict({"local": local_space, "state": self.state_space})
         self._observation_spaces = {a: obs_space for a in self.possible_agents}
         self._action_spaces = {a: gymnasium.spaces.Discrete(N_ACTIONS) for a in self.possible_agents}
-        self._eye = np.eye(N_HEADINGS, dtype=np.float32)
         self._obs_pd = np.tile(self._footprint_pd, cfg.n_uavs)
         self._obs_owner = np.repeat(np.arange(cfg.n_uavs), len(self._footprint))
-        self._others = np.array([np.delete(np.arange(cfg.n_uavs), i) for i in range(cfg.n_uavs)], dtype=np.int64)
         self._cell_class = edge_classes(g)
         self._turn_table = TURN_TABLE.reshape(9, N_HEADINGS, N_ACTIONS)
-        self._n_local = n_local
-        self._agent_ids = np.eye(cfg.n_uavs, dtype=np.float32)
-        cells = np.stack(np.meshgrid(np.arange(g), np.arange(g), indexing="ij"), axis=-1).reshape(-1, 2)
-        dist = np.sqrt(((cells[:, None, :] - cells[None, :, :]) ** 2).sum(-1))
-        self._gravity = 1.0 / (1.0 + dist) ** 2  # (G*G, G*G) weights of the lookahead mass
         self.np_random, self._np_random_seed = seeding.np_random(None)
         self._renderer: Any = None
         # a well-formed (empty) world before the first reset
@@ -373,31 +366,14 @@ class UAVSearchEnv(ParallelEnv):
 
     def _observations(self) -> ObsDict:
         cfg = self.config
-        n = cfg.n_uavs
         state = self._state_vector()
-        pos = self._uav_pos * (1.0 / (cfg.grid_size - 1))
-        local = np.empty((n, self._n_local), dtype=np.float32)
-        local[:, 0:2] = pos
-        local[:, 2:10] = self._eye[self._uav_heading]
-        local[:, 10 : 10 + n] = self._agent_ids
-        col = 10 + n
-        local[:, col] = self._t / cfg.max_steps
-        local[:, col + 1] = 1.0 - self._found.sum() / cfg.n_targets
-        col += 2
-        cov = self._beliefs.sum(axis=0).ravel()
-        # per-action lookahead from the fused coverage: the cell each action leads to, and the
-        # distance-weighted mass around it (what a UAV can compute from the shared belief)
-        cls = self._cell_class[self._uav_pos[:, 0], self._uav_pos[:, 1]]
-        nxt = self._uav_pos[:, None, :] + DIRECTIONS[self._turn_table[cls, self._uav_heading]]  # (n, 5, 2)
-        lin = (nxt[..., 0] * cfg.grid_size + nxt[..., 1]).ravel()
-        local[:, col : col + N_ACTIONS] = cov[lin].reshape(n, N_ACTIONS)
-        mass = self._gravity[lin] @ cov / max(cov.sum(), 1e-12)
-        local[:, col + N_ACTIONS : col + 2 * N_ACTIONS] = mass.reshape(n, N_ACTIONS)
-        col += 2 * N_ACTIONS
-        if cfg.share_positions:
-            local[:, col : col + 2 * (n - 1)] = pos[self._others].reshape(n, -1)
-            col += 2 * (n - 1)
-        local[:, col:] = cov
+        local = self.local_layout.encode(
+            self._uav_pos,
+            self._uav_heading,
+            self._t / cfg.max_steps,
+            1.0 - self._found.sum() / cfg.n_targets,
+            self._beliefs,
+        )
         return {agent: {"local": local[i], "state": state} for i, agent in enumerate(self.possible_agents)}
 
 

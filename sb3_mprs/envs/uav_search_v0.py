@@ -56,7 +56,8 @@ def env(scenario_or_config: str | SearchConfig = "4v6", render_mode: str | None 
 def register() -> bool:
     """Register :data:`ENV_ID` in PettingZoo's registries (PettingZoo >= 1.27); returns whether it could."""
     try:
-        from pettingzoo import parallel_registry, register as pz_register
+        from pettingzoo import parallel_registry
+        from pettingzoo import register as pz_register
     except ImportError:  # PettingZoo < 1.27 has no registry; the module constructors still work
         return False
     if ENV_ID not in parallel_registry:

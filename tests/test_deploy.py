@@ -1,0 +1,350 @@
+"""Deployment: the exported actor matches the policy; the flight bridge matches the env (coordinates, beliefs)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import torch as th
+
+from sb3_mprs import MPRSPPO, make_vec_env
+from sb3_mprs.baselines import GreedyBeliefPolicy
+from sb3_mprs.deploy import LocalActor, SearchMission, argmax_actions, export_actor, load_actor
+from sb3_mprs.envs import belief, make_config, parallel_env
+
+HAS_ORT = importlib.util.find_spec("onnxruntime") is not None and importlib.util.find_spec("onnx") is not None
+FORMATS = [
+    "torchscript",
+    pytest.param(
+        "onnx",
+        marks=pytest.mark.skipif(not HAS_ORT, reason="onnx/onnxruntime not installed (pip install 'sb3_mprs[deploy]')"),
+    ),
+]
+# TorchScript is deprecated in recent PyTorch; the export still works and is what we test
+pytestmark = pytest.mark.filterwarnings(
+    "ignore:`torch.jit:DeprecationWarning",
+    "ignore:.*LeafSpec.*:FutureWarning",
+    "ignore:.*legacy TorchScript",
+    "ignore:The feature will be removed:DeprecationWarning",
+)
+
+
+# ------------------------------------------------------------------------------ fixtures
+@pytest.fixture(scope="module")
+def model() -> MPRSPPO:
+    """An MPRSPPO on "field" whose actor has non-trivial logits (SB3 initialises the head at gain 0.01)."""
+    th.set_num_threads(1)
+    model = MPRSPPO(
+        "MlpPolicy",
+        make_vec_env("field", n_envs=1, seed=0),
+        shaping="none",
+        seed=0,
+        n_steps=16,
+        batch_size=16,
+        device="cpu",
+    )
+    gen = th.Generator().manual_seed(0)
+    with th.no_grad():
+        for net in (model.policy.mlp_extractor.policy_net, model.policy.action_net):
+            for p in net.parameters():
+                p.copy_(th.randn(p.shape, generator=gen) * 0.5)
+    return model
+
+
+@pytest.fixture(scope="module")
+def exported(model: MPRSPPO, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    folder = tmp_path_factory.mktemp("actors")
+    out = {"torchscript": export_actor(model, folder / "actor.pt", "torchscript", config="field")}
+    if HAS_ORT:
+        out["onnx"] = export_actor(model, folder / "actor.onnx", "onnx", config="field")
+    return out
+
+
+# ------------------------------------------------------------------------- export
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_exported_actor_matches_pytorch_actor(model: MPRSPPO, exported: dict[str, Path], fmt: str) -> None:
+    actor = load_actor(exported[fmt])
+    assert actor.format == fmt and actor.obs_size == 123 and actor.n_actions == 5
+    assert actor.config == make_config("field")
+    local = np.random.default_rng(1).random((1000, actor.obs_size), dtype=np.float32)
+    reference = LocalActor.from_model(model)(th.from_numpy(local)).numpy()
+    logits = actor.logits(local)
+    assert logits.shape == (1000, 5) and logits.dtype == np.float32
+    np.testing.assert_allclose(logits, reference, rtol=1e-5, atol=1e-5)
+    top2 = np.sort(reference, axis=1)[:, -2:]
+    clear = top2[:, 1] - top2[:, 0] > 1e-4  # an exact tie could go either way under float rounding
+    assert clear.mean() > 0.99
+    np.testing.assert_array_equal(actor(local)[clear], argmax_actions(reference)[clear])
+    # ... and SB3's own acting path (the critic's "state" cannot change it)
+    state = np.random.default_rng(2).random((1000, model.observation_space["state"].shape[0]), dtype=np.float32)
+    sb3_actions, _ = model.predict({"local": local, "state": state}, deterministic=True)
+    np.testing.assert_array_equal(actor(local)[clear], sb3_actions[clear])
+    # any batch size; one observation; SB3's predict signature
+    assert actor(local[:1]).shape == (1,) and actor(local[:37]).shape == (37,)
+    assert actor.predict(local[0])[0] == int(actor(local[:1])[0])
+    assert actor.predict({"local": local[:4], "state": state[:4]})[0].shape == (4,)
+
+
+@pytest.mark.skipif(not HAS_ORT, reason="onnx/onnxruntime not installed (pip install 'sb3_mprs[deploy]')")
+def test_onnx_holds_the_actor_alone_with_either_exporter(model: MPRSPPO, exported: dict[str, Path], tmp_path) -> None:
+    import onnx
+
+    actor = LocalActor.from_model(model)
+    n_params = sum(p.numel() for p in actor.parameters())
+    legacy = export_actor(model, tmp_path / "legacy.onnx", "onnx", dynamo=False)  # the exporter without onnxscript
+    local = np.random.default_rng(3).random((64, 123), dtype=np.float32)
+    for path in (exported["onnx"], legacy):
+        graph = onnx.load(str(path)).graph
+        assert [i.name for i in graph.input] == ["local"] and [o.name for o in graph.output] == ["logits"]
+        assert graph.input[0].type.tensor_type.shape.dim[0].dim_param  # a named, dynamic batch axis
+        assert sum(int(np.prod(t.dims)) for t in graph.initializer) == n_params  # no critic weights
+        np.testing.assert_allclose(load_actor(path).logits(local), actor(th.from_numpy(local)).numpy(), atol=1e-5)
+    assert set(th.jit.load(str(exported["torchscript"])).state_dict()) == set(actor.state_dict())
+    # one self-contained file each (no external-data file, no temporary left behind)
+    assert sorted(p.name for p in exported["onnx"].parent.iterdir()) == ["actor.onnx", "actor.pt"]
+
+
+def test_export_is_atomic_and_replaces(model: MPRSPPO, tmp_path: Path) -> None:
+    path = tmp_path / "actor.pt"
+    path.write_bytes(b"an old file")
+    export_actor(model, path)
+    assert load_actor(path).format == "torchscript"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["actor.pt"]  # no temporary file left behind
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        export_actor(model, tmp_path / "missing" / "actor.pt")
+
+
+def test_export_rejects_what_it_cannot_export(model: MPRSPPO, tmp_path: Path) -> None:
+    from stable_baselines3 import PPO
+
+    with pytest.raises(ValueError, match="format must be one of"):
+        export_actor(model, tmp_path / "a", format="tflite")
+    with pytest.raises(ValueError, match="size 257"):
+        export_actor(model, tmp_path / "a", config="4v6")
+    venv = make_vec_env("field", n_envs=1, seed=0)
+    with pytest.raises(TypeError, match="CentralisedCriticPolicy.*MultiInputActorCriticPolicy"):
+        export_actor(PPO("MultiInputPolicy", venv, n_steps=16, batch_size=16, device="cpu"), tmp_path / "a")
+    state_actor = MPRSPPO(
+        "MlpPolicy", venv, shaping="none", policy_kwargs={"actor_key": "state"}, n_steps=16, batch_size=16, device="cpu"
+    )
+    with pytest.raises(ValueError, match="actor_key='state'"):
+        export_actor(state_actor, tmp_path / "a")
+    (tmp_path / "junk.pt").write_bytes(b"not a model")
+    with pytest.raises(FileNotFoundError):
+        load_actor(tmp_path / "nowhere.pt")
+    with pytest.raises(ValueError, match="format must be one of"):
+        load_actor(tmp_path / "junk.pt", format="tflite")
+
+
+def test_exported_actor_checks_its_input(exported: dict[str, Path]) -> None:
+    actor = load_actor(exported["torchscript"])
+    with pytest.raises(ValueError, match=r"\(123,\) or \(B, 123\), got \(4, 7\)"):
+        actor(np.zeros((4, 7), dtype=np.float32))
+    with pytest.raises(KeyError, match="'local'"):
+        actor({"state": np.zeros(3)})
+    with pytest.raises(ValueError, match="deterministic=True"):
+        actor.predict(np.zeros(123), deterministic=False)
+
+
+# -------------------------------------------------------------------- coordinates
+ORIGIN = (-37.25, 512.5)
+
+
+def test_cell_metres_round_trip_and_edges() -> None:
+    mission = SearchMission(origin_m=ORIGIN, target_starts_m=(0.0, 520.0), uav_starts_m=(-30.0, 600.0))
+    g, s = 10, 10.0
+    x0, y0 = ORIGIN
+    for cx in range(g):
+        for cy in range(g):
+            x, y = mission.cell_to_metres(cx, cy)
+            assert (x, y) == (x0 + (cx + 0.5) * s, y0 + (cy + 0.5) * s)
+            assert mission.metres_to_cell(x, y) == (cx, cy)
+    # an inner edge belongs to the cell of larger index; the outer edges to the edge cells (closed area)
+    for k in range(1, g):
+        assert mission.metres_to_cell(x0 + k * s, y0 + k * s) == (k, k)
+        assert mission.metres_to_cell(x0 + k * s - 1e-6, y0 + k * s - 1e-6) == (k - 1, k - 1)
+    assert mission.metres_to_cell(x0, y0) == (0, 0)
+    assert mission.metres_to_cell(x0 + g * s, y0 + g * s) == (g - 1, g - 1)
+
+
+@pytest.mark.parametrize(
+    ("x", "y", "message"),
+    [(-37.26, 520.0, "x=-37.26 m is outside"), (0.0, 612.51, "y=612.51 m is outside"), (float("nan"), 520.0, "x")],
+)
+def test_out_of_area_positions_raise(x: float, y: float, message: str) -> None:
+    mission = SearchMission(origin_m=ORIGIN, target_starts_m=(0.0, 520.0), uav_starts_m=(-30.0, 600.0))
+    with pytest.raises(ValueError, match=message):
+        mission.metres_to_cell(x, y)
+    with pytest.raises(ValueError, match=message.split("=")[0]):
+        mission.report_detection((x, y), [False])
+    with pytest.raises(ValueError, match="outside"):
+        SearchMission(origin_m=ORIGIN, target_starts_m=(500.0, 520.0), uav_starts_m=(-30.0, 600.0))
+    # within the tolerance a position snaps to the edge cell
+    lenient = SearchMission(origin_m=ORIGIN, target_starts_m=(0.0, 520.0), uav_starts_m=(-30.0, 600.0), tolerance_m=1)
+    assert lenient.metres_to_cell(-37.75, 612.9) == (0, 9)
+
+
+def test_bad_cells_and_shapes_raise() -> None:
+    mission = SearchMission(target_starts_m=(50.0, 50.0), uav_starts_m=(5.0, 5.0))
+    with pytest.raises(ValueError, match=r"cx must be in \[0, 9\].*got 10"):
+        mission.cell_to_metres(10, 0)
+    with pytest.raises(TypeError, match="cy must be an int"):
+        mission.cell_to_metres(0, 1.5)
+    with pytest.raises(ValueError, match=r"shape \(1,\) or \(1, 1\).*got shape \(2,\)"):
+        mission.report_detection((5.0, 5.0), [True, False])
+    with pytest.raises(ValueError, match=r"target_starts_m must have shape \(1, 2\)"):
+        SearchMission(target_starts_m=[(1.0, 1.0), (2.0, 2.0)], uav_starts_m=(5.0, 5.0))
+
+
+# -------------------------------------------------------------- bridge == env
+class RecordingGenerator:
+    """Delegates to a numpy Generator, keeping every ``random()`` draw (to read the env's sensor noise)."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.draws: list[np.ndarray] = []
+
+    def random(self, *args: Any, **kwargs: Any) -> Any:
+        out = self.rng.random(*args, **kwargs)
+        self.draws.append(np.asarray(out))
+        return out
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.rng, name)
+
+
+def env_detections(env: Any, draws: np.ndarray, found_before: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The readings the env just drew, per UAV: its footprint cells and z ``(n_targets, k)``.
+
+    The sensor draw is the step's last ``random()`` call (after the target moves), one uniform
+    per (target, reading); ``z = u < pD`` on the target's own cell, ``u < p_fa`` elsewhere.
+    """
+    cfg = env.config
+    offsets, pd = belief.sensor_footprint(cfg.sensor_lambda, cfg.p_max, cfg.p_min)
+    out, col = [], 0
+    for uav in env.uav_positions:
+        cells = uav + offsets
+        inside = ((cells >= 0) & (cells < cfg.grid_size)).all(axis=1)
+        cells, k = cells[inside], int(inside.sum())
+        present = ~found_before[:, None] & (env.target_positions[:, None, :] == cells[None]).all(axis=2)
+        z = draws[:, col : col + k] < np.where(present, pd[inside][None], cfg.p_fa)
+        out.append((cells, z))
+        col += k
+    assert col == draws.shape[1] and draws.shape[0] == cfg.n_targets, "the env's sensor draw changed shape"
+    return out
+
+
+@pytest.mark.parametrize(
+    ("scenario", "overrides", "seeds"),
+    [
+        ("field", {}, range(12)),
+        # several UAVs, 3x3 footprints clipped at the edges and overlapping, three targets, uniform kernel
+        ("2v3", {"grid_size": 6, "sensor_lambda": 1.0, "motion": "uniform", "max_steps": 30}, range(4)),
+    ],
+)
+def test_bridge_matches_env(scenario: str, overrides: dict, seeds: range) -> None:
+    """Same world, same detections: same observations, actions, waypoints and beliefs at every step."""
+    cfg = make_config(scenario, **overrides)
+    origin = (1000.0, -250.0)
+    policy = GreedyBeliefPolicy(cfg)
+    jitter = np.random.default_rng(7)
+    finds = 0
+    for seed in seeds:
+        env = parallel_env(cfg)
+        obs, _ = env.reset(seed=seed)
+        recorder = RecordingGenerator(env.np_random)
+        env.np_random = recorder
+
+        def metres(cell: np.ndarray) -> tuple[float, float]:
+            # a point inside the cell, not its centre
+            x = origin[0] + (cell[0] + jitter.uniform(0.05, 0.95)) * cfg.cell_size_m
+            y = origin[1] + (cell[1] + jitter.uniform(0.05, 0.95)) * cfg.cell_size_m
+            return (x, y)
+
+        mission = SearchMission(
+            cfg,
+            origin_m=origin,
+            target_starts_m=[metres(c) for c in env.target_starts],
+            uav_starts_m=[metres(c) for c in env.uav_positions],
+            uav_headings_deg=env.uav_headings * 45.0 + jitter.uniform(-20, 20, cfg.n_uavs),
+        )
+        parted = False
+        while env.agents:
+            expected = np.stack([obs[a]["local"] for a in env.possible_agents])
+            np.testing.assert_array_equal(mission.local_observations(), expected)
+            np.testing.assert_array_equal(mission.observation()["state"][0], env.state())
+            found_before = env.target_found.copy()
+            waypoints = mission.step(policy)
+            actions = {a: wp.action for a, wp in zip(env.possible_agents, waypoints, strict=True)}
+            recorder.draws.clear()
+            obs, *_ = env.step(actions)
+            assert [wp.cell for wp in waypoints] == [tuple(c) for c in env.uav_positions.tolist()]
+            assert [wp.heading_deg for wp in waypoints] == (env.uav_headings * 45.0).tolist()
+            readings = env_detections(env, recorder.draws[-1], found_before)
+            reports = [(metres(wp.cell), z) for wp, (cells, z) in zip(waypoints, readings, strict=True)]
+            for (xy, _), (cells, _) in zip(reports, readings, strict=True):
+                np.testing.assert_array_equal(mission.footprint_cells(xy), cells)
+            mission.report_detections(reports)
+            if env.episode_metrics()["false_confirmations"]:
+                parted = True  # the bridge cannot tell a false alarm from a find (documented): the worlds part here
+                break
+            np.testing.assert_array_equal(mission.found, env.target_found)
+            assert mission.done == bool(env.target_found.all()) or env.num_steps == cfg.max_steps
+            np.testing.assert_allclose(mission.beliefs, env.beliefs, rtol=0, atol=1e-15)
+            assert mission.num_steps == env.num_steps
+        finds += int(env.target_found.sum())
+        if not parted:
+            np.testing.assert_array_equal(mission.first_detection_steps, env.episode_metrics()["first_detection_steps"])
+    assert finds > 0, "no episode had a find: the confirmation path went untested"
+
+
+def test_step_takes_exported_actor_model_or_callable(model: MPRSPPO, exported: dict[str, Path]) -> None:
+    def fresh() -> SearchMission:
+        return SearchMission(target_starts_m=(45.0, 55.0), uav_starts_m=(5.0, 5.0), uav_headings_deg=45.0)
+
+    paths = [fresh().step(p)[0] for p in (model, load_actor(exported["torchscript"]), LocalActor.from_model(model))]
+    assert paths[0] == paths[1]  # the SB3 model and its exported actor agree
+    actor = LocalActor.from_model(model)
+    by_callable = fresh().step(lambda local: argmax_actions(actor(th.from_numpy(local))))[0]
+    assert by_callable == paths[0]
+    with pytest.raises(ValueError, match=r"actions must be in \[0, 4\]"):
+        fresh().step(lambda local: np.array([7]))
+    with pytest.raises(ValueError, match="size 257"):
+        SearchMission("4v6", target_starts_m=np.zeros((6, 2)), uav_starts_m=np.zeros((4, 2))).step(
+            load_actor(exported["torchscript"])
+        )
+
+
+def test_boundary_rule_and_done() -> None:
+    # in the corner (0, 0) heading south-west (225 deg): every requested move leaves the map
+    mission = SearchMission(target_starts_m=(55.0, 55.0), uav_starts_m=(1.0, 1.0), uav_headings_deg=225.0)
+    wp = mission.step(lambda local: np.array([0]))[0]
+    assert not wp.as_requested and wp.cell != (0, 0)
+    assert 0 <= wp.x_m <= 100 and 0 <= wp.y_m <= 100
+    assert wp.bearing_deg == (90.0 - wp.heading_deg) % 360
+    short = SearchMission(make_config("field", max_steps=2), target_starts_m=(55.0, 55.0), uav_starts_m=(1.0, 1.0))
+    short.step(lambda local: np.array([0]))
+    short.step(lambda local: np.array([0]))
+    assert short.done
+    with pytest.raises(RuntimeError, match="done"):
+        short.step(lambda local: np.array([0]))
+
+
+# ------------------------------------------------------------------------ example
+def test_field_mission_example_runs(exported: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    path = Path(__file__).resolve().parents[1] / "examples" / "field_mission.py"
+    spec = importlib.util.spec_from_file_location("example_field_mission", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    greedy = module.main(["--seed", "2", "--steps", "30", "--origin-x", "350", "--origin-y", "-120"])
+    assert greedy["found"] and greedy["true_find"] and greedy["found_step"] <= 30
+    assert all(350 <= x <= 450 and -120 <= y <= -20 for x, y, _ in greedy["waypoints"])
+    learned = module.main(["--model", str(exported["torchscript"]), "--steps", "5", "--quiet"])
+    assert 1 <= learned["steps"] <= 5
+    out = capsys.readouterr().out
+    assert "confirmed the car at step" in out and "waypoint (m)" in out
