@@ -1,0 +1,150 @@
+"""The documentation: it builds with warnings as errors, its links resolve, its tables match the code,
+and the quick start's code runs.
+
+The build needs the ``docs`` extra (``pip install -e ".[docs]"``); without Sphinx and MyST those
+tests are skipped. The quick-start test needs only the package.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import importlib.util
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+from urllib.parse import unquote, urlsplit
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+PAGES = ("index", "quickstart", "env", "mprs_ppo", "math", "results", "api", "misc/changelog")
+
+needs_sphinx = pytest.mark.skipif(
+    importlib.util.find_spec("sphinx") is None or importlib.util.find_spec("myst_parser") is None,
+    reason='building the docs needs Sphinx and MyST: pip install -e ".[docs]"',
+)
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ, PYTHONHASHSEED="0", MPLBACKEND="Agg")
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
+    return env
+
+
+@pytest.fixture(scope="module")
+def html_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("docs") / "html"
+    cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(DOCS), str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=300)
+    assert proc.returncode == 0, f"sphinx failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+    return out
+
+
+def _text(path: Path) -> str:
+    return html.unescape(re.sub(r"<[^>]+>", " ", path.read_text(encoding="utf-8")))
+
+
+@needs_sphinx
+def test_key_pages_are_built(html_dir: Path) -> None:
+    for page in PAGES:
+        assert (html_dir / f"{page}.html").is_file(), page
+    # viewcode's source pages, which the implementation details link to
+    for module in ("vec_env", "policies", "shaping/callback", "shaping/potentials", "envs/uav_search"):
+        assert (html_dir / "_modules" / "sb3_mprs" / f"{module}.html").is_file(), module
+    # object descriptions, by their anchors
+    api = (html_dir / "api.html").read_text(encoding="utf-8")
+    for name in (
+        "vec_env.PettingZooVecEnv",
+        "policies.CentralisedCriticPolicy",
+        "shaping.fusion.fusion_update",
+        "shaping.potentials.compute_potentials",
+        "baselines.heuristics.GreedyBeliefPolicy",
+        "envs.render.record_episode",
+        "evaluation.evaluate",
+        "envs.belief.update_at",
+    ):
+        assert f'id="sb3_mprs.{name}"' in api, name
+    algo = (html_dir / "mprs_ppo.html").read_text(encoding="utf-8")
+    for name in ("MPRSPPO", "MPRSPPO.learn", "ShapingConfig", "ShapingConfig.advantage"):
+        assert f'id="sb3_mprs.{name}"' in algo, name
+
+
+@needs_sphinx
+def test_internal_links_resolve(html_dir: Path) -> None:
+    """Every relative link of the pages points to a built file, and every #fragment to an id in it."""
+    broken = []
+    ids: dict[Path, set[str]] = {}
+    for page in [html_dir / f"{p}.html" for p in PAGES]:
+        for href in re.findall(r'href="([^"]+)"', page.read_text(encoding="utf-8")):
+            parts = urlsplit(html.unescape(href))
+            if parts.scheme or parts.netloc or href.startswith("mailto:"):
+                continue
+            target = (page.parent / unquote(parts.path)).resolve() if parts.path else page
+            if not target.is_file():
+                broken.append(f"{page.name}: {href}")
+                continue
+            if parts.fragment and target.suffix == ".html":
+                if target not in ids:
+                    ids[target] = set(re.findall(r'\bid="([^"]+)"', target.read_text(encoding="utf-8")))
+                if unquote(parts.fragment) not in ids[target]:
+                    broken.append(f"{page.name}: {href} (no such id)")
+    assert not broken, "broken links:\n" + "\n".join(broken)
+
+
+@needs_sphinx
+def test_generated_tables_match_the_code(html_dir: Path) -> None:
+    from sb3_mprs.envs.config import SCENARIOS, SearchConfig
+    from sb3_mprs.shaping.config import PRESET_NAMES, PRESETS
+
+    env_page = _text(html_dir / "env.html")
+    for field in dataclasses.fields(SearchConfig):
+        assert field.name in env_page, field.name
+    for name in SCENARIOS:
+        assert f'"{name}"' in env_page, name
+    algo_page = _text(html_dir / "mprs_ppo.html")
+    for name in PRESETS:
+        assert f'"{name}"' in algo_page and PRESET_NAMES[name] in algo_page, name
+
+
+def _markdown_table(text: str, first_header: str) -> list[str]:
+    lines = text.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(f"| {first_header} |"))
+    rows = []
+    for line in lines[start:]:
+        if not line.startswith("|"):
+            break
+        rows.append(line.strip())
+    return rows
+
+
+def test_logged_metrics_table_is_the_readme_one() -> None:
+    readme = _markdown_table((ROOT / "README.md").read_text(encoding="utf-8"), "key")
+    docs = _markdown_table((DOCS / "mprs_ppo.md").read_text(encoding="utf-8"), "key")
+    assert docs == readme
+
+
+def test_api_page_lists_every_public_name() -> None:
+    import sb3_mprs
+
+    api = (DOCS / "api.md").read_text(encoding="utf-8")
+    for name in sb3_mprs.__all__:
+        assert f"sb3_mprs.{name}`" in api or f"`{name}`" in api, name
+
+
+def test_quickstart_code_runs(tmp_path: Path) -> None:
+    """The quick start's Python blocks, run in order as one script (tiny budgets), in a scratch directory."""
+    blocks = re.findall(r"```python\n(.*?)```", (DOCS / "quickstart.md").read_text(encoding="utf-8"), re.S)
+    assert len(blocks) >= 4
+    script = tmp_path / "quickstart.py"
+    script.write_text("\n\n".join(blocks), encoding="utf-8")
+    proc = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, env=_env(), timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    for name in ("mprs_2v3.zip", "episode.gif", "trajectory.png", "logs/progress.csv"):
+        assert (tmp_path / name).is_file(), name
+    assert "detection rate" in proc.stdout
