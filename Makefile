@@ -9,7 +9,7 @@ $(VENV)/.installed: setup.cfg pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet $(TORCH)
-	$(PY) -m pip install --quiet -e ".[test,lint,deploy,docs]"
+	$(PY) -m pip install --quiet -e ".[test,lint,deploy,docs,ray]"
 	touch $@
 
 # The BenchMARL extra (QMIX, MASAC).  torchvision==0.28.0 is the release built for torch 2.13:

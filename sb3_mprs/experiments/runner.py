@@ -1,0 +1,508 @@
+"""Run experiments: :func:`run_one` (one :class:`~sb3_mprs.experiments.spec.RunSpec`) and :func:`run_experiment`.
+
+Layout under ``out_dir``::
+
+    runs/<run_id>/spec.json       the RunSpec (RunSpec.from_dict reads it back)
+    runs/<run_id>/results.csv     one row per evaluation point (metrics.ROW_FIELDS)
+    runs/<run_id>/progress.csv    SB3's logs (and TensorBoard events with tensorboard=True)
+    runs/<run_id>/model.zip       the trained model (learned methods)
+    runs/<run_id>/done.json       the marker: written last; run time, versions, sha256 of results.csv
+    <experiment>/results.csv      the rows of every run of the experiment
+    <experiment>/experiment.json  the ExperimentSpec, its run ids, what was skipped and why
+
+Crash safety and resuming
+-------------------------
+A run works in ``runs/<run_id>.partial/``: results.csv is written atomically there, then
+``done.json`` (atomically, last), then the whole folder is renamed to ``runs/<run_id>`` (one atomic
+``rename``).  So ``runs/<run_id>/done.json`` exists exactly when the run finished, and a run killed
+at any point leaves only a ``.partial`` folder, which the next attempt deletes: an interrupted run is
+redone from scratch, never appended to.  :func:`run_experiment` skips every finished run.  Two
+runners must not share an ``out_dir`` at the same time (nothing locks a run).
+
+Determinism
+-----------
+A run is a pure function of its spec: the seeds come from the spec, torch runs on one thread
+(``torch.set_num_threads(1)``), evaluation episodes are seeded from ``eval_seed``, and no row holds a
+wall time (those are in ``done.json``).  The same spec gives identical rows in any process, with
+either backend.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import multiprocessing
+import os
+import platform
+import shutil
+import sys
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+from sb3_mprs.experiments.metrics import ROW_FIELDS, ROW_TYPES, evaluation_row, with_rolling_std
+from sb3_mprs.experiments.spec import ExperimentSpec, RunSpec
+from sb3_mprs.experiments.storage import atomic_write_json, read_rows, write_rows
+
+RAY_HINT = "pip install sb3_mprs[ray]"
+"""How to install the Ray backend (printed by its ``ImportError``)."""
+BACKENDS = ("local", "ray")
+"""Backends of :func:`run_experiment`."""
+
+RESULTS = "results.csv"
+MARKER = "done.json"
+MODEL = "model.zip"
+SPEC = "spec.json"
+PARTIAL_SUFFIX = ".partial"
+
+
+class ExperimentError(RuntimeError):
+    """Some runs of an experiment failed; the finished ones are kept (a rerun resumes).
+
+    :param failures: run id -> the error's text
+    """
+
+    def __init__(self, failures: dict[str, str]) -> None:
+        self.failures = dict(failures)
+        lines = "\n".join(f"  {run_id}: {err}" for run_id, err in self.failures.items())
+        super().__init__(f"{len(self.failures)} run(s) failed (finished runs are kept; rerun to resume):\n{lines}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentResult:
+    """What :func:`run_experiment` did.
+
+    :param spec: the experiment
+    :param rows: the rows of every run (finished before or now), in the spec's run order
+    :param executed: run ids executed by this call (dependencies of cooperation runs included)
+    :param skipped: run id -> why it was not run (e.g. BenchMARL not installed)
+    :param out_dir: the output folder
+    """
+
+    spec: ExperimentSpec
+    rows: list[dict[str, Any]]
+    executed: list[str]
+    skipped: dict[str, str]
+    out_dir: Path
+
+
+# ------------------------------------------------------------------------------ paths
+def run_dir(out_dir: str | os.PathLike, spec: RunSpec) -> Path:
+    """Folder of a finished run: ``out_dir/runs/<run_id>``."""
+    return Path(out_dir) / "runs" / spec.run_id
+
+
+def is_finished(out_dir: str | os.PathLike, spec: RunSpec) -> bool:
+    """Whether the run's marker exists (the run completed and its results are whole)."""
+    return (run_dir(out_dir, spec) / MARKER).is_file()
+
+
+def load_rows(out_dir: str | os.PathLike, spec: RunSpec) -> list[dict[str, Any]]:
+    """Rows of a finished run (``FileNotFoundError`` naming the run if it has not finished)."""
+    if not is_finished(out_dir, spec):
+        raise FileNotFoundError(f"run {spec.run_id} has not finished under {Path(out_dir) / 'runs'}")
+    return read_rows(run_dir(out_dir, spec) / RESULTS, ROW_TYPES)
+
+
+# ------------------------------------------------------------------------------ one run
+def _identity(spec: RunSpec) -> dict[str, Any]:
+    return {
+        "run_id": spec.run_id,
+        "method": spec.method,
+        "kind": spec.kind,
+        "scenario": spec.scenario,
+        "seed": spec.seed,
+        "budget": spec.budget,
+        "cooperative": spec.cooperative,
+        "n_uavs": spec.search_config().n_uavs,
+    }
+
+
+def _train_learned(spec: RunSpec, directory: Path, tensorboard: bool, progress: bool) -> list[dict[str, Any]]:
+    from stable_baselines3.common.logger import configure
+
+    from sb3_mprs.experiments.callbacks import PeriodicEvalCallback, ProgressBarCallback
+    from sb3_mprs.mprs_ppo import MPRSPPO
+    from sb3_mprs.vec_env import make_vec_env
+
+    config = spec.search_config()
+    shaping, critic = spec.shaping_config()
+    env = make_vec_env(config, n_envs=spec.n_envs, seed=spec.seed)
+    try:
+        model = MPRSPPO(
+            "MlpPolicy", env, shaping=shaping, centralised_critic=critic, seed=spec.seed, verbose=0,
+            **spec.algo_kwargs(),
+        )
+        model.set_logger(configure(str(directory), ["csv", "tensorboard"] if tensorboard else ["csv"]))
+        evaluator = PeriodicEvalCallback(config, spec.eval_every, spec.eval_episodes, spec.eval_seed, _identity(spec))
+        callbacks: list[Any] = [evaluator]
+        if progress:
+            callbacks.append(ProgressBarCallback(spec.budget, desc=f"{spec.method} {spec.scenario} seed {spec.seed}"))
+        model.learn(spec.budget, callback=callbacks)
+        model.save(directory / MODEL)
+        model.logger.close()
+    finally:
+        env.close()
+    return evaluator.rows
+
+
+def make_heuristic(spec: RunSpec) -> Any:
+    """The heuristic policy of a heuristic run (seeded with the run's seed)."""
+    from sb3_mprs.baselines import GreedyBeliefPolicy, RandomPolicy, ScanlinePolicy
+
+    classes = {"scanline": ScanlinePolicy, "greedy": GreedyBeliefPolicy, "random": RandomPolicy}
+    return classes[spec.method](spec.search_config(), seed=spec.seed)
+
+
+def _evaluate_once(spec: RunSpec, policy: Any, timesteps: int) -> list[dict[str, Any]]:
+    from sb3_mprs.evaluation import evaluate
+
+    result = evaluate(policy, spec.search_config(), n_episodes=spec.eval_episodes, seed=spec.eval_seed)
+    weights = policy.fusion_weights() if callable(getattr(policy, "fusion_weights", None)) else None
+    updates = getattr(getattr(policy, "fusion_state", None), "updates", None)
+    return [evaluation_row(_identity(spec), timesteps, result.summary, result.episodes, weights, updates)]
+
+
+def _train_benchmarl(spec: RunSpec, directory: Path) -> list[dict[str, Any]]:
+    from sb3_mprs.baselines import benchmarl_bridge
+
+    policy = benchmarl_bridge.train_benchmarl(
+        spec.method,
+        spec.search_config(),
+        agent_steps=spec.budget,
+        seed=spec.seed,
+        save_dir=directory / "benchmarl",
+        experiment_overrides=dict(spec.benchmarl_overrides) or None,
+    )
+    return _evaluate_once(spec, policy, int(getattr(policy, "agent_steps", spec.budget)))
+
+
+def _cooperation(spec: RunSpec, out_dir: Path) -> list[dict[str, Any]]:
+    from sb3_mprs.baselines import MixedTeamPolicy
+    from sb3_mprs.mprs_ppo import MPRSPPO
+
+    if spec.cooperative is None:
+        raise ValueError(f"run {spec.run_id} is not a cooperation run (cooperative is None)")
+    source = spec.training_spec()
+    if not is_finished(out_dir, source):
+        run_one(source, out_dir)
+    model = MPRSPPO.load(run_dir(out_dir, source) / MODEL, device="cpu")
+    team = MixedTeamPolicy(model, spec.cooperative, spec.search_config(), seed=spec.eval_seed)
+    return _evaluate_once(spec, team, int(model.num_timesteps))
+
+
+def execute(
+    spec: RunSpec,
+    directory: str | os.PathLike,
+    out_dir: str | os.PathLike | None = None,
+    tensorboard: bool = False,
+    progress: bool = False,
+) -> list[dict[str, Any]]:
+    """Do a run's work in ``directory`` (no marker, no resuming): train and/or evaluate, save model and rows.
+
+    What ``sb3-mprs train`` calls; :func:`run_one` adds the crash-safe folder protocol on top.
+
+    :param spec: the run
+    :param directory: where ``spec.json``, ``results.csv``, SB3's logs and ``model.zip`` go (created)
+    :param out_dir: experiment folder holding the trained source runs of a cooperation run
+        (default: the parent of ``directory``'s parent)
+    :param tensorboard: also write TensorBoard events (needs ``tensorboard``)
+    :param progress: show a tqdm bar over the agent-steps
+    :return: the rows written to ``results.csv`` (with ``return_std``)
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(directory / SPEC, spec.to_dict())
+    kind = spec.kind
+    if kind == "learned":
+        rows = _train_learned(spec, directory, tensorboard, progress)
+    elif kind == "heuristic":
+        rows = _evaluate_once(spec, make_heuristic(spec), 0)
+    elif kind == "benchmarl":
+        rows = _train_benchmarl(spec, directory)
+    else:
+        rows = _cooperation(spec, Path(out_dir) if out_dir is not None else directory.parent.parent)
+    rows = with_rolling_std(rows, spec.std_window)
+    write_rows(directory / RESULTS, rows, ROW_FIELDS)
+    return rows
+
+
+def _versions() -> dict[str, str]:
+    import numpy
+    import stable_baselines3
+    import torch
+
+    import sb3_mprs
+
+    return {
+        "sb3_mprs": sb3_mprs.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "numpy": numpy.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def run_one(
+    spec: RunSpec, out_dir: str | os.PathLike, tensorboard: bool = False, progress: bool = False
+) -> list[dict[str, Any]]:
+    """Run one spec under ``out_dir`` (or read its rows if it already finished) and return its rows.
+
+    The work happens in ``runs/<run_id>.partial/`` (deleted first if a previous attempt left it); the
+    results and then the marker are written there atomically and the folder is renamed to
+    ``runs/<run_id>`` in one step (see the module docs).
+
+    :param spec: the run
+    :param out_dir: the experiment output folder
+    :param tensorboard: also write TensorBoard events
+    :param progress: show a tqdm bar over the agent-steps
+    :return: the run's rows (:data:`~sb3_mprs.experiments.metrics.ROW_FIELDS`)
+    """
+    out_dir = Path(out_dir)
+    final = run_dir(out_dir, spec)
+    if (final / MARKER).is_file():
+        return load_rows(out_dir, spec)
+    staging = final.with_name(final.name + PARTIAL_SUFFIX)
+    if staging.exists():
+        shutil.rmtree(staging)
+    staging.mkdir(parents=True)
+    start = time.perf_counter()
+    execute(spec, staging, out_dir=out_dir, tensorboard=tensorboard, progress=progress)
+    results = (staging / RESULTS).read_bytes()
+    atomic_write_json(
+        staging / MARKER,
+        {
+            "run_id": spec.run_id,
+            "seconds": round(time.perf_counter() - start, 3),
+            "n_rows": results.count(b"\n") - 1,
+            "results_sha256": hashlib.sha256(results).hexdigest(),
+            "versions": _versions(),
+        },
+    )
+    if final.exists():  # a folder without marker (not made by this protocol): replace it
+        shutil.rmtree(final)
+    os.rename(staging, final)
+    return read_rows(final / RESULTS, ROW_TYPES)
+
+
+def _worker(spec_dict: dict[str, Any], out_dir: str, tensorboard: bool) -> tuple[str, float]:
+    """Entry point of a pool / Ray worker: run one spec; returns ``(run_id, seconds)``."""
+    spec = RunSpec.from_dict(spec_dict)
+    start = time.perf_counter()
+    run_one(spec, out_dir, tensorboard=tensorboard)
+    return spec.run_id, time.perf_counter() - start
+
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    # the parent shows the progress; keep the workers' warnings short
+    warnings.filterwarnings("ignore", category=DeprecationWarning)
+
+
+# ------------------------------------------------------------------------------ many runs
+def _plan(spec: ExperimentSpec, out_dir: Path) -> tuple[list[list[RunSpec]], dict[str, str]]:
+    """Phases of runs still to do (training runs, then cooperation runs), and the runs skipped with why."""
+    from sb3_mprs.baselines.benchmarl_bridge import INSTALL_HINT, benchmarl_available
+
+    skipped: dict[str, str] = {}
+    first: dict[str, RunSpec] = {}
+    second: dict[str, RunSpec] = {}
+    have_benchmarl: bool | None = None
+    for run in spec.runs():
+        if run.kind == "benchmarl":
+            if have_benchmarl is None:
+                have_benchmarl = benchmarl_available()
+            if not have_benchmarl:
+                skipped[run.run_id] = f"{run.method}: BenchMARL is not installed ({INSTALL_HINT})"
+                continue
+        if run.kind == "cooperation":
+            source = run.training_spec()
+            if not is_finished(out_dir, source):
+                first.setdefault(source.run_id, source)
+            if not is_finished(out_dir, run):
+                second.setdefault(run.run_id, run)
+        elif not is_finished(out_dir, run):
+            first.setdefault(run.run_id, run)
+    return [list(first.values()), list(second.values())], skipped
+
+
+def _progress_bar(total: int, desc: str, enabled: bool) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="run", disable=not enabled, dynamic_ncols=True)
+
+
+def _run_local(
+    runs: Sequence[RunSpec], out_dir: Path, workers: int, tensorboard: bool, on_done: Callable[[str, float], None],
+    failures: dict[str, str],
+) -> None:
+    if workers == 0:  # in this process, one after the other
+        for run in runs:
+            try:
+                on_done(*_worker(run.to_dict(), str(out_dir), tensorboard))
+            except Exception as err:  # noqa: BLE001 - reported with the run id, the others go on
+                failures[run.run_id] = f"{type(err).__name__}: {err}"
+        return
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(runs)), mp_context=context,
+                             initializer=_init_worker) as pool:
+        futures: dict[Future, RunSpec] = {
+            pool.submit(_worker, run.to_dict(), str(out_dir), tensorboard): run for run in runs
+        }
+        pending = set(futures)
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    try:
+                        on_done(*future.result())
+                    except Exception as err:  # noqa: BLE001
+                        failures[futures[future].run_id] = f"{type(err).__name__}: {err}"
+        except BaseException:  # e.g. Ctrl-C: drop the queued runs, do not wait for them
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError as err:
+        raise ImportError(f"the Ray backend needs the optional extra: {RAY_HINT} ({err})") from err
+    return ray
+
+
+def _run_ray(
+    runs: Sequence[RunSpec], out_dir: Path, workers: int, address: str | None, tensorboard: bool,
+    on_done: Callable[[str, float], None], failures: dict[str, str],
+) -> None:
+    ray = _import_ray()
+    started = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+        if address is None:
+            kwargs["num_cpus"] = max(1, workers)  # a local cluster of `workers` CPUs
+        ray.init(address=address, **kwargs)
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(_worker)
+        refs = {remote.remote(run.to_dict(), str(out_dir), tensorboard): run for run in runs}
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                try:
+                    on_done(*ray.get(ref))
+                except Exception as err:  # noqa: BLE001
+                    failures[refs[ref].run_id] = f"{type(err).__name__}: {err}"
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def run_experiment(
+    spec: ExperimentSpec,
+    out_dir: str | os.PathLike,
+    backend: str = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    progress: bool = True,
+    tensorboard: bool = False,
+) -> ExperimentResult:
+    """Run every run of ``spec`` that has not finished, then collect the rows of all of them.
+
+    Runs already finished under ``out_dir`` are skipped (resuming); runs of a BenchMARL method are
+    skipped with a note when BenchMARL is not installed; a cooperation run's training run is run first
+    (and shared with any experiment that needs it).  Failed runs do not stop the others: an
+    :class:`ExperimentError` listing them is raised at the end (the finished runs stay).
+
+    :param spec: the experiment
+    :param out_dir: output folder (see the module docs for its layout)
+    :param backend: ``"local"`` (a process pool, ``spawn`` context) or ``"ray"`` (``ray.init(address)``;
+        a remote cluster needs ``out_dir`` on a filesystem every node shares)
+    :param workers: parallel runs (default: the CPU count); ``0`` with ``"local"``: in this process,
+        one after the other
+    :param address: Ray cluster address (``None``: start a local cluster of ``workers`` CPUs, or use the
+        one already initialised in this process)
+    :param progress: show a tqdm bar over the runs
+    :param tensorboard: also write TensorBoard events for each SB3 run
+    :return: an :class:`ExperimentResult`
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+        raise ValueError(f"workers must be an int >= 0, got {workers!r}")
+    if backend == "ray":
+        _import_ray()  # fail before any work
+        if workers == 0:
+            raise ValueError("workers=0 (in-process) is for the local backend; give the Ray backend workers >= 1")
+    if address is not None and backend != "ray":
+        raise ValueError(f"address is for the Ray backend, got address={address!r} with backend={backend!r}")
+    out_dir = Path(out_dir).resolve()  # workers (Ray's especially) may not share this process's cwd
+    out_dir.mkdir(parents=True, exist_ok=True)
+    phases, skipped = _plan(spec, out_dir)
+    total = sum(len(p) for p in phases)
+    executed: list[str] = []
+    failures: dict[str, str] = {}
+    with _progress_bar(total, spec.name, progress) as bar:
+
+        def on_done(run_id: str, seconds: float) -> None:
+            executed.append(run_id)
+            bar.set_postfix_str(f"{run_id} {seconds:.0f}s", refresh=False)
+            bar.update(1)
+
+        for phase in phases:
+            phase = [r for r in phase if r.training_spec().run_id not in failures]
+            if not phase:
+                continue
+            if backend == "local":
+                _run_local(phase, out_dir, workers, tensorboard, on_done, failures)
+            else:
+                _run_ray(phase, out_dir, workers, address, tensorboard, on_done, failures)
+    rows: list[dict[str, Any]] = []
+    for run in spec.runs():
+        if run.run_id in skipped:
+            continue
+        if run.run_id in failures or not is_finished(out_dir, run):
+            failures.setdefault(run.run_id, "its training run failed")
+            continue
+        rows.extend(load_rows(out_dir, run))
+    folder = out_dir / spec.name
+    write_rows(folder / RESULTS, rows, ROW_FIELDS)
+    atomic_write_json(
+        folder / "experiment.json",
+        {
+            "spec": spec.to_dict(),
+            "runs": [run.run_id for run in spec.runs()],
+            "skipped": skipped,
+            "failed": failures,
+            "command": " ".join(sys.argv),
+        },
+    )
+    if failures:
+        raise ExperimentError(failures)
+    return ExperimentResult(spec=spec, rows=rows, executed=executed, skipped=skipped, out_dir=out_dir)
+
+
+def read_experiment(spec: ExperimentSpec, out_dir: str | os.PathLike) -> list[dict[str, Any]]:
+    """Rows of the finished runs of ``spec`` under ``out_dir`` (unfinished runs are left out)."""
+    rows: list[dict[str, Any]] = []
+    for run in spec.runs():
+        if is_finished(out_dir, run):
+            rows.extend(load_rows(out_dir, run))
+    return rows
+
+
+def spec_of(directory: str | os.PathLike) -> RunSpec:
+    """The :class:`RunSpec` saved in a run folder's ``spec.json``."""
+    return RunSpec.from_dict(json.loads((Path(directory) / SPEC).read_text()))

@@ -1,0 +1,548 @@
+"""Declarative experiments: :class:`RunSpec` (one run) and :class:`ExperimentSpec` (a grid of runs).
+
+A run is a pure function of its spec ("train = f(config, seed)"): :func:`~sb3_mprs.experiments.runner.run_one`
+reads nothing but the :class:`RunSpec` and writes its rows, logs and model under
+``out_dir/runs/<run_id>/``.  The run id is derived from the spec's content, so two experiments that
+need the same run (Table 3's and Table 5's MPRS-MAPPO seeds, Fig. 10's weights) share it and it is
+computed once.
+
+A *method* is one of three kinds (:func:`method_kind`):
+
+- ``"learned"``: a shaping preset of :class:`~sb3_mprs.MPRSPPO` (the paper's Table 4 plus IPPO:
+  ``mprs``, ``no_warmup``, ``fixed``, ``edge``, ``pmax``, ``pcov``, ``none`` = MAPPO, ``ippo``),
+  trained for ``budget`` agent-steps and evaluated every ``eval_every`` agent-steps;
+- ``"benchmarl"``: ``qmix`` or ``masac`` from BenchMARL (optional extra), trained for ``budget``
+  agent-steps and evaluated once at the end;
+- ``"heuristic"``: ``scanline``, ``greedy`` (belief planner) or ``random``, evaluated only.
+
+A run with ``cooperative=k`` is the paper's cooperation ablation (Table 6): the trained model of the
+same spec without ``cooperative`` (:meth:`RunSpec.training_spec`) flies ``k`` UAVs, the rest act
+randomly (:class:`~sb3_mprs.baselines.MixedTeamPolicy`).
+
+Ready experiments (:data:`EXPERIMENTS`, built by :func:`experiment`): ``table3``, ``table5``,
+``table6``, ``fig10`` and ``fig12``, each at a ``quick`` budget (default) or the ``full`` one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import numbers
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from sb3_mprs.envs.config import SCENARIOS, SearchConfig, make_config
+from sb3_mprs.shaping.config import PRESET_NAMES, PRESETS, ShapingConfig
+
+LEARNED_METHODS: tuple[str, ...] = tuple(PRESETS)
+"""Shaping presets of :class:`~sb3_mprs.MPRSPPO` (trained with SB3)."""
+BENCHMARL_METHODS: tuple[str, ...] = ("qmix", "masac")
+"""BenchMARL algorithms (optional extra ``sb3_mprs[benchmarl]``; skipped when it is not installed)."""
+HEURISTIC_METHODS: tuple[str, ...] = ("scanline", "greedy", "random")
+"""Hand-written policies of :mod:`sb3_mprs.baselines` (evaluated, never trained)."""
+METHODS: tuple[str, ...] = LEARNED_METHODS + BENCHMARL_METHODS + HEURISTIC_METHODS
+"""Every method name a spec accepts."""
+TRAINABLE_METHODS: tuple[str, ...] = LEARNED_METHODS + BENCHMARL_METHODS
+"""Methods that are trained (and so have a budget, a model and, for SB3, a learning curve)."""
+
+METHOD_NAMES: dict[str, str] = {
+    **PRESET_NAMES,
+    "none": "MAPPO",
+    "qmix": "QMIX",
+    "masac": "MASAC",
+    "scanline": "Scanline",
+    "greedy": "Greedy belief",
+    "random": "Random",
+}
+"""Display names, as in the paper's tables (``none`` is "MAPPO" in Table 3 and "Baseline" in Table 5)."""
+
+EVAL_SEED = 10_000
+"""First seed of the evaluation episodes (training env copies are seeded ``seed .. seed + n_envs - 1``)."""
+STD_WINDOW = 10
+"""Evaluation points in the rolling standard deviation of the return curve (the paper's "return std")."""
+
+_SHAPING_FIELDS = frozenset(f.name for f in dataclasses.fields(ShapingConfig))
+_SEARCH_FIELDS = frozenset(f.name for f in dataclasses.fields(SearchConfig))
+# MPRSPPO / PPO arguments a spec may set; the rest (env, policy, seed, shaping...) belong to the runner
+_ALGO_FIELDS = frozenset(
+    {
+        "learning_rate",
+        "n_steps",
+        "batch_size",
+        "n_epochs",
+        "ent_coef",
+        "value_norm",
+        "gamma",
+        "gae_lambda",
+        "clip_range",
+        "clip_range_vf",
+        "normalize_advantage",
+        "vf_coef",
+        "max_grad_norm",
+        "target_kl",
+        "policy_kwargs",
+    }
+)
+
+
+def method_kind(method: str) -> str:
+    """``"learned"``, ``"benchmarl"`` or ``"heuristic"``; a ``ValueError`` listing :data:`METHODS` otherwise."""
+    if method in LEARNED_METHODS:
+        return "learned"
+    if method in BENCHMARL_METHODS:
+        return "benchmarl"
+    if method in HEURISTIC_METHODS:
+        return "heuristic"
+    raise ValueError(f"unknown method {method!r}; choose one of {list(METHODS)}")
+
+
+def _check_int(owner: str, name: str, value: Any, low: int, high: float = math.inf) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{owner}.{name} must be an int, got {value!r} ({type(value).__name__})")
+    if not low <= int(value) <= high:
+        bound = f">= {low}" if high == math.inf else f"in [{low}, {high}]"
+        raise ValueError(f"{owner}.{name} must be {bound}, got {value!r}")
+
+
+def _check_scenario(owner: str, scenario: Any) -> None:
+    if scenario not in SCENARIOS:
+        raise ValueError(f"{owner}.scenario must be one of {sorted(SCENARIOS)}, got {scenario!r}")
+
+
+class Overrides(Mapping[str, Any]):
+    """Overrides as an immutable, hashable mapping (a spec field), stored as sorted ``(key, canonical JSON)`` pairs.
+
+    Reading a value parses its JSON, so the mapping holds plain JSON values (numbers, strings,
+    booleans, ``None``, lists and dicts of them) and two specs with equal overrides compare and hash
+    equal however the overrides were written.
+    """
+
+    __slots__ = ("_pairs",)
+
+    def __init__(self, pairs: Iterable[tuple[str, str]] = ()) -> None:
+        self._pairs: tuple[tuple[str, str], ...] = tuple(sorted(pairs))
+
+    @classmethod
+    def build(cls, owner: str, name: str, value: Any, allowed: frozenset[str] | None) -> Overrides:
+        """Validate ``value`` (a mapping or (key, value) pairs) against the ``allowed`` keys (``None``: any)."""
+        if isinstance(value, Overrides):
+            pairs = list(value._pairs)
+        else:
+            if isinstance(value, Mapping):
+                items = list(value.items())
+            elif isinstance(value, (str, bytes)) or not isinstance(value, Iterable):
+                raise TypeError(f"{owner}.{name} must be a mapping of overrides, got {value!r}")
+            else:
+                items = [tuple(pair) for pair in value]
+                if any(len(pair) != 2 for pair in items):
+                    raise TypeError(f"{owner}.{name} must be a mapping or (key, value) pairs, got {value!r}")
+            pairs = []
+            for key, v in items:
+                try:
+                    pairs.append((key, json.dumps(v, sort_keys=True, allow_nan=False)))
+                except (TypeError, ValueError) as err:
+                    raise TypeError(f"{owner}.{name}[{key!r}] must be a JSON value, got {v!r}") from err
+        keys = [k for k, _ in pairs]
+        if not all(isinstance(k, str) for k in keys) or len(set(keys)) != len(keys):
+            raise ValueError(f"{owner}.{name} must have distinct string keys, got {keys!r}")
+        if allowed is not None:
+            unknown = sorted(set(keys) - allowed)
+            if unknown:
+                raise ValueError(f"{owner}.{name}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+        return cls(pairs)
+
+    def __getitem__(self, key: str) -> Any:
+        for k, v in self._pairs:
+            if k == key:
+                return json.loads(v)
+        raise KeyError(key)
+
+    def __iter__(self) -> Iterator[str]:
+        return (k for k, _ in self._pairs)
+
+    def __len__(self) -> int:
+        return len(self._pairs)
+
+    def __hash__(self) -> int:
+        return hash(self._pairs)
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, Overrides):
+            return self._pairs == other._pairs
+        return isinstance(other, Mapping) and dict(self) == dict(other)
+
+    def __repr__(self) -> str:
+        return repr(dict(self))
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run: a method on a scenario with one seed.
+
+    :param method: one of :data:`METHODS`
+    :param scenario: a scenario name (``"2v3"``, ``"4v6"``, ``"6v9"``, ``"field"``)
+    :param seed: training seed (env copies, networks); evaluation episodes are seeded from ``eval_seed``
+    :param budget: training budget in agent-steps (one step of one UAV, SB3's unit); unused by heuristics
+    :param eval_every: agent-steps between evaluations during training (0: only at the end); unused by
+        heuristics and BenchMARL methods, which are evaluated once
+    :param eval_episodes: episodes per evaluation, seeded ``eval_seed .. eval_seed + eval_episodes - 1``
+    :param n_envs: env copies for SB3 training (each holds every UAV)
+    :param eval_seed: first seed of the evaluation episodes, the same at every evaluation point
+    :param std_window: evaluation points in the rolling standard deviation of the return curve
+    :param cooperative: ``None`` (the whole team flies the method) or the number of UAVs of the trained
+        model, the rest random (Table 6); learned methods only
+    :param env_overrides: :class:`~sb3_mprs.envs.SearchConfig` fields (e.g. ``{"grid_size": 6}``)
+    :param algo_overrides: :class:`~sb3_mprs.MPRSPPO` arguments (``learning_rate``, ``n_steps``...), learned
+        methods only
+    :param shaping_overrides: :class:`~sb3_mprs.ShapingConfig` fields applied to the preset, learned methods only
+    :param benchmarl_overrides: BenchMARL ``ExperimentConfig`` fields, BenchMARL methods only
+    """
+
+    method: str
+    scenario: str
+    seed: int
+    budget: int
+    eval_every: int
+    eval_episodes: int
+    n_envs: int = 8
+    eval_seed: int = EVAL_SEED
+    std_window: int = STD_WINDOW
+    cooperative: int | None = None
+    env_overrides: Mapping[str, Any] = Overrides()
+    algo_overrides: Mapping[str, Any] = Overrides()
+    shaping_overrides: Mapping[str, Any] = Overrides()
+    benchmarl_overrides: Mapping[str, Any] = Overrides()
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"RunSpec.method must be one of {list(METHODS)}, got {self.method!r}")
+        kind = method_kind(self.method)
+        _check_scenario("RunSpec", self.scenario)
+        _check_int("RunSpec", "seed", self.seed, 0, 2**31 - 1)
+        _check_int("RunSpec", "budget", self.budget, 1)
+        _check_int("RunSpec", "eval_every", self.eval_every, 0)
+        _check_int("RunSpec", "eval_episodes", self.eval_episodes, 1)
+        _check_int("RunSpec", "n_envs", self.n_envs, 1)
+        _check_int("RunSpec", "eval_seed", self.eval_seed, 0, 2**31 - 1)
+        _check_int("RunSpec", "std_window", self.std_window, 2)
+        for name, allowed in (
+            ("env_overrides", _SEARCH_FIELDS),
+            ("algo_overrides", _ALGO_FIELDS),
+            ("shaping_overrides", _SHAPING_FIELDS),
+            ("benchmarl_overrides", None),
+        ):
+            object.__setattr__(self, name, Overrides.build("RunSpec", name, getattr(self, name), allowed))
+        if kind != "learned":
+            for name in ("algo_overrides", "shaping_overrides"):
+                if getattr(self, name):
+                    raise ValueError(f"RunSpec.{name} applies to learned methods only, got it for {self.method!r}")
+        if kind != "benchmarl" and self.benchmarl_overrides:
+            raise ValueError(f"RunSpec.benchmarl_overrides applies to BenchMARL methods only, got {self.method!r}")
+        config = self.search_config()  # validates env_overrides
+        if self.cooperative is not None:
+            if kind != "learned":
+                raise ValueError(
+                    f"RunSpec.cooperative needs a learned method (a trained model flies the cooperative UAVs), "
+                    f"got method {self.method!r}"
+                )
+            _check_int("RunSpec", "cooperative", self.cooperative, 0, config.n_uavs)
+        if kind == "learned":
+            self.shaping_config()  # validates shaping_overrides
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def kind(self) -> str:
+        """``"learned"``, ``"benchmarl"``, ``"heuristic"`` or ``"cooperation"`` (a learned run with ``cooperative``)."""
+        return "cooperation" if self.cooperative is not None else method_kind(self.method)
+
+    @property
+    def run_id(self) -> str:
+        """``<method>-<scenario>-s<seed>[-c<k>]-<hash>``, the hash of the whole spec (its folder name)."""
+        digest = hashlib.sha256(json.dumps(self.to_dict(), sort_keys=True).encode()).hexdigest()[:10]
+        coop = "" if self.cooperative is None else f"-c{self.cooperative}"
+        return f"{self.method}-{self.scenario}-s{self.seed}{coop}-{digest}"
+
+    def search_config(self) -> SearchConfig:
+        """The world: the scenario with ``env_overrides``."""
+        try:
+            return make_config(self.scenario, **dict(self.env_overrides))
+        except TypeError as err:
+            raise ValueError(f"RunSpec.env_overrides: {err}") from err
+
+    def shaping_config(self) -> tuple[ShapingConfig, bool]:
+        """The preset's :class:`~sb3_mprs.ShapingConfig` with ``shaping_overrides``, and its centralised-critic flag."""
+        if method_kind(self.method) != "learned":
+            raise ValueError(f"{self.method!r} is not a learned method; it has no shaping config")
+        shaping, critic = PRESETS[self.method]
+        try:
+            return shaping.replace(**dict(self.shaping_overrides)), critic
+        except TypeError as err:
+            raise ValueError(f"RunSpec.shaping_overrides: {err}") from err
+
+    def algo_kwargs(self) -> dict[str, Any]:
+        """``algo_overrides`` as keyword arguments of :class:`~sb3_mprs.MPRSPPO`."""
+        return dict(self.algo_overrides)
+
+    def training_spec(self) -> RunSpec:
+        """The run that trains the model of a cooperation run (``cooperative=None``); itself otherwise."""
+        return self if self.cooperative is None else dataclasses.replace(self, cooperative=None)
+
+    # ------------------------------------------------------------------ (de)serialisation
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable dict (overrides as dicts); :meth:`from_dict` inverts it."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            out[f.name] = dict(value) if isinstance(value, Overrides) else value
+        return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RunSpec:
+        """Build a spec from :meth:`to_dict`'s output; unknown keys raise ``ValueError``."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"RunSpec.from_dict: unknown key(s) {unknown}; allowed: {sorted(names)}")
+        return cls(**dict(data))
+
+    def replace(self, **changes: Any) -> RunSpec:
+        """A validated copy with ``changes``."""
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """A grid of runs: every method x scenario x seed (x cooperative count, for Table 6).
+
+    The overrides are applied to the runs they concern: ``algo_overrides`` / ``shaping_overrides``
+    to learned methods, ``benchmarl_overrides`` to BenchMARL methods, ``env_overrides`` to all.
+
+    :param name: experiment name (its results go to ``out_dir/<name>/``)
+    :param methods: methods, from :data:`METHODS`
+    :param scenarios: scenario names
+    :param seeds: training seeds
+    :param budget: training budget in agent-steps per run
+    :param eval_every: agent-steps between evaluations (0: only at the end)
+    :param eval_episodes: episodes per evaluation
+    :param n_envs: env copies for SB3 training
+    :param cooperative: cooperative-UAV counts of the cooperation ablation; ``()`` for ordinary runs
+    :param eval_seed: first evaluation seed
+    :param std_window: evaluation points in the rolling return std
+    :param env_overrides: :class:`~sb3_mprs.envs.SearchConfig` fields for every run
+    :param algo_overrides: :class:`~sb3_mprs.MPRSPPO` arguments for the learned runs
+    :param shaping_overrides: :class:`~sb3_mprs.ShapingConfig` fields for the learned runs
+    :param benchmarl_overrides: BenchMARL ``ExperimentConfig`` fields for the BenchMARL runs
+    :param description: one line for reports
+    """
+
+    name: str
+    methods: tuple[str, ...]
+    scenarios: tuple[str, ...]
+    seeds: tuple[int, ...]
+    budget: int
+    eval_every: int
+    eval_episodes: int
+    n_envs: int = 8
+    cooperative: tuple[int, ...] = ()
+    eval_seed: int = EVAL_SEED
+    std_window: int = STD_WINDOW
+    env_overrides: Mapping[str, Any] = Overrides()
+    algo_overrides: Mapping[str, Any] = Overrides()
+    shaping_overrides: Mapping[str, Any] = Overrides()
+    benchmarl_overrides: Mapping[str, Any] = Overrides()
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name or not all(c.isalnum() or c in "-_" for c in self.name):
+            raise ValueError(f"ExperimentSpec.name must be a non-empty string of letters, digits, - and _, "
+                             f"got {self.name!r}")
+        for name in ("methods", "scenarios", "seeds", "cooperative"):
+            value = getattr(self, name)
+            if isinstance(value, (str, bytes)) or not isinstance(value, Iterable):
+                raise TypeError(f"ExperimentSpec.{name} must be a sequence, got {value!r}")
+            object.__setattr__(self, name, tuple(value))
+            if len(set(getattr(self, name))) != len(getattr(self, name)):
+                raise ValueError(f"ExperimentSpec.{name} has duplicates: {getattr(self, name)!r}")
+        for name in ("methods", "scenarios", "seeds"):
+            if not getattr(self, name):
+                raise ValueError(f"ExperimentSpec.{name} must not be empty")
+        for m in self.methods:
+            if m not in METHODS:
+                raise ValueError(f"ExperimentSpec.methods: unknown method {m!r}; choose from {list(METHODS)}")
+        for scenario in self.scenarios:
+            _check_scenario("ExperimentSpec", scenario)
+        for seed in self.seeds:
+            _check_int("ExperimentSpec", "seeds[...]", seed, 0, 2**31 - 1)
+        for name in ("env_overrides", "algo_overrides", "shaping_overrides", "benchmarl_overrides"):
+            object.__setattr__(self, name, Overrides.build("ExperimentSpec", name, getattr(self, name), None))
+        self.runs()  # every run must be valid
+
+    def runs(self) -> list[RunSpec]:
+        """The runs, in the order method, scenario, seed, cooperative count."""
+        runs: list[RunSpec] = []
+        for method in self.methods:
+            kind = method_kind(method)
+            extra: dict[str, Any] = {}
+            if kind == "learned":
+                extra = {"algo_overrides": self.algo_overrides, "shaping_overrides": self.shaping_overrides}
+            elif kind == "benchmarl":
+                extra = {"benchmarl_overrides": self.benchmarl_overrides}
+            for scenario in self.scenarios:
+                for seed in self.seeds:
+                    base = RunSpec(
+                        method=method,
+                        scenario=scenario,
+                        seed=seed,
+                        budget=self.budget,
+                        eval_every=self.eval_every,
+                        eval_episodes=self.eval_episodes,
+                        n_envs=self.n_envs,
+                        eval_seed=self.eval_seed,
+                        std_window=self.std_window,
+                        env_overrides=self.env_overrides,
+                        **extra,
+                    )
+                    if self.cooperative:
+                        runs.extend(base.replace(cooperative=k) for k in self.cooperative)
+                    else:
+                        runs.append(base)
+        return runs
+
+    def replace(self, **changes: Any) -> ExperimentSpec:
+        """A validated copy with ``changes``."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable dict."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, Overrides):
+                value = dict(value)
+            elif isinstance(value, tuple):
+                value = list(value)
+            out[f.name] = value
+        return out
+
+
+# ------------------------------------------------------------------------------ ready experiments
+@dataclass(frozen=True)
+class Budget:
+    """Default budget of a ready experiment.
+
+    :param budget: agent-steps per training run
+    :param seeds: number of seeds (``0 .. seeds - 1``)
+    :param eval_points: evaluations over training (``eval_every = budget // eval_points``)
+    :param eval_episodes: episodes per evaluation
+    """
+
+    budget: int
+    seeds: int
+    eval_points: int
+    eval_episodes: int
+
+    def __post_init__(self) -> None:
+        _check_int("Budget", "budget", self.budget, 1)
+        _check_int("Budget", "seeds", self.seeds, 1)
+        _check_int("Budget", "eval_points", self.eval_points, 1)
+        _check_int("Budget", "eval_episodes", self.eval_episodes, 1)
+
+
+QUICK = Budget(budget=1_000_000, seeds=5, eval_points=25, eval_episodes=20)
+"""Quick budget: 1M agent-steps, 5 seeds, an evaluation every 40k agent-steps on 20 episodes.
+
+Chosen by measurement on 4v6 (seed 0, 20 evaluation episodes): MAPPO (``none``) goes from a
+detection rate of 0.058 and a return of 56 at the start to 0.275 and 176 at 1M (a random team:
+0.08), MPRS-MAPPO to 0.29 and 175, still rising slowly; the warm-up (40 rollouts of 4096
+agent-steps = 164k) leaves 84% of the budget shaped.  One 4v6 run took 570 s with two runs at once
+on a loaded 2-core machine (``sb3-mprs bench`` measured 2,900 agent-steps/s per worker), so the 35
+distinct SB3 runs of Tables 3 + 5 take about 2-3 h on 2 cores."""
+FULL = Budget(budget=3_000_000, seeds=10, eval_points=50, eval_episodes=50)
+"""Full budget: 3M agent-steps, 10 seeds as in the paper (which does not state its training length)."""
+
+
+@dataclass(frozen=True)
+class _Template:
+    methods: tuple[str, ...]
+    scenarios: tuple[str, ...]
+    description: str
+    cooperative: tuple[int, ...] = field(default=())
+
+
+EXPERIMENTS: dict[str, _Template] = {
+    "table3": _Template(
+        ("mprs", "none", "masac", "qmix", "scanline", "greedy"),
+        ("4v6",),
+        "Table 3 / Figs. 13-14: MPRS-MAPPO vs MAPPO, MASAC, QMIX, Scanline and the greedy belief planner on 4v6",
+    ),
+    "table5": _Template(
+        ("mprs", "no_warmup", "fixed", "edge", "pmax", "pcov", "none"),
+        ("4v6",),
+        "Table 5 / Fig. 15: the ablations of Table 4 on 4v6",
+    ),
+    "table6": _Template(
+        ("mprs",),
+        ("4v6",),
+        "Table 6: cooperative (trained MPRS-MAPPO) vs random UAVs on 4v6",
+        cooperative=(4, 3, 2, 1),
+    ),
+    "fig10": _Template(("mprs",), ("4v6",), "Figs. 9-10: MPRS-MAPPO training curves and fusion weights on 4v6"),
+    "fig12": _Template(("mprs",), ("2v3", "4v6", "6v9"), "Fig. 12: MPRS-MAPPO at three task scales"),
+}
+"""The ready experiments; :func:`experiment` turns one into an :class:`ExperimentSpec`."""
+
+
+def experiment(
+    name: str,
+    quick: bool = True,
+    budget: int | None = None,
+    seeds: int | Sequence[int] | None = None,
+    eval_every: int | None = None,
+    eval_episodes: int | None = None,
+    methods: Sequence[str] | None = None,
+    **fields: Any,
+) -> ExperimentSpec:
+    """A ready experiment of :data:`EXPERIMENTS` at the quick (default) or full budget, with overrides.
+
+    >>> spec = experiment("table5", budget=200_000, seeds=3)      # 7 methods x 3 seeds
+    >>> len(spec.runs())
+    21
+
+    :param name: ``table3``, ``table5``, ``table6``, ``fig10`` or ``fig12``
+    :param quick: :data:`QUICK` (True) or :data:`FULL` (False) defaults
+    :param budget: agent-steps per run (default: the budget's)
+    :param seeds: a count ``n`` (seeds ``0..n-1``) or the seeds themselves
+    :param eval_every: agent-steps between evaluations (default: ``budget // eval_points``)
+    :param eval_episodes: episodes per evaluation
+    :param methods: a subset of the experiment's methods (or any methods) instead of its own
+    :param fields: any other :class:`ExperimentSpec` field (``n_envs``, ``scenarios``, ``cooperative``,
+        ``env_overrides``, ...), replacing the experiment's own
+    :return: the :class:`ExperimentSpec`
+    """
+    if name not in EXPERIMENTS:
+        raise ValueError(f"unknown experiment {name!r}; choose one of {sorted(EXPERIMENTS)}")
+    template = EXPERIMENTS[name]
+    defaults = QUICK if quick else FULL
+    budget = defaults.budget if budget is None else budget
+    _check_int("experiment", "budget", budget, 1)
+    if seeds is None:
+        seeds = defaults.seeds
+    seed_list = tuple(range(seeds)) if isinstance(seeds, numbers.Integral) and not isinstance(seeds, bool) else seeds
+    if eval_every is None:
+        eval_every = max(1, budget // defaults.eval_points)
+    values: dict[str, Any] = {
+        "name": name,
+        "methods": tuple(template.methods if methods is None else methods),
+        "scenarios": template.scenarios,
+        "seeds": tuple(seed_list),  # type: ignore[arg-type]
+        "budget": budget,
+        "eval_every": eval_every,
+        "eval_episodes": defaults.eval_episodes if eval_episodes is None else eval_episodes,
+        "cooperative": template.cooperative,
+        "description": template.description,
+    }
+    values.update(fields)
+    return ExperimentSpec(**values)

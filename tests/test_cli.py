@@ -1,0 +1,106 @@
+"""The ``sb3-mprs`` command: help, usage errors (exit 2 with the allowed values), and tiny real runs."""
+
+from __future__ import annotations
+
+from typing import get_args
+
+import pytest
+import torch
+
+from sb3_mprs import cli
+from sb3_mprs.cli import SUBCOMMANDS, main
+from sb3_mprs.envs import SCENARIOS
+from sb3_mprs.experiments.spec import EXPERIMENTS, METHODS, TRAINABLE_METHODS
+
+torch.set_num_threads(1)
+
+TINY_WORLD = ["--scenario", "2v3", "--env", "grid_size=6"]
+
+
+def output(capsys) -> str:
+    captured = capsys.readouterr()
+    return captured.out + captured.err
+
+
+def test_cli_choices_match_the_registries():
+    assert get_args(cli.Scenario) == tuple(SCENARIOS)
+    assert get_args(cli.Method) == METHODS
+    assert get_args(cli.TrainableMethod) == TRAINABLE_METHODS
+    assert get_args(cli.ExperimentName) == tuple(EXPERIMENTS)
+
+
+@pytest.mark.parametrize("argv", [["--help"]] + [[name, "--help"] for name in SUBCOMMANDS])
+def test_help_exits_0(argv, capsys):
+    assert main(argv) == 0
+    text = output(capsys)
+    assert "usage: sb3-mprs" in text
+    if argv[0] == "train":
+        assert "training budget in agent-steps" in text  # from the field's docstring
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["train", "--method", "foo"], ["foo", "mprs", "none", "qmix"]),
+        (["train", "--scenario", "9v9"], ["9v9", "2v3", "4v6", "6v9"]),
+        (["train", "--method", "scanline"], ["scanline", "mprs"]),  # heuristics are not trained
+        (["train", "--budget", "0"], ["RunSpec.budget must be >= 1, got 0"]),
+        (["train", "--env", "gridsize=6"], ["gridsize", "grid_size"]),
+        (["train", "--env", "grid_size"], ["KEY=VALUE"]),
+        (["reproduce", "table9"], ["table9", "table3", "table5", "table6", "fig10", "fig12"]),
+        (["reproduce", "table3", "--methods", "mprs", "foo"], ["foo", "scanline"]),
+        (["reproduce", "table3", "--backend", "slurm"], ["slurm", "local", "ray"]),
+        (["reproduce", "table3", "--address", "auto"], ["address is for --backend ray"]),
+        (["evaluate", "missing.zip"], ["missing.zip", "scanline", "greedy", "random"]),
+        (["evaluate", "scanline", "--cooperative", "7"], ["cooperative must be in [0, 4]"]),
+        (["render", "scanline", "--gif", "None", "--png", "None"], ["--gif or --png"]),
+        (["bench", "--workers", "0"], ["workers must be >= 1"]),
+        ([], ["train", "reproduce"]),
+        (["fly"], ["fly", "train", "evaluate"]),
+    ],
+)
+def test_bad_arguments_exit_2_with_the_allowed_values(argv, expected, capsys):
+    assert main(argv) == 2
+    text = " ".join(output(capsys).split())  # undo the help box's line wrapping
+    for piece in expected:
+        assert piece in text, (piece, text)
+
+
+def test_train_evaluate_render_at_a_tiny_budget(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["train", "--method", "mprs", *TINY_WORLD, "--budget", "512", "--n-envs", "2", "--algo", "n_steps=64",
+            "batch_size=128", "--shaping", "warmup_rollouts=1", "--eval-every", "256", "--eval-episodes", "1",
+            "--out-dir", str(out), "--no-progress"]
+    assert main(argv) == 0
+    for name in ("model.zip", "progress.csv", "results.csv", "spec.json"):
+        assert (out / name).stat().st_size > 0, name
+    assert "fusion weights" in output(capsys)
+    assert main(["evaluate", str(out / "model.zip"), *TINY_WORLD, "--episodes", "2", "--cooperative", "1",
+                 "--out", str(tmp_path / "episodes.csv")]) == 0
+    text = output(capsys)
+    assert "detection_rate" in text and "(1 of 2 UAVs)" in text
+    assert (tmp_path / "episodes.csv").read_text().startswith("seed,")
+    assert main(["render", "greedy", *TINY_WORLD, "--gif", str(tmp_path / "e.gif"), "--png",
+                 str(tmp_path / "t.png")]) == 0
+    assert (tmp_path / "e.gif").stat().st_size > 0 and (tmp_path / "t.png").stat().st_size > 0
+
+
+def test_reproduce_tiny_table6_then_resume(tmp_path, capsys):
+    argv = ["reproduce", "table6", "--budget", "512", "--seeds", "0", "--n-envs", "1", "--eval-every", "512",
+            "--eval-episodes", "1", "--env", "grid_size=6", "--workers", "0", "--out-dir", str(tmp_path / "out"),
+            "--report-dir", str(tmp_path / "results"), "--no-progress"]
+    assert main(argv) == 0
+    assert "5 run(s) executed" in output(capsys)  # the model, then 4 cooperation counts
+    report = (tmp_path / "results" / "table6.md").read_text()
+    assert "Cooperative UAVs" in report and "451.43" in report  # the paper's 4-of-4 return beside ours
+    assert main(argv) == 0
+    assert "0 run(s) executed" in output(capsys)
+
+
+def test_reproduce_ray_without_ray_is_a_usage_error(monkeypatch, tmp_path, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)
+    assert main(["reproduce", "table6", "--budget", "512", "--seeds", "0", "--backend", "ray", "--out-dir",
+                 str(tmp_path), "--no-report", "--no-progress"]) == 2
+    assert "pip install sb3_mprs[ray]" in output(capsys)

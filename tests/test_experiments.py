@@ -1,0 +1,324 @@
+"""Experiment infrastructure: specs, rows, the runner (local / Ray, resuming, crash safety), reports."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from sb3_mprs.experiments import (
+    EXPERIMENTS,
+    ExperimentError,
+    ExperimentSpec,
+    RunSpec,
+    experiment,
+    is_finished,
+    load_rows,
+    rolling_std,
+    run_dir,
+    run_experiment,
+    run_one,
+)
+from sb3_mprs.experiments import report as report_mod
+from sb3_mprs.experiments import runner as runner_mod
+from sb3_mprs.experiments.metrics import ROW_FIELDS
+
+torch.set_num_threads(1)
+
+TINY = {
+    "budget": 2048,
+    "eval_every": 1024,
+    "eval_episodes": 2,
+    "n_envs": 2,
+    "scenarios": ("2v3",),
+    "env_overrides": {"grid_size": 6},
+    "algo_overrides": {"n_steps": 64, "batch_size": 128},
+    "shaping_overrides": {"warmup_rollouts": 2},
+}
+"""A tiny world and budget: 2 UAVs, 3 targets on a 6 x 6 map, 8 rollouts of 256 agent-steps."""
+
+
+def tiny(name: str = "table3", **changes) -> ExperimentSpec:
+    return experiment(name, **{**TINY, **changes})
+
+
+def tiny_run(**changes) -> RunSpec:
+    values = {"method": "none", "scenario": "2v3", "seed": 0, "budget": 2048, "eval_every": 1024, "eval_episodes": 2,
+              "n_envs": 2, "env_overrides": {"grid_size": 6}, "algo_overrides": {"n_steps": 64, "batch_size": 128}}
+    values.update(changes)
+    return RunSpec(**values)
+
+
+# ------------------------------------------------------------------------------ specs
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"method": "foo"}, "RunSpec.method must be one of"),
+        ({"scenario": "9v9"}, "RunSpec.scenario must be one of"),
+        ({"budget": 0}, "RunSpec.budget must be >= 1, got 0"),
+        ({"eval_episodes": 0}, "RunSpec.eval_episodes must be >= 1"),
+        ({"std_window": 1}, "RunSpec.std_window must be >= 2"),
+        ({"cooperative": 3}, "RunSpec.cooperative must be in [0, 2], got 3"),
+        ({"method": "scanline", "cooperative": 1, "algo_overrides": {}}, "RunSpec.cooperative needs a learned method"),
+        ({"env_overrides": {"gridsize": 6}}, "unknown key(s) ['gridsize']"),
+        ({"algo_overrides": {"lr": 1e-3}}, "unknown key(s) ['lr']"),
+        ({"method": "scanline"}, "algo_overrides applies to learned methods only"),
+        ({"env_overrides": {"grid_size": 1}}, "SearchConfig.grid_size must be in"),
+    ],
+)
+def test_run_spec_validation_names_field_and_range(changes, message):
+    with pytest.raises(ValueError) as info:
+        tiny_run(**changes)
+    assert message in str(info.value)
+
+
+def test_experiment_spec_validation():
+    with pytest.raises(ValueError, match=r"ExperimentSpec.methods: unknown method 'foo'"):
+        experiment("table3", methods=("mprs", "foo"))
+    with pytest.raises(ValueError, match=r"unknown experiment 'table9'; choose one of"):
+        experiment("table9")
+    with pytest.raises(ValueError, match="ExperimentSpec.seeds has duplicates"):
+        experiment("table5", seeds=(0, 0))
+
+
+def test_ready_experiments_expand_and_share_runs():
+    assert set(EXPERIMENTS) == {"table3", "table5", "table6", "fig10", "fig12"}
+    t3, t5, t6, f10, f12 = (experiment(n) for n in ("table3", "table5", "table6", "fig10", "fig12"))
+    assert [len(s.runs()) for s in (t3, t5, t6, f10, f12)] == [6 * 5, 7 * 5, 4 * 5, 5, 3 * 5]
+    assert t3.budget == t5.budget == 1_000_000 and t3.eval_every == 40_000
+    ids = {name: {r.run_id for r in s.runs()} for name, s in (("t3", t3), ("t5", t5), ("f10", f10), ("f12", f12))}
+    # the same MPRS-MAPPO runs serve Tables 3, 5 and 6 and Figs. 10 and 12: computed once
+    assert ids["f10"] <= ids["t3"] and ids["f10"] <= ids["t5"] and ids["f10"] <= ids["f12"]
+    assert {r.training_spec().run_id for r in t6.runs()} == ids["f10"]
+    assert {r.cooperative for r in t6.runs()} == {4, 3, 2, 1}
+    full = experiment("table3", quick=False, budget=500, seeds=(3, 4))
+    assert full.budget == 500 and full.seeds == (3, 4) and full.eval_episodes == 50
+
+
+def test_run_spec_round_trip_and_id():
+    spec = tiny_run(algo_overrides={"n_steps": 64, "policy_kwargs": {"net_arch": [32, 32]}})
+    again = RunSpec.from_dict(json.loads(json.dumps(spec.to_dict())))
+    assert again == spec and again.run_id == spec.run_id and hash(again) == hash(spec)
+    assert spec.algo_kwargs() == {"n_steps": 64, "policy_kwargs": {"net_arch": [32, 32]}}
+    assert spec.run_id.startswith("none-2v3-s0-") and spec.replace(seed=1).run_id != spec.run_id
+    assert spec.replace(algo_overrides={"n_steps": 32}).run_id != spec.run_id
+
+
+def test_rolling_std_by_hand():
+    # sample std (ddof=1) of the last min(window, i+1) points, None at the first
+    assert rolling_std([1.0, 3.0, 5.0, 5.0], window=2) == [None, pytest.approx(np.sqrt(2)), pytest.approx(np.sqrt(2)),
+                                                            0.0]
+    assert rolling_std([2.0, 4.0, 6.0], window=10) == [None, pytest.approx(np.sqrt(2)), pytest.approx(2.0)]
+    with pytest.raises(ValueError, match="window must be >= 2"):
+        rolling_std([1.0], window=1)
+
+
+# ------------------------------------------------------------------------------ running
+@pytest.fixture(scope="module")
+def local_run(tmp_path_factory):
+    """The tiny Table 3 (MAPPO + Scanline, 2 seeds) run once with a pool of 2 spawned workers."""
+    out = tmp_path_factory.mktemp("local")
+    spec = tiny(methods=("none", "scanline"), seeds=2)
+    return spec, out, run_experiment(spec, out, backend="local", workers=2, progress=False)
+
+
+def test_local_backend_end_to_end(local_run):
+    spec, out, result = local_run
+    assert sorted(result.executed) == sorted(r.run_id for r in spec.runs())
+    assert result.skipped == {}
+    learned = [r for r in result.rows if r["method"] == "none"]
+    # evaluations at 0, 1024 and 2048 agent-steps for each seed
+    assert sorted({r["timesteps"] for r in learned}) == [0, 1024, 2048] and len(learned) == 6
+    assert all(set(r) == set(ROW_FIELDS) for r in result.rows)
+    assert [r["return_std"] is None for r in learned if r["seed"] == 0] == [True, False, False]
+    heuristic = [r for r in result.rows if r["method"] == "scanline"]
+    assert len(heuristic) == 2 and all(r["timesteps"] == 0 and r["return_std"] is None for r in heuristic)
+    for run in spec.runs():
+        folder = run_dir(out, run)
+        assert (folder / "done.json").is_file() and (folder / "results.csv").is_file()
+        assert not folder.with_name(folder.name + ".partial").exists()
+        if run.method == "none":
+            assert (folder / "model.zip").stat().st_size > 0 and (folder / "progress.csv").stat().st_size > 0
+    assert (out / "table3" / "results.csv").is_file()
+
+
+def test_resume_skips_finished_runs(local_run):
+    spec, out, first = local_run
+    again = run_experiment(spec, out, workers=2, progress=False)
+    assert again.executed == []
+    assert again.rows == first.rows
+
+
+def test_same_spec_same_rows_in_another_process(local_run, tmp_path):
+    spec, _, first = local_run
+    second = run_experiment(spec, tmp_path, workers=0, progress=False)  # in this process, fresh folder
+    assert len(second.executed) == len(spec.runs())
+    assert second.rows == first.rows
+
+
+def test_ray_backend_gives_the_same_rows(local_run, tmp_path):
+    pytest.importorskip("ray", reason="the Ray backend is the optional extra sb3_mprs[ray] (pip install ray)")
+    spec, _, first = local_run
+    result = run_experiment(spec, tmp_path, backend="ray", workers=2, progress=False)
+    assert sorted(result.executed) == sorted(r.run_id for r in spec.runs())
+    assert result.rows == first.rows
+
+
+def test_ray_missing_gives_install_hint(monkeypatch, tmp_path):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    with pytest.raises(ImportError, match=r"pip install sb3_mprs\[ray\]"):
+        run_experiment(tiny(methods=("scanline",), seeds=1), tmp_path, backend="ray", progress=False)
+
+
+_KILL = """
+import json, os, signal, sys
+from sb3_mprs.experiments import callbacks, runner
+from sb3_mprs.experiments.spec import RunSpec
+
+spec, out, point = RunSpec.from_dict(json.loads(sys.argv[1])), sys.argv[2], sys.argv[3]
+
+def die():
+    os.kill(os.getpid(), signal.SIGKILL)
+
+if point == "training":  # during training, at the second evaluation
+    evaluate_now = callbacks.PeriodicEvalCallback.evaluate_now
+    def patched(self):
+        if self.rows:
+            die()
+        return evaluate_now(self)
+    callbacks.PeriodicEvalCallback.evaluate_now = patched
+else:  # results.csv written, the marker not yet
+    write_json = runner.atomic_write_json
+    def patched(path, data):
+        if os.path.basename(path) == "done.json":
+            die()
+        return write_json(path, data)
+    runner.atomic_write_json = patched
+runner.run_one(spec, out)
+"""
+
+
+def test_killed_run_leaves_no_result_and_is_redone(tmp_path):
+    # two workers killed with SIGKILL: one during training (second evaluation), one after writing
+    # results.csv but before the marker; both in parallel to keep the test short
+    spec = tiny_run()
+    points = {"training": tmp_path / "training", "before_marker": tmp_path / "before_marker"}
+    procs = {
+        point: subprocess.Popen([sys.executable, "-c", _KILL, json.dumps(spec.to_dict()), str(out), point],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for point, out in points.items()
+    }
+    for point, proc in procs.items():
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == -9, (point, err)
+    for point, out in points.items():
+        final = run_dir(out, spec)
+        partial = final.with_name(final.name + ".partial")
+        assert not final.exists() and not is_finished(out, spec), point
+        assert partial.is_dir() and not (partial / "done.json").exists(), point
+        assert (partial / "results.csv").exists() == (point == "before_marker")
+        with pytest.raises(FileNotFoundError, match="has not finished"):
+            load_rows(out, spec)
+    # a rerun starts from scratch and completes
+    out = points["training"]
+    rows = run_one(spec, out)
+    assert [r["timesteps"] for r in rows] == [0, 1024, 2048]
+    final = run_dir(out, spec)
+    assert is_finished(out, spec) and not final.with_name(final.name + ".partial").exists()
+    marker = json.loads((final / "done.json").read_text())
+    assert marker["n_rows"] == 3 and marker["run_id"] == spec.run_id
+
+
+def test_failed_run_is_reported_and_resumed(monkeypatch, tmp_path):
+    spec = tiny(methods=("none", "scanline"), seeds=1)
+    real = runner_mod._train_learned
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("simulated crash")
+
+    monkeypatch.setattr(runner_mod, "_train_learned", broken)
+    with pytest.raises(ExperimentError, match="simulated crash") as info:
+        run_experiment(spec, tmp_path, workers=0, progress=False)
+    assert list(info.value.failures) == [spec.runs()[0].run_id]
+    assert is_finished(tmp_path, spec.runs()[1])  # the heuristic run finished and is kept
+    monkeypatch.setattr(runner_mod, "_train_learned", real)
+    result = run_experiment(spec, tmp_path, workers=0, progress=False)
+    assert result.executed == [spec.runs()[0].run_id]
+
+
+def test_cooperation_runs_train_their_model_first(tmp_path):
+    spec = tiny("table6", cooperative=(2, 1, 0), seeds=1)
+    result = run_experiment(spec, tmp_path, workers=0, progress=False)
+    source = spec.runs()[0].training_spec()
+    assert result.executed == [source.run_id] + [r.run_id for r in spec.runs()]
+    assert [r["cooperative"] for r in result.rows] == [2, 1, 0]
+    assert all(r["kind"] == "cooperation" and r["timesteps"] == 2048 for r in result.rows)
+    # the whole team flying the model scores as the model's own final evaluation
+    model_final = run_one(source, tmp_path)[-1]
+    assert result.rows[0]["global_return"] == model_final["global_return"]
+
+
+def test_benchmarl_runs_are_skipped_when_missing(monkeypatch, tmp_path):
+    from sb3_mprs.baselines import benchmarl_bridge
+
+    monkeypatch.setattr(benchmarl_bridge, "benchmarl_available", lambda: False)
+    spec = tiny(methods=("qmix", "scanline"), seeds=1)
+    result = run_experiment(spec, tmp_path, workers=0, progress=False)
+    assert [r["method"] for r in result.rows] == ["scanline"]
+    (reason,) = result.skipped.values()
+    assert "qmix" in reason and "BenchMARL is not installed" in reason
+
+
+def test_benchmarl_runs_use_the_bridge(monkeypatch, tmp_path):
+    from sb3_mprs.baselines import RandomPolicy, benchmarl_bridge
+
+    calls = []
+
+    def fake_train(algorithm, config, agent_steps, seed, save_dir, experiment_overrides):
+        calls.append((algorithm, agent_steps, seed))
+        policy = RandomPolicy(config, seed=seed)
+        policy.agent_steps = agent_steps  # type: ignore[attr-defined]
+        return policy
+
+    monkeypatch.setattr(benchmarl_bridge, "benchmarl_available", lambda: True)
+    monkeypatch.setattr(benchmarl_bridge, "train_benchmarl", fake_train)
+    spec = tiny(methods=("masac",), seeds=1)
+    result = run_experiment(spec, tmp_path, workers=0, progress=False)
+    assert calls == [("masac", 2048, 0)]
+    (row,) = result.rows
+    assert row["kind"] == "benchmarl" and row["timesteps"] == 2048 and row["return_std"] is None
+
+
+# ------------------------------------------------------------------------------ reports
+def test_report_tables_and_figures(local_run, tmp_path):
+    spec, out, _ = local_run
+    path = report_mod.write_report(spec, out, tmp_path / "results")
+    text = path.read_text()
+    assert path.name == "table3.md"
+    assert "| MAPPO |" in text and "| Scanline |" in text and "406.85" in text  # the paper's MAPPO return
+    assert "last 10 evaluation" in text
+    assert "†" in text  # Scanline is deterministic: its CI is over episodes
+    for png in ("table3_2v3_curves.png", "table3_trajectories.png"):
+        assert (tmp_path / "results" / png).stat().st_size > 10_000, png
+    assert not list((tmp_path / "results").glob(".*"))  # no temporary file left
+
+
+def test_report_of_ablations_cooperation_weights_and_scales(tmp_path):
+    rows = []
+    for name, changes in (("table5", {"methods": ("mprs", "none")}), ("table6", {"cooperative": (2, 1)}),
+                          ("fig10", {}), ("fig12", {"scenarios": ("2v3",)})):
+        spec = tiny(name, seeds=1, **changes)
+        rows = run_experiment(spec, tmp_path / "out", workers=0, progress=False).rows
+        path = report_mod.write_report(spec, tmp_path / "out", tmp_path / "results", rows=rows)
+        text = path.read_text()
+        expected = {"table5": "ΔReturn (%)", "table6": "Cooperative UAVs", "fig10": "Final weight (%)",
+                    "fig12": "| 2v3 |"}[name]
+        assert expected in text, (name, text)
+    assert {p.name for p in (tmp_path / "results").glob("*.png")} >= {
+        "table5_2v3_curves.png", "fig10_weights.png", "fig10_curves.png", "fig12_curves.png"}
+    assert rows and os.path.exists(tmp_path / "results" / "fig12.md")
