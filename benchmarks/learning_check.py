@@ -67,8 +67,9 @@ def main() -> None:
             wall += time.perf_counter() - start
             episodes += evaluate(model, args.scenario, n_episodes=args.episodes, seed=10_000).episodes
         res = summarise(episodes)
-        det = f"{res['detection_rate']['mean']:.3f} [{res['detection_rate']['ci_low']:.3f}, {res['detection_rate']['ci_high']:.3f}]"
-        ret = f"{res['global_return']['mean']:.1f} [{res['global_return']['ci_low']:.1f}, {res['global_return']['ci_high']:.1f}]"
+        d, r = res["detection_rate"], res["global_return"]
+        det = f"{d['mean']:.3f} [{d['ci_low']:.3f}, {d['ci_high']:.3f}]"
+        ret = f"{r['mean']:.1f} [{r['ci_low']:.1f}, {r['ci_high']:.1f}]"
         print(f"{spec:<44}{det:>26}{ret:>30}{wall:>9.0f}", flush=True)
 
 

@@ -158,7 +158,9 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
                     f"(keys: {keys}); build the env with sb3_mprs.make_vec_env"
                 )
         if kwargs.get("share_features_extractor", False):
-            raise ValueError("CentralisedCriticPolicy needs share_features_extractor=False (actor and critic read different keys)")
+            raise ValueError(
+                "CentralisedCriticPolicy needs share_features_extractor=False (actor and critic read different keys)"
+            )
         kwargs["share_features_extractor"] = False
         kwargs.setdefault("features_extractor_class", KeyFlattenExtractor)
         kwargs.setdefault("features_extractor_kwargs", {"key": actor_key})

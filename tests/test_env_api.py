@@ -397,7 +397,7 @@ def test_pettingzoo_registry():
     aec.reset(seed=0)
     assert aec.unwrapped.config.max_steps == 7  # max_cycles became max_steps
     steps = 0
-    for agent in aec.agent_iter():
+    for _agent in aec.agent_iter():
         _, _, term, trunc, _ = aec.last()
         aec.step(None if term or trunc else 0)
         steps += 1

@@ -192,8 +192,8 @@ def test_shaped_reading_uses_buffer_advantages_and_base_reading_removes_shaping(
     assert np.array_equal(shaped_adv, shaped_buf)
     assert not np.allclose(base_adv, base_buf)  # shaping was active, so removing it changes the GAE
 def test_shaping_needs_search_env():
-    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
     import gymnasium
+    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
 
     env = sb3_make_vec_env(lambda: gymnasium.wrappers.TransformObservation(
         gymnasium.make("CartPole-v1"), lambda o: {"local": o, "state": o},

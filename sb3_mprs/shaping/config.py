@@ -128,6 +128,8 @@ def resolve_preset(shaping: str | ShapingConfig | None) -> tuple[ShapingConfig, 
         return shaping, None
     if isinstance(shaping, str):
         if shaping not in PRESETS:
-            raise ValueError(f"unknown shaping preset {shaping!r}; choose one of {sorted(PRESETS)} or pass a ShapingConfig")
+            raise ValueError(
+                f"unknown shaping preset {shaping!r}; choose one of {sorted(PRESETS)} or pass a ShapingConfig"
+            )
         return PRESETS[shaping]
     raise TypeError(f"shaping must be a preset name or a ShapingConfig, got {type(shaping).__name__}")
