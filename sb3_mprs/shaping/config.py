@@ -48,10 +48,11 @@ class ShapingConfig:
 
     Why ``"base"``: the shaped reward carries ``-k * phi(s_t)`` in every step, and GAE passes it to
     ``A_t`` until the critic has absorbed the potential (PBRS: ``V' = V - k * phi``).  So the shaped
-    advantage is anti-correlated with every potential by construction: measured on 2v3
-    (``warmup_rollouts=10``, 60 rollouts) every rho stayed in [-0.65, -0.35], Algorithm 1 clipped
-    them all to 0 and never moved a weight.  With base advantages rho ranged over about +-0.15 and
-    the weights moved (pmax 0.54, pcov 0.42, edge 0.04 after 50 updates)."""
+    advantage is anti-correlated with every potential by construction: measured with
+    ``benchmarks/advantage_reading.py`` (2v3, ``warmup_rollouts=10``, 60 rollouts) every rho stayed
+    in [-0.73, -0.26], Algorithm 1 clipped them all to 0 and never moved a weight.  With base
+    advantages rho ranged over about +-0.17 and the weights moved (pmax 0.54, pcov 0.42, edge 0.04
+    after 47 updates)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.fields, str):
