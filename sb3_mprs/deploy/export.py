@@ -32,7 +32,6 @@ import importlib.util
 import io
 import json
 import os
-import uuid
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -43,6 +42,7 @@ import numpy as np
 import torch as th
 from torch import nn
 
+from sb3_mprs._files import atomic_write
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.envs.state import LocalLayout
 from sb3_mprs.policies import CentralisedCriticPolicy, KeyFlattenExtractor
@@ -182,9 +182,13 @@ def export_actor(
     path = Path(path)
     example = th.zeros(2, obs_size, dtype=th.float32)
     if format == "torchscript":
-        _atomic_write(path, lambda tmp: _save_torchscript(actor, example, metadata, tmp))
+        atomic_write(path, lambda tmp: _save_torchscript(actor, example, metadata, Path(tmp)), create_parents=False)
     else:
-        _atomic_write(path, lambda tmp: _save_onnx(actor, example, metadata, tmp, dynamo, opset_version))
+        atomic_write(
+            path,
+            lambda tmp: _save_onnx(actor, example, metadata, Path(tmp), dynamo, opset_version),
+            create_parents=False,
+        )
     return path
 
 
@@ -346,18 +350,6 @@ def _check_same_distribution(actor: LocalActor, policy: CentralisedCriticPolicy,
             f"(max |dlog p| = {float((mine - theirs).abs().max()):.3g}); was forward_actor or the action "
             "head overridden?"
         )
-
-
-def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    if not path.parent.is_dir():
-        raise FileNotFoundError(f"folder {str(path.parent)!r} of {str(path)!r} does not exist")
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
 
 
 def _save_torchscript(actor: LocalActor, example: th.Tensor, metadata: dict[str, Any], tmp: Path) -> None:

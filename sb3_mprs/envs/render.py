@@ -32,7 +32,6 @@ so a failed save never leaves a partial file.
 from __future__ import annotations
 
 import os
-import tempfile
 import weakref
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -50,6 +49,7 @@ from matplotlib.markers import MarkerStyle
 from matplotlib.path import Path as MplPath
 from matplotlib.transforms import Affine2D
 
+from sb3_mprs._files import atomic_write
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.envs.kinematics import N_HEADINGS
 
@@ -433,25 +433,6 @@ class HumanRenderer:
 
 
 # ---------------------------------------------------------------------------------------- files
-def _atomic_write(path: str | os.PathLike, write: Callable[[str], None]) -> Path:
-    """Call ``write(tmp)`` on a temporary file next to ``path``, then move it onto ``path``.
-
-    The parent directories are created; on any error the temporary file is removed and ``path``
-    is left as it was.
-    """
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
-
-
 def _check_frame(frame: Any, name: str = "frame") -> np.ndarray:
     array = np.asarray(frame)
     if array.dtype != np.uint8 or array.ndim != 3 or array.shape[2] != 3:
@@ -472,7 +453,7 @@ def save_frame(frame: np.ndarray, path: str | os.PathLike) -> Path:
     from PIL import Image
 
     image = Image.fromarray(_check_frame(frame))
-    return _atomic_write(path, lambda tmp: image.save(tmp, format="PNG"))
+    return atomic_write(path, lambda tmp: image.save(tmp, format="PNG"))
 
 
 def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike, fps: float = 5) -> Path:
@@ -502,7 +483,7 @@ def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike, fps: float =
     def write(tmp: str) -> None:
         images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=duration, loop=0)
 
-    return _atomic_write(path, write)
+    return atomic_write(path, write)
 
 
 def save_trajectory_png(env: Any, path: str | os.PathLike, dpi: float = 200.0) -> Path:
