@@ -21,7 +21,19 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
-PAGES = ("index", "quickstart", "env", "mprs_ppo", "math", "results", "api", "misc/changelog")
+PAGES = (
+    "index",
+    "quickstart",
+    "env",
+    "mprs_ppo",
+    "math",
+    "baselines",
+    "experiments",
+    "deployment",
+    "results",
+    "api",
+    "misc/changelog",
+)
 
 needs_sphinx = pytest.mark.skipif(
     importlib.util.find_spec("sphinx") is None or importlib.util.find_spec("myst_parser") is None,
@@ -66,11 +78,67 @@ def test_key_pages_are_built(html_dir: Path) -> None:
         "envs.render.record_episode",
         "evaluation.evaluate",
         "envs.belief.update_at",
+        "experiments.spec.ExperimentSpec",
+        "experiments.runner.run_experiment",
+        "experiments.metrics.rolling_std",
+        "experiments.report.write_report",
+        "cli.Reproduce",
+        "deploy.export.export_actor",
+        "deploy.mission.SearchMission",
+        "baselines.benchmarl_bridge.train_benchmarl",
     ):
         assert f'id="sb3_mprs.{name}"' in api, name
     algo = (html_dir / "mprs_ppo.html").read_text(encoding="utf-8")
     for name in ("MPRSPPO", "MPRSPPO.learn", "ShapingConfig", "ShapingConfig.advantage"):
         assert f'id="sb3_mprs.{name}"' in algo, name
+
+
+@needs_sphinx
+def test_every_source_page_is_built(html_dir: Path) -> None:
+    """Every Markdown page under docs/ (the generated reports in docs/results/ included) became a page.
+
+    Sphinx's -W already fails on a page outside every toctree; this also catches one it skipped.
+    """
+    sources = [p for p in DOCS.rglob("*.md") if "_build" not in p.relative_to(DOCS).parts]
+    missing = [
+        str(p.relative_to(DOCS)) for p in sources if not (html_dir / p.relative_to(DOCS)).with_suffix(".html").is_file()
+    ]
+    assert not missing, missing
+    # the results page links exactly the reports present
+    results = (html_dir / "results.html").read_text(encoding="utf-8")
+    for report in sorted((DOCS / "results").glob("*.md")):
+        assert f'href="results/{report.stem}.html' in results, report.name
+
+
+@needs_sphinx
+def test_cli_reference_matches_the_help(html_dir: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    """The subcommands and options the command-line tables list are those ``sb3-mprs --help`` prints."""
+    sys.path.insert(0, str(DOCS / "_ext"))
+    try:
+        import sb3_mprs_docs
+    finally:
+        sys.path.remove(str(DOCS / "_ext"))
+    from sb3_mprs import cli
+
+    monkeypatch.setenv("COLUMNS", "250")  # no wrapped option names
+
+    def help_text(*argv: str) -> str:
+        assert cli.main([*argv, "--help"]) == 0
+        return " ".join(re.sub("[\u2500-\u257f]", " ", capsys.readouterr().out).split())  # no box drawing
+
+    top = help_text()
+    listed = re.search(r"\{([a-z,]+)\}", top)
+    assert listed is not None, top
+    assert listed.group(1).split(",") == list(cli.SUBCOMMANDS)
+    page = " ".join(_text(html_dir / "experiments.html").split())
+    for name in cli.SUBCOMMANDS:
+        assert f"sb3-mprs {name}" in page, name
+        text = help_text(name)
+        for opt in sb3_mprs_docs.cli_options(name):
+            assert opt["flag"] in page, (name, opt["flag"])
+            if not opt["positional"]:
+                assert opt["flag"] in text, (name, opt["flag"])
+                assert opt["default"] == "(none)" or f"(default: {opt['default']})" in text, (name, opt)
 
 
 @needs_sphinx

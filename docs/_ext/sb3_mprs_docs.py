@@ -4,20 +4,31 @@
   first paragraph of each field's docstring, read from the code (so the table cannot drift);
 - ``.. scenario-table::``: the named scenarios of :data:`sb3_mprs.envs.config.SCENARIOS`;
 - ``.. preset-table::``: the shaping presets of :data:`sb3_mprs.shaping.config.PRESETS`;
+- ``.. experiment-table::`` / ``.. budget-table::``: the ready experiments of
+  :data:`sb3_mprs.experiments.spec.EXPERIMENTS` and the budgets ``QUICK`` / ``FULL``;
+- ``.. cli-commands::`` / ``.. cli-options:: <subcommand>``: the subcommands of ``sb3-mprs`` and the
+  options of one, read from the option dataclasses of :mod:`sb3_mprs.cli` (what ``--help`` shows);
+- ``.. results-reports::``: a toctree of the reports ``sb3-mprs reproduce`` wrote to ``docs/results/``
+  (only those present, so the build passes before any exists) and the command of each missing one;
 - the ``source`` role: ``{source}`sb3_mprs/vec_env.py``` (optionally ``path::Qualified.name``)
   links to the page ``sphinx.ext.viewcode`` renders for that file; an unknown file is a warning;
 - a ``missing-reference`` handler that resolves a Python cross-reference to a *re-exported* name
   (``sb3_mprs.MPRSPPO``, ``sb3_mprs.envs.SearchConfig``, or ``SearchConfig`` inside a module that
   imports it) to the place where the object is documented.
 
-The three table directives emit reST, so use them inside ``{eval-rst}`` blocks of a MyST page.
+The table directives emit reST, so use them inside ``{eval-rst}`` blocks of a MyST page.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import glob
 import importlib
 import os
+import pathlib
+import re
+import types
+import typing
 from typing import Any
 
 from docutils import nodes
@@ -172,6 +183,211 @@ class PresetTable(_TableDirective):
         return self._parse(_list_table(header, rows), "sb3_mprs.shaping.config")
 
 
+# ------------------------------------------------------------------------- experiments
+class ExperimentTable(_TableDirective):
+    """``.. experiment-table::``: every ready experiment, its methods, scenarios and run count (quick budget)."""
+
+    def run(self) -> list[nodes.Node]:
+        from sb3_mprs.experiments.spec import EXPERIMENTS, METHOD_NAMES, experiment
+
+        rows = []
+        for name, template in EXPERIMENTS.items():
+            spec = experiment(name)
+            runs = spec.runs()
+            trained = {r.training_spec().run_id for r in runs if r.kind != "heuristic"}
+            rows.append(
+                [
+                    f"``{name}``",
+                    template.description,
+                    ", ".join(f"``{m}`` ({METHOD_NAMES.get(m, m)})" for m in template.methods),
+                    ", ".join(f"``{s}``" for s in template.scenarios),
+                    ", ".join(map(str, template.cooperative)) or "(all)",
+                    f"{len(runs)} ({len(trained)} trained)",
+                ]
+            )
+        header = ["target", "reproduces", "methods", "scenarios", "cooperative UAVs", "runs (quick)"]
+        return self._parse(_list_table(header, rows, [9, 30, 30, 9, 9, 13]), "sb3_mprs.experiments.spec")
+
+
+class BudgetTable(_TableDirective):
+    """``.. budget-table::``: the quick and the full budget (``QUICK``, ``FULL``)."""
+
+    def run(self) -> list[nodes.Node]:
+        from sb3_mprs.experiments.spec import FULL, QUICK
+
+        rows = []
+        for flag, name, b in (("(default)", "QUICK", QUICK), ("``--full``", "FULL", FULL)):
+            rows.append(
+                [
+                    f":py:data:`~sb3_mprs.experiments.spec.{name}` {flag}",
+                    f"{b.budget:,}",
+                    f"{b.seeds} (``0..{b.seeds - 1}``)",
+                    f"{b.eval_points} (every {b.budget // b.eval_points:,} agent-steps)",
+                    str(b.eval_episodes),
+                ]
+            )
+        header = ["budget", "agent-steps per training run", "seeds", "evaluation points", "episodes per evaluation"]
+        return self._parse(_list_table(header, rows), "sb3_mprs.experiments.spec")
+
+
+# --------------------------------------------------------------------------------- CLI
+def _unwrap(hint: Any) -> tuple[Any, bool]:
+    """``(type without Annotated, positional?)``."""
+    positional = False
+    if typing.get_origin(hint) is typing.Annotated:
+        base, *extras = typing.get_args(hint)
+        positional = any("Positional" in repr(e) for e in extras)
+        hint = base
+    return hint, positional
+
+
+def _values(hint: Any) -> str:
+    """What an option takes, in words: ``2v3 | 4v6``, ``INT``, ``PATH or None``, ``KEY=VALUE ...``."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin is typing.Literal:
+        return " | ".join(str(a) for a in args)
+    if origin in (typing.Union, types.UnionType) and type(None) in args:
+        rest = [a for a in args if a is not type(None)]
+        return " or ".join([_values(rest[0]) if len(rest) == 1 else " | ".join(map(_values, rest)), "None"])
+    if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+        item = "KEY=VALUE" if args[0] is str else _values(args[0])
+        return f"{item} ..." if typing.get_origin(args[0]) is not typing.Literal else f"({item}) ..."
+    if hint is bool:
+        return "flag"
+    if isinstance(hint, type) and issubclass(hint, pathlib.PurePath):
+        return "PATH"
+    return getattr(hint, "__name__", str(hint)).upper()
+
+
+def _default(value: Any) -> str:
+    if isinstance(value, tuple):
+        return " ".join(map(str, value)) or "(none)"
+    return str(value)
+
+
+def cli_options(name: str) -> list[dict[str, Any]]:
+    """The options of ``sb3-mprs <name>``, in ``--help`` order: ``flag``, ``values``, ``default``, ``doc``.
+
+    Flags are spelled as tyro spells them: ``out_dir`` is ``--out-dir``, a bool ``x`` is
+    ``--x, --no-x``, a positional field is its name in capitals.
+    """
+    from sb3_mprs.cli import SUBCOMMANDS
+
+    cls = SUBCOMMANDS[name]
+    hints = typing.get_type_hints(cls, include_extras=True)
+    attr_docs = ModuleAnalyzer.for_module(cls.__module__).find_attr_docs()
+    out = []
+    for field in dataclasses.fields(cls):
+        hint, positional = _unwrap(hints[field.name])
+        dashed = field.name.replace("_", "-")
+        if positional:
+            flag = field.name.upper()
+        elif hint is bool:
+            flag = f"--{dashed}, --no-{dashed}"
+        else:
+            flag = f"--{dashed}"
+        if field.default is not dataclasses.MISSING:
+            default = _default(field.default)
+        elif field.default_factory is not dataclasses.MISSING:
+            default = _default(field.default_factory())
+        else:
+            default = "(required)"
+        doc = _first_paragraph(attr_docs.get((cls.__qualname__, field.name), []))
+        out.append({"flag": flag, "values": _values(hint), "default": default, "doc": doc, "positional": positional})
+    return out
+
+
+class CliCommands(_TableDirective):
+    """``.. cli-commands::``: the subcommands of ``sb3-mprs`` with their one-line descriptions."""
+
+    def run(self) -> list[nodes.Node]:
+        from sb3_mprs.cli import SUBCOMMANDS
+
+        rows = [
+            [f"``sb3-mprs {name}``", (cls.__doc__ or "").strip().splitlines()[0], f":ref:`options <cli-{name}>`"]
+            for name, cls in SUBCOMMANDS.items()
+        ]
+        return self._parse(_list_table(["subcommand", "what it does", ""], rows, [20, 70, 10]), "sb3_mprs.cli")
+
+
+class CliOptions(_TableDirective):
+    """``.. cli-options:: reproduce``: option | takes | default | meaning of one subcommand."""
+
+    required_arguments = 1
+
+    def run(self) -> list[nodes.Node]:
+        from sb3_mprs.cli import SUBCOMMANDS
+
+        name = self.arguments[0]
+        if name not in SUBCOMMANDS:
+            logger.warning(
+                "cli-options: no subcommand %r (have %s)", name, list(SUBCOMMANDS), location=self.get_location()
+            )
+            return []
+        rows = []
+        for opt in cli_options(name):
+            if not opt["doc"]:
+                logger.warning(
+                    "sb3-mprs %s %s has no docstring for the table", name, opt["flag"], location=self.get_location()
+                )
+            default = "(positional, required)" if opt["positional"] else f"``{opt['default']}``"
+            doc = re.sub(r"(?<![\w`])(--[a-z][a-z-]*)", r"``\1``", opt["doc"])  # --flag, not an en dash
+            rows.append([f"``{opt['flag']}``", f"``{opt['values']}``", default, doc])
+        return self._parse(
+            _list_table(["option", "takes", "default", "meaning"], rows, [22, 20, 14, 44]), "sb3_mprs.cli"
+        )
+
+
+# ------------------------------------------------------------------------------ results
+REPORTS_DIR = "results"
+"""Folder of the generated reports, relative to the docs source folder."""
+
+
+def report_docnames(srcdir: str) -> list[str]:
+    """Docnames of the reports present (``results/<name>``): the ready experiments' order first, then the rest."""
+    from sb3_mprs.experiments.spec import EXPERIMENTS
+
+    found = sorted(
+        os.path.splitext(os.path.basename(p))[0] for p in glob.glob(os.path.join(srcdir, REPORTS_DIR, "*.md"))
+    )
+    order = {name: i for i, name in enumerate(EXPERIMENTS)}
+    found.sort(key=lambda n: (order.get(n, len(order)), n))
+    return [f"{REPORTS_DIR}/{n}" for n in found]
+
+
+class ResultsReports(_TableDirective):
+    """``.. results-reports::``: a toctree of the reports present and, per ready experiment, its report or command."""
+
+    def run(self) -> list[nodes.Node]:
+        from sb3_mprs.experiments.spec import EXPERIMENTS
+
+        present = report_docnames(self.env.srcdir)
+        lines: list[str] = []
+        if present:
+            lines += [".. toctree::", "   :hidden:", ""]  # navigation; the table below links them
+            lines += [f"   {doc}" for doc in present]
+            lines.append("")
+        rows = []
+        for name, template in EXPERIMENTS.items():
+            doc = f"{REPORTS_DIR}/{name}"
+            report = f":doc:`docs/{doc}.md <{doc}>`" if doc in present else "not generated yet"
+            rows.append(
+                [
+                    f"``{name}``",
+                    template.description,
+                    report,
+                    f"``sb3-mprs reproduce {name} --report-dir docs/results``",
+                ]
+            )
+        lines += _list_table(["target", "reproduces", "report", "command"], rows, [9, 41, 15, 35])
+        return self._parse(lines, "sb3_mprs.experiments.spec")
+
+
+def reread_results(app: Sphinx, env, added, changed, removed) -> list[str]:
+    """Re-read the results page on every build: the reports present may have changed without it."""
+    return ["results"] if "results" in env.found_docs else []
+
+
 # ------------------------------------------------------------------------------ {source}
 def source_role(name, rawtext, text, lineno, inliner, options=None, content=None):
     """``{source}`path/to/file.py``` or ``{source}`path/to/file.py::Qualified.name``` -> viewcode page."""
@@ -254,6 +470,12 @@ def setup(app: Sphinx) -> dict[str, Any]:
     app.add_directive("dataclass-table", DataclassTable)
     app.add_directive("scenario-table", ScenarioTable)
     app.add_directive("preset-table", PresetTable)
+    app.add_directive("experiment-table", ExperimentTable)
+    app.add_directive("budget-table", BudgetTable)
+    app.add_directive("cli-commands", CliCommands)
+    app.add_directive("cli-options", CliOptions)
+    app.add_directive("results-reports", ResultsReports)
+    app.connect("env-get-outdated", reread_results)
     app.add_role("source", source_role)
     app.connect("missing-reference", resolve_reexport)
     return {"version": "0.1", "parallel_read_safe": True, "parallel_write_safe": True}
