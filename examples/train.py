@@ -12,17 +12,18 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import torch
 from stable_baselines3.common.logger import configure
 
 from sb3_mprs import MPRSPPO, make_vec_env
-from sb3_mprs.envs import parallel_env
-from sb3_mprs.envs.render import record_episode
 from sb3_mprs.evaluation import evaluate
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from evaluate_and_render import render_model  # noqa: E402  (the sibling example)
 
 
 @dataclass
@@ -66,17 +67,7 @@ def main(args: Args | None = None) -> dict:
         print(f"  {metric:<16} {result.row(metric)}")
     print(f"  fusion weights   {model.fusion_weights()}")
 
-    render_env = parallel_env(args.scenario, render_mode="rgb_array")
-    zeros = np.zeros((render_env.config.n_uavs, render_env.state_space.shape[0]), dtype=np.float32)
-
-    def act(obs: dict, _env) -> dict:
-        local = np.stack([obs[a]["local"] for a in render_env.possible_agents])
-        actions, _ = model.predict({"local": local, "state": zeros}, deterministic=True)
-        return {a: int(u) for a, u in zip(render_env.possible_agents, actions, strict=True)}
-
-    metrics = record_episode(
-        render_env, act, path_gif=out / "episode.gif", path_png=out / "trajectory.png", seed=10_000
-    )
+    metrics = render_model(model, args.scenario, out, seed=10_000)
     print(f"rendered episode: detection rate {metrics['detection_rate']:.2f}; files in {out}/")
     return result.summary
 

@@ -38,3 +38,16 @@ def test_compare_skips_missing_models(missing, capsys):
     compare = load("compare_baselines")
     results = compare.main(["--scenario", "2v3", "--episodes", "2", "--models", missing])
     assert "skipping nowhere.zip" in capsys.readouterr().out and len(results) == 3
+
+
+def test_evaluate_and_render_a_saved_model(tmp_path):
+    from sb3_mprs import MPRSPPO, make_vec_env
+
+    model = MPRSPPO("MlpPolicy", make_vec_env("2v3", n_envs=1, seed=0), n_steps=16, batch_size=32, seed=0)
+    model.save(tmp_path / "m.zip")
+    example = load("evaluate_and_render")
+    result = example.main(
+        ["--model", str(tmp_path / "m.zip"), "--scenario", "2v3", "--episodes", "2", "--out-dir", str(tmp_path / "o")]
+    )
+    assert len(result.episodes) == 2
+    assert (tmp_path / "o" / "episode.gif").stat().st_size > 0 and (tmp_path / "o" / "trajectory.png").exists()
