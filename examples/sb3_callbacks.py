@@ -63,18 +63,14 @@ Writes under ``--out-dir``: ``checkpoints/``, ``eval/evaluations.npz``, ``best/b
 
 from __future__ import annotations
 
-import argparse
-import ast
-import dataclasses
-import inspect
 import re
-import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+import tyro
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv
@@ -115,24 +111,9 @@ class Args:
     """where checkpoints, evaluations, TensorBoard events and models go"""
 
 
-def field_help(cls: type) -> dict[str, str]:
-    """The docstring under each field of a dataclass (what tyro would show in ``--help``)."""
-    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body  # type: ignore[attr-defined]
-    return {
-        node.target.id: str(doc.value.value)
-        for node, doc in zip(body, body[1:], strict=False)
-        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
-        and isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant)
-    }
-
-
 def parse_args(argv: list[str] | None = None) -> Args:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    docs = field_help(Args)
-    for f in dataclasses.fields(Args):
-        parser.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default,
-                            help=f"{docs.get(f.name, '')} (default: {f.default})")
-    return Args(**vars(parser.parse_args(argv)))
+    """``--help`` and flags from the dataclass fields and their docstrings (tyro)."""
+    return tyro.cli(Args, args=argv, description=__doc__)
 
 
 class FusionWeightsRecorder(BaseCallback):
