@@ -78,8 +78,7 @@ class Train:
     """Train one method on a scenario; write model.zip, SB3 logs (progress.csv) and results.csv to --out-dir."""
 
     method: TrainableMethod = "mprs"
-    """method to train: a shaping preset (mprs, no_warmup, fixed, edge, pmax, pcov, none = MAPPO, ippo) or a
-    BenchMARL algorithm (qmix, masac; needs the benchmarl extra)"""
+    """method to train: a shaping preset (mprs, no_warmup, fixed, edge, pmax, pcov, none = MAPPO, ippo) or a BenchMARL algorithm (qmix, masac; needs the benchmarl extra)"""  # noqa: E501
     scenario: Scenario = "4v6"
     """task scale"""
     budget: int = 1_000_000

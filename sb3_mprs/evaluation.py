@@ -27,6 +27,7 @@ METRICS = (
     "false_confirmations",
     "objective",
 )
+"""The per-episode metrics :func:`evaluate` summarises (mean and 95% bootstrap CI each)."""
 
 
 @dataclass(frozen=True)
