@@ -14,6 +14,7 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium
+import numpy as np
 import torch as th
 from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, MlpExtractor
@@ -85,9 +86,11 @@ class PopArtValueHead(nn.Module):
 
     ``V(s) = sigma * (w . h + b) + mu``.  :meth:`update` moves ``(mu, sigma)`` towards the
     statistics of new value targets and rescales ``w, b`` so that every output is unchanged
-    ("preserving outputs precisely", van Hasselt et al. 2016): SB3's value loss then trains the
-    head on targets of unit scale while the values SB3 reads stay in the return's units.  This is
-    the value normalisation of the reference MAPPO (Yu et al. 2022), which SB3 lacks.
+    ("preserving outputs precisely", van Hasselt et al. 2016).  While :attr:`normalized_output`
+    is set (:meth:`MPRSPPO.train <sb3_mprs.MPRSPPO.train>` sets it, together with normalising the
+    buffer's returns and values), the head returns ``w . h + b``, so SB3's value loss is computed
+    on targets of unit scale; everywhere else the values SB3 reads stay in the return's units.
+    This is the value normalisation of the reference MAPPO (Yu et al. 2022), which SB3 lacks.
 
     :param linear: the head SB3 built (``nn.Linear(latent_dim_vf, 1)``)
     :param beta: weight of the old statistics in each update (exponential moving average)
@@ -104,9 +107,15 @@ class PopArtValueHead(nn.Module):
         self.register_buffer("first_moment", th.zeros(1))
         self.register_buffer("second_moment", th.zeros(1))
         self.register_buffer("debias", th.zeros(1))
+        self.normalized_output = False
 
     def forward(self, latent: th.Tensor) -> th.Tensor:
-        return self.linear(latent) * self.sigma + self.mu
+        out = self.linear(latent)
+        return out if self.normalized_output else out * self.sigma + self.mu
+
+    def normalize(self, values: np.ndarray) -> np.ndarray:
+        """Express values in the head's normalised units, ``(v - mu) / sigma``."""
+        return (values - float(self.mu)) / float(self.sigma)
 
     @th.no_grad()
     def update(self, targets: th.Tensor) -> None:

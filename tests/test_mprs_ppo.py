@@ -230,3 +230,38 @@ def test_logged_metrics_reach_csv(tmp_path):
                 "shaping/weight_edge", "shaping/alpha_pmax", "shaping/rho_pcov", "rollout/ep_rew_mean"):
         assert key in keys, key
     assert all(float(r["search/episode_length"]) <= 10 for r in rows if r["search/episode_length"])
+
+
+def test_popart_preserves_outputs_and_normalises_the_value_loss(tmp_path):
+    from sb3_mprs.policies import PopArtValueHead
+
+    model = MPRSPPO("MlpPolicy", tiny_env(), shaping="none", value_norm=True, seed=0, **TINY)
+    head = model.policy.value_net
+    assert isinstance(head, PopArtValueHead)
+    x = th.randn(10, head.linear.in_features)
+    before = head(x)
+    head.update(th.randn(500) * 50 + 200)
+    assert th.allclose(head(x), before, atol=1e-3)  # outputs preserved
+    assert head.mu.item() == pytest.approx(200, abs=15) and head.sigma.item() == pytest.approx(50, abs=10)
+    # SB3's value loss is computed on normalised targets: same run without value_norm logs a loss ~sigma^2 larger
+    losses = {}
+    for value_norm in (False, True):
+        m = MPRSPPO("MlpPolicy", tiny_env(), shaping="none", value_norm=value_norm, seed=0, **TINY)
+        m.set_logger(configure(str(tmp_path / str(value_norm)), ["csv"]))
+        m.learn(16 * 4 * 4)
+        with open(tmp_path / str(value_norm) / "progress.csv") as f:
+            losses[value_norm] = [float(r["train/value_loss"]) for r in csv.DictReader(f) if r["train/value_loss"]]
+    assert np.mean(losses[True]) < np.mean(losses[False]) / 5, losses
+    assert not m.policy.value_net.normalized_output  # restored after train()
+
+
+def test_load_no_shaping_model_onto_generic_env(tmp_path):
+    from sb3_mprs.envs import parallel_env
+    from sb3_mprs.vec_env import pettingzoo_to_vec_env
+
+    model = MPRSPPO("MlpPolicy", tiny_env(), shaping="none", seed=0, **TINY)
+    model.save(tmp_path / "m.zip")
+    generic = pettingzoo_to_vec_env(lambda: parallel_env("2v3", grid_size=8, max_steps=30), n_envs=1)
+    loaded = MPRSPPO.load(tmp_path / "m.zip", env=generic)
+    assert not loaded.shaping.enabled
+    loaded.learn(32)

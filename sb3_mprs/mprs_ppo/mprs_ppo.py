@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any, ClassVar, TypeVar
 
+import numpy as np
 import torch as th
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
@@ -103,19 +104,35 @@ class MPRSPPO(PPO):
             _init_setup_model=_init_setup_model,
             **kwargs,
         )
-        if self.env is not None and self.shaping.enabled and getattr(self.env, "config", None) is None:
+        # (on load, SB3 builds the model with the default preset before restoring the saved one)
+        needs_config = _init_setup_model and self.env is not None and self.shaping.enabled
+        if needs_config and getattr(self.env, "config", None) is None:
             raise ValueError(
                 "MPRSPPO with shaping needs the env from sb3_mprs.make_vec_env (it decodes the global "
                 "state with env.config); pass shaping='none' for other envs"
             )
 
     def train(self) -> None:
-        """SB3's PPO update, after folding this rollout's returns into the value normalisation (if on)."""
-        value_net = getattr(self.policy, "value_net", None)
-        if isinstance(value_net, PopArtValueHead):
-            value_net.update(th.as_tensor(self.rollout_buffer.returns, device=self.device))
-            # the update preserves every output, so the buffer's old values stay valid (value clipping)
-        super().train()
+        """SB3's PPO update; with value normalisation, on normalised value targets.
+
+        The rollout's returns update the PopArt statistics (outputs preserved), the buffer's returns
+        and old values are re-expressed in normalised units, and the head returns normalised values
+        for the duration of SB3's update, so the value loss (and its share of the clipped gradient
+        norm) does not grow with the return's scale.
+        """
+        head = getattr(self.policy, "value_net", None)
+        if not isinstance(head, PopArtValueHead):
+            super().train()
+            return
+        buffer = self.rollout_buffer
+        head.update(th.as_tensor(buffer.returns, device=self.device))
+        buffer.returns = head.normalize(buffer.returns).astype(np.float32)
+        buffer.values = head.normalize(buffer.values).astype(np.float32)
+        head.normalized_output = True
+        try:
+            super().train()
+        finally:
+            head.normalized_output = False
 
     def learn(
         self: SelfMPRSPPO,
