@@ -265,3 +265,27 @@ def test_load_no_shaping_model_onto_generic_env(tmp_path):
     loaded = MPRSPPO.load(tmp_path / "m.zip", env=generic)
     assert not loaded.shaping.enabled
     loaded.learn(32)
+
+
+def test_continued_learn_keeps_cached_potential_of_the_current_state():
+    """Dynamic PBRS across learn() calls: the current state's potential is the one cached with the old weights."""
+    env = make_vec_env("2v3", n_envs=2, seed=1, grid_size=6, max_steps=200, find_reward=0.0, prior_reward_scale=0.0)
+    shaping = ShapingConfig(warmup_rollouts=0, adaptive=False, scale=2.0)
+    model = MPRSPPO("MlpPolicy", env, shaping=shaping, gamma=0.9, seed=0, **TINY)
+    model.learn(16 * 4)
+    cached_obs, cached = model._shaping_cache
+    assert cached_obs is model._last_obs
+    model.fusion_state.alpha = np.array([5.0, 1.0, 1.0])  # new weights from now on
+    rec = Recorder()
+    model.learn(16 * 4, callback=rec, reset_num_timesteps=False)
+    assert rec.first_states is not None and np.array_equal(rec.first_states, cached_obs["state"])
+    layout = StateLayout.from_config(env.config)
+    d = layout.decode(rec.steps[0]["states"][:: env.n_agents])
+    phi = compute_potentials(d.uav_positions, d.beliefs, c0=1.0, steepness=10.0, centre=0.3, support_threshold=0.005)
+    w_new = model.fusion_state.weights
+    first = rec.steps[0]
+    for c in range(env.n_copies):
+        if first["dones"][c * env.n_agents]:
+            continue
+        expected = 2.0 * (0.9 * phi[c] @ w_new - cached[c])  # old state's potential: the cached one
+        assert first["rewards"][c * env.n_agents] == pytest.approx(expected, abs=1e-5)

@@ -158,6 +158,10 @@ class MPRSPPO(PPO):
             progress_bar=progress_bar,
         )
 
+    def _excluded_save_params(self) -> list[str]:
+        # the shaping callback's cache of the current states' potentials is tied to _last_obs
+        return [*super()._excluded_save_params(), "_shaping_cache"]
+
     def fusion_weights(self) -> dict[str, float]:
         """Current fusion weights of the three fields (0 for a field not fused)."""
         weights = dict.fromkeys(FIELDS, 0.0)

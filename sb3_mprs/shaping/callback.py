@@ -95,24 +95,32 @@ class FusionShapingCallback(BaseCallback):
             )
 
     def _on_training_start(self) -> None:
-        self._phi = self._fields_of(self.model._last_obs["state"])  # type: ignore[index]
-        # the fused potential of each copy's current state, cached when the state was visited
-        # (during the warm-up the potential is identically 0)
-        active = self.shaping.enabled and self.state.warmup_done(self.shaping)
-        self._fused = self._phi @ self.state.weights if active else np.zeros(len(self._phi))
+        # The fused potential of each copy's current state, cached when the state was visited (0
+        # during the warm-up).  It is kept on the model between learn() calls, so a continued run
+        # never recomputes an old state's potential with newer weights.
+        last_obs = self.model._last_obs  # type: ignore[attr-defined]
+        cache = getattr(self.model, "_shaping_cache", None)
+        if cache is not None and cache[0] is last_obs:
+            self._fused = cache[1]
+        elif self.shaping.enabled and self.state.warmup_done(self.shaping):
+            self._fused = self._fields_of(last_obs["state"][:: self.n_agents]) @ self.state.weights
+        else:
+            self._fused = np.zeros(len(last_obs["state"]) // self.n_agents)
+
+    def _on_training_end(self) -> None:
+        self.model._shaping_cache = (self.model._last_obs, self._fused)  # type: ignore[attr-defined]
 
     def _on_rollout_start(self) -> None:
         self._active = self.shaping.enabled and self.state.warmup_done(self.shaping)
         self._weights = self.state.weights.copy() if self._active else np.zeros(len(self.shaping.fields))
         self._rollout_phi: list[np.ndarray] = []
         self._rollout_shaping: list[np.ndarray] = []
+        if self._active:  # the field values (weight-free) of the copies' current states
+            self._phi = self._fields_of(self.model._last_obs["state"][:: self.n_agents])  # type: ignore[index]
 
     # --------------------------------------------------------------- each step
     def _fields_of(self, states: np.ndarray) -> np.ndarray:
-        """Potentials ``(n_copies, n_fields)`` of the copies' global states (one row per slot group)."""
-        states = np.asarray(states)[:: self.n_agents]
-        if not self.shaping.enabled:
-            return np.zeros((len(states), 0))
+        """Potentials ``(B, n_fields)`` of ``B`` global states (one per env copy)."""
         decoded = self.layout.decode(states)  # type: ignore[union-attr]
         phi = compute_potentials(
             decoded.uav_positions,
@@ -130,24 +138,21 @@ class FusionShapingCallback(BaseCallback):
         for info in infos[::n]:
             if "search" in info:
                 self._search_buffer.append({k: float(info["search"][k]) for k in SEARCH_METRICS})
-        if not self.shaping.enabled:
+        if not self._active:  # no shaping (preset "none", or the warm-up): rewards untouched
             return True
         new_obs, dones = self.locals["new_obs"], self.locals["dones"]
-        phi_next = self._fields_of(new_obs["state"])  # next states (reset states for finished copies)
+        phi_next = self._fields_of(new_obs["state"][::n])  # next states (reset states for finished copies)
         phi_target = phi_next.copy()  # potential of s' in the shaping term
-        for c in np.flatnonzero(dones[::n]):
-            info = infos[c * n]
-            if info.get("TimeLimit.truncated", False):
-                phi_target[c] = self._fields_of(info["terminal_observation"]["state"][None])[0]
-            else:
-                phi_target[c] = 0.0  # true termination: phi(terminal) = 0
-        if self._active:
-            target = phi_target @ self._weights
-            term = self.shaping.scale * (self.gamma * target - self._fused)
-            self.locals["rewards"] += np.repeat(term, n).astype(self.locals["rewards"].dtype)
-            self._fused = phi_next @ self._weights
-        else:
-            term = np.zeros(len(phi_next))
+        done = np.flatnonzero(dones[::n])
+        if done.size:
+            truncated = np.array([infos[c * n].get("TimeLimit.truncated", False) for c in done], dtype=bool)
+            phi_target[done[~truncated]] = 0.0  # true termination: phi(terminal) = 0
+            if truncated.any():  # truncation: s' is the terminal observation, not a terminal state
+                finals = np.stack([infos[c * n]["terminal_observation"]["state"] for c in done[truncated]])
+                phi_target[done[truncated]] = self._fields_of(finals)
+        term = self.shaping.scale * (self.gamma * (phi_target @ self._weights) - self._fused)
+        self.locals["rewards"] += np.repeat(term, n).astype(self.locals["rewards"].dtype)
+        self._fused = phi_next @ self._weights
         self._rollout_phi.append(self._phi)
         self._rollout_shaping.append(term)
         self._phi = phi_next
@@ -169,7 +174,8 @@ class FusionShapingCallback(BaseCallback):
             ):
                 self.logger.record(f"shaping/weight_{name}", float(w))
                 self.logger.record(f"shaping/alpha_{name}", float(a))
-                self.logger.record(f"shaping/rho_{name}", float(r))
+                if len(self.shaping.fields) > 1:  # one field: nothing to fuse, no correlation computed
+                    self.logger.record(f"shaping/rho_{name}", float(r))
         self.state.rollouts += 1
 
     def _update_weights(self) -> None:

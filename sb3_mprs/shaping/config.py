@@ -46,13 +46,15 @@ class ShapingConfig:
     """Advantages the correlation reads: ``"base"`` (default: GAE of the base reward with the same
     critic) or ``"shaped"`` (the advantages PPO trains on, the paper's literal reading).
 
-    Why ``"base"``: the shaped reward carries ``-k * phi(s_t)`` in every step, and GAE passes it to
-    ``A_t`` until the critic has absorbed the potential (PBRS: ``V' = V - k * phi``).  So the shaped
-    advantage is anti-correlated with every potential by construction: measured with
-    ``benchmarks/advantage_reading.py`` (2v3, ``warmup_rollouts=10``, 60 rollouts) every rho stayed
-    in [-0.73, -0.26], Algorithm 1 clipped them all to 0 and never moved a weight.  With base
-    advantages rho ranged over about +-0.17 and the weights moved (pmax 0.54, pcov 0.42, edge 0.04
-    after 47 updates)."""
+    Both readings are biased, in opposite directions, by how far the one critic has absorbed the
+    potential: the shaped advantage carries about ``-k * Phi(s_t)`` until the critic has learned
+    ``V' = V - k * Phi`` (PBRS), the base reading carries about ``+k * Phi(s_t)`` after that (an
+    unbiased base reading needs a second critic on base returns; not implemented).  Why ``"base"``:
+    measured with ``benchmarks/advantage_reading.py`` (2v3, ``warmup_rollouts=10``, 60 rollouts;
+    ``results/advantage_reading_2v3.txt``) the shaped rho stayed in [-0.73, -0.26] throughout, so
+    the critic had not absorbed the potential, Algorithm 1 clipped every rho to 0 and never moved a
+    weight; the base rho ranged over [-0.17, +0.17] (edge mostly negative, pmax/pcov positive) and
+    the weights moved (pmax 0.54, pcov 0.42, edge 0.04 after 47 updates)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.fields, str):
