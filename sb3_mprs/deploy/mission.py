@@ -333,17 +333,7 @@ class SearchMission:
         z = np.concatenate(z_l, axis=1)
         lin = cells_all[:, 0] * g + cells_all[:, 1]
         unfound = ~self._found
-        ratio_obs = belief.likelihood_ratios(z, pd[None], cfg.p_fa)
-        ratio_obs[~unfound] = 1.0
-        if len(set(lin.tolist())) == lin.size:
-            posterior, post_at = belief.update_at(self._beliefs, lin, ratio_obs)
-        else:  # one cell read more than once: independent readings, the ratios multiply
-            cells_u, inverse = np.unique(lin, return_inverse=True)
-            combined = np.ones((n_t, cells_u.size))
-            for o in range(lin.size):
-                combined[:, inverse[o]] *= ratio_obs[:, o]
-            posterior, post_u = belief.update_at(self._beliefs, cells_u, combined)
-            post_at = post_u[:, inverse]
+        posterior, post_at = belief.observe(self._beliefs, lin, z, pd, cfg.p_fa, unfound)
         confirmed = (z & (post_at >= cfg.eta_exist) & unfound[:, None]).any(axis=1)
         newly = np.flatnonzero(confirmed)
         for j in newly:

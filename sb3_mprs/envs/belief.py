@@ -185,3 +185,33 @@ def update_at(beliefs: np.ndarray, cells: np.ndarray, ratios: np.ndarray) -> tup
     post_at = at * ratios / norm
     out[:, cells] = post_at
     return out.reshape(beliefs.shape), post_at
+
+
+def observe(
+    beliefs: np.ndarray,
+    cells: np.ndarray,
+    z: np.ndarray,
+    p_detect: np.ndarray,
+    p_fa: float,
+    unfound: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The Bayes update for one step's sensor readings (used by the env and the flight bridge).
+
+    :param beliefs: ``(n_targets, G, G)`` prior
+    :param cells: flat indices ``x * G + y`` of the ``k`` readings (a cell may appear more than once)
+    :param z: bool ``(n_targets, k)``, the reading of each target at each cell
+    :param p_detect: ``(k,)`` detection probability of each reading
+    :param p_fa: false-alarm probability
+    :param unfound: bool ``(n_targets,)``; found targets' maps are left as they are (zero)
+    :return: the posterior and its value at each reading's cell ``(n_targets, k)``
+    """
+    ratios = likelihood_ratios(z, p_detect[None], p_fa)
+    ratios[~unfound] = 1.0
+    if len(set(cells.tolist())) == cells.size:  # no cell read twice: the usual case
+        return update_at(beliefs, cells, ratios)
+    # one cell read more than once: the readings are independent, so their ratios multiply
+    unique, inverse = np.unique(cells, return_inverse=True)
+    combined = np.ones((len(beliefs), unique.size))
+    np.multiply.at(combined, (slice(None), inverse), ratios)
+    posterior, post_unique = update_at(beliefs, unique, combined)
+    return posterior, post_unique[:, inverse]

@@ -338,17 +338,7 @@ class UAVSearchEnv(ParallelEnv):
         p_z = np.where(present, pd[None], cfg.p_fa)
         z = rng.random(p_z.shape) < p_z
         unfound = ~self._found
-        ratio_obs = belief.likelihood_ratios(z, pd[None], cfg.p_fa)
-        ratio_obs[~unfound] = 1.0
-        if len(set(lin.tolist())) == lin.size:  # no two readings of one cell: the usual case
-            posterior, post_at = belief.update_at(prior, lin, ratio_obs)
-        else:  # overlapping footprints: readings of one cell are independent, so their ratios multiply
-            cells_u, inverse = np.unique(lin, return_inverse=True)
-            combined = np.ones((n_t, cells_u.size))
-            for o in range(lin.size):
-                combined[:, inverse[o]] *= ratio_obs[:, o]
-            posterior, post_u = belief.update_at(prior, cells_u, combined)
-            post_at = post_u[:, inverse]
+        posterior, post_at = belief.observe(prior, lin, z, pd, cfg.p_fa, unfound)
         confirmed = z & (post_at >= cfg.eta_exist) & unfound[:, None]
         true_conf = confirmed & present
         self._false_confirmations += int((confirmed & ~present).sum())
