@@ -166,31 +166,63 @@ def test_weights_frozen_during_warmup_then_move():
     assert sum(model.fusion_weights().values()) == pytest.approx(1.0)
 
 
+def _gae(rewards, values, episode_starts, last_values, dones, gamma, lam):
+    """GAE written out (the recursion of Schulman et al. 2016), independent of SB3's buffer."""
+    adv = np.zeros_like(rewards)
+    running = np.zeros(rewards.shape[1])
+    for t in reversed(range(len(rewards))):
+        if t == len(rewards) - 1:
+            nonterminal, next_values = 1.0 - dones, last_values
+        else:
+            nonterminal, next_values = 1.0 - episode_starts[t + 1], values[t + 1]
+        delta = rewards[t] + gamma * next_values * nonterminal - values[t]
+        running = delta + gamma * lam * nonterminal * running
+        adv[t] = running
+    return adv
+
+
 def test_shaped_reading_uses_buffer_advantages_and_base_reading_removes_shaping():
-    """The two readings of "advantage": shaped = the buffer's; base = GAE of buffer rewards minus shaping."""
+    """The two readings of "advantage": shaped = the buffer's; base = GAE of (buffer rewards - shaping terms)."""
     from sb3_mprs.shaping.callback import FusionShapingCallback
 
     seen = {}
 
     class Spy(FusionShapingCallback):
         def _advantages(self, buffer):
+            before = (buffer.advantages.copy(), buffer.returns.copy())
             adv = super()._advantages(buffer)
-            seen[self.shaping.advantage] = (adv.copy(), buffer.advantages.copy())
+            seen[self.shaping.advantage] = dict(
+                adv=adv.copy(),
+                buffer=buffer,
+                before=before,
+                shaping=np.repeat(np.asarray(self._rollout_shaping), self.n_agents, axis=1),
+                last_values=self.locals["values"].cpu().numpy().ravel(),
+                dones=np.asarray(self.locals["dones"], dtype=np.float32),
+            )
             return adv
 
     for reading in ("shaped", "base"):
         model = MPRSPPO(
             "MlpPolicy", tiny_env(), shaping=ShapingConfig(warmup_rollouts=0, advantage=reading), seed=0, **TINY
         )
+        model.learn(16 * 4)  # set the model up (and move the critic away from its initial values)
         spy = Spy()
-        model.learn(16 * 4, callback=[])  # install the normal callback once to set up the model
         spy.init_callback(model)
         spy.on_training_start(locals(), globals())
         model.collect_rollouts(model.env, spy, model.rollout_buffer, n_rollout_steps=16)
-    shaped_adv, shaped_buf = seen["shaped"]
-    base_adv, base_buf = seen["base"]
-    assert np.array_equal(shaped_adv, shaped_buf)
-    assert not np.allclose(base_adv, base_buf)  # shaping was active, so removing it changes the GAE
+        info = seen[reading]
+        buf = info["buffer"]
+        # reading either way leaves the buffer PPO trains on untouched
+        assert np.array_equal(buf.advantages, info["before"][0]) and np.array_equal(buf.returns, info["before"][1])
+        if reading == "shaped":
+            assert np.array_equal(info["adv"], buf.advantages)
+        else:
+            expected = _gae(buf.rewards - info["shaping"], buf.values, buf.episode_starts, info["last_values"],
+                            info["dones"], model.gamma, model.gae_lambda)
+            np.testing.assert_allclose(info["adv"], expected, rtol=1e-4, atol=1e-4)
+            assert not np.allclose(info["adv"], buf.advantages)  # shaping was active, so it mattered
+
+
 def test_shaping_needs_search_env():
     import gymnasium
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
