@@ -28,6 +28,8 @@ demo: install
 	$(PY) examples/train.py --scenario 2v3 --timesteps 300000
 
 test: install install-benchmarl
+	$(PY) -m ruff check sb3_mprs tests examples benchmarks
+	$(PY) -m mypy sb3_mprs
 	$(PY) -m pytest -q
 
 lint: install

@@ -96,6 +96,12 @@ class PopArtValueHead(nn.Module):
     :param beta: weight of the old statistics in each update (exponential moving average)
     """
 
+    mu: th.Tensor
+    sigma: th.Tensor
+    first_moment: th.Tensor
+    second_moment: th.Tensor
+    debias: th.Tensor
+
     def __init__(self, linear: nn.Linear, beta: float = 0.9) -> None:
         super().__init__()
         if not 0.0 <= beta < 1.0:

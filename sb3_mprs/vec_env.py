@@ -200,9 +200,10 @@ class PettingZooVecEnv(VecEnv):
         """
         if seed is None:
             seed = _random_seed(self.n_copies)
-        seed = _check_seed(seed, self.n_copies)
-        self._seed_base = seed
-        self._seeds = [seed + k // self.n_agents for k in range(self.num_envs)]
+        base = _check_seed(seed, self.n_copies)
+        assert base is not None  # _check_seed returns None only for None, drawn above
+        self._seed_base = base
+        self._seeds = [base + k // self.n_agents for k in range(self.num_envs)]
         return list(self._seeds)
 
     def reset(self) -> VecEnvObs:
@@ -468,7 +469,7 @@ def _check_seed(seed: Any, n_copies: int) -> int | None:
     high = _MAX_SEED - (n_copies - 1)
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
         raise TypeError(f"seed must be None or an int in [0, {high}], got {seed!r} ({type(seed).__name__})")
-    if not 0 <= seed <= high:
+    if not 0 <= int(seed) <= high:
         raise ValueError(f"seed must be None or an int in [0, {high}] (copy i gets seed + i), got {seed!r}")
     return int(seed)
 

@@ -64,8 +64,8 @@ def transition_table(grid_size: int) -> tuple[np.ndarray, np.ndarray]:
         i.e. the boundary rule did not change it)
     """
     g = grid_size
-    x, y, h = np.meshgrid(np.arange(g), np.arange(g), np.arange(N_HEADINGS), indexing="ij")
-    x, y, h = x.ravel(), y.ravel(), h.ravel()
+    grid = np.meshgrid(np.arange(g), np.arange(g), np.arange(N_HEADINGS), indexing="ij")
+    x, y, h = (a.ravel() for a in grid)
     cx = np.where(x <= 0, 0, np.where(x >= g - 1, 2, 1))
     cy = np.where(y <= 0, 0, np.where(y >= g - 1, 2, 1))
     new_h = TURN_TABLE[cx[:, None], cy[:, None], h[:, None], np.arange(N_ACTIONS)[None]]  # (S, 5)

@@ -212,6 +212,6 @@ def observe(
     # one cell read more than once: the readings are independent, so their ratios multiply
     unique, inverse = np.unique(cells, return_inverse=True)
     combined = np.ones((len(beliefs), unique.size))
-    np.multiply.at(combined, (slice(None), inverse), ratios)
+    np.multiply.at(combined, (slice(None), inverse), ratios)  # type: ignore[arg-type]
     posterior, post_unique = update_at(beliefs, unique, combined)
     return posterior, post_unique[:, inverse]

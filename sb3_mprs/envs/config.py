@@ -118,7 +118,7 @@ def _check_int(cfg: SearchConfig, name: str, low: int, high: int) -> None:
     value = getattr(cfg, name)
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
         raise TypeError(f"SearchConfig.{name} must be an int, got {value!r} ({type(value).__name__})")
-    if not low <= value <= high:
+    if not low <= int(value) <= high:
         raise ValueError(f"SearchConfig.{name} must be in [{low}, {high}], got {value!r}")
 
 
@@ -133,9 +133,10 @@ def _check_real(
     value = getattr(cfg, name)
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise TypeError(f"SearchConfig.{name} must be a number, got {value!r} ({type(value).__name__})")
-    ok_low = value > low if low_open else value >= low
-    ok_high = value < high if high_open else value <= high
-    if not (ok_low and ok_high and math.isfinite(value)):
+    number = float(value)
+    ok_low = number > low if low_open else number >= low
+    ok_high = number < high if high_open else number <= high
+    if not (ok_low and ok_high and math.isfinite(number)):
         interval = f"{'(' if low_open else '['}{low}, {high}{')' if high_open else ']'}"
         raise ValueError(f"SearchConfig.{name} must be a finite number in {interval}, got {value!r}")
 

@@ -71,7 +71,7 @@ class UAVSearchEnv(ParallelEnv):
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``
     """
 
-    metadata = {
+    metadata: dict[str, Any] = {
         "name": "uav_search_v0",
         "render_modes": ["human", "rgb_array"],
         "render_fps": 5,

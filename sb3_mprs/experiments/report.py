@@ -401,8 +401,8 @@ def plot_trajectories(spec: ExperimentSpec, out_dir: str | os.PathLike, path: st
     if not panels:
         return None, notes
     fig, axes = _new_figure(len(panels), (4.2 * len(panels), 4.4))
-    for ax, (method, image, metrics) in zip(axes, panels, strict=True):
-        ax.imshow(image)
+    for ax, (method, pixels, metrics) in zip(axes, panels, strict=True):
+        ax.imshow(pixels)
         ax.set_axis_off()
         ax.set_title(f"{_name(method)}: {metrics['n_found']} found in {metrics['episode_length']} steps", fontsize=9)
     return _save(fig, path), notes

@@ -93,7 +93,7 @@ class MPRSPPO(PPO):
         self.fusion_state = FusionState.initial(self.shaping)
         super().__init__(
             # pass the class: SB3 rejects the *name* "MlpPolicy" with a Dict observation space
-            policy_class,
+            policy_class,  # type: ignore[arg-type]
             env,  # type: ignore[arg-type]
             learning_rate=learning_rate,
             n_steps=n_steps,

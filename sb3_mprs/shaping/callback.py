@@ -98,7 +98,7 @@ class FusionShapingCallback(BaseCallback):
         # The fused potential of each copy's current state, cached when the state was visited (0
         # during the warm-up).  It is kept on the model between learn() calls, so a continued run
         # never recomputes an old state's potential with newer weights.
-        last_obs = self.model._last_obs  # type: ignore[attr-defined]
+        last_obs: dict[str, np.ndarray] = self.model._last_obs  # type: ignore[attr-defined, assignment]
         cache = getattr(self.model, "_shaping_cache", None)
         if cache is not None and cache[0] is last_obs:
             self._fused = cache[1]
