@@ -7,7 +7,7 @@
 """
 
 from sb3_mprs.deploy.export import ExportedActor, LocalActor, argmax_actions, export_actor, load_actor
-from sb3_mprs.deploy.mission import SearchMission, Waypoint, encode_local
+from sb3_mprs.deploy.mission import SearchMission, Waypoint
 
 __all__ = [
     "ExportedActor",
@@ -15,7 +15,6 @@ __all__ = [
     "SearchMission",
     "Waypoint",
     "argmax_actions",
-    "encode_local",
     "export_actor",
     "load_actor",
 ]

@@ -240,9 +240,7 @@ class SearchMission:
         """Every UAV's local observation, ``(n_uavs, L)`` float32, exactly as the env builds ``obs[agent]["local"]``."""
         cfg = self.config
         remaining = 1.0 - self._found.sum() / cfg.n_targets
-        return encode_local(
-            self.layout, self._uav_pos, self._uav_heading, self._t / cfg.max_steps, remaining, self._beliefs
-        )
+        return self.layout.encode(self._uav_pos, self._uav_heading, self._t / cfg.max_steps, remaining, self._beliefs)
 
     def observation(self) -> dict[str, np.ndarray]:
         """The batch an SB3 model's ``predict`` takes: ``{"local": (n_uavs, L), "state": (n_uavs, S)}``."""
@@ -400,19 +398,6 @@ class SearchMission:
             f"{self.config.grid_size}x{self.config.grid_size} cells of {self.config.cell_size_m} m, "
             f"origin {self.origin_m}, step {self._t}/{self.config.max_steps})"
         )
-
-
-# ------------------------------------------------------------------- local encoding
-def encode_local(
-    layout: LocalLayout,
-    uav_positions: np.ndarray,
-    uav_headings: np.ndarray,
-    time_fraction: float,
-    remaining_fraction: float,
-    beliefs: np.ndarray,
-) -> np.ndarray:
-    """Every UAV's local observation: :meth:`LocalLayout.encode`, the env's own encoder."""
-    return layout.encode(uav_positions, uav_headings, time_fraction, remaining_fraction, beliefs)
 
 
 # ------------------------------------------------------------------------- helpers
