@@ -258,3 +258,67 @@ def test_same_seed_same_policy(tmp_path: Path) -> None:
     assert list(second.save_dir.glob("checkpoints/checkpoint_*.pt"))
     assert list(second.save_dir.rglob("*.csv"))
     assert first.save_dir is None
+
+
+@requires_benchmarl
+def test_periodic_evaluation_schedule_and_no_effect_on_training(tmp_path: Path) -> None:
+    """``on_eval`` sees the policy in training on the run's schedule; scoring it changes nothing in training."""
+    # 1000 frames in 4 iterations of 250 (500 agent-steps each)
+    kwargs = {"agent_steps": AGENT_STEPS, "seed": 3, **WORLD, "model_overrides": TINY["model_overrides"],
+              "experiment_overrides": {"off_policy_n_optimizer_steps": 5, "off_policy_collected_frames_per_batch": 250}}
+    seen: list[tuple[int, float]] = []
+
+    def on_eval(policy: bb.BenchMARLPolicy, agent_steps: int) -> None:
+        assert isinstance(policy, bb.BenchMARLPolicy) and policy.algorithm == "qmix"
+        result = evaluate(policy, "2v3", n_episodes=2, seed=0, **WORLD)
+        seen.append((agent_steps, result.summary["global_return"]["mean"]))
+
+    with_eval = bb.train_benchmarl("qmix", "2v3", on_eval=on_eval, eval_every=1200, save_dir=tmp_path, **kwargs)
+    # before training, after the first iteration at or past 1200 (1500), and at the end (2000)
+    assert [step for step, _ in seen] == [0, 1500, 2000]
+    assert all(math.isfinite(value) for _, value in seen)
+    # the last evaluation scored the trained policy
+    final = evaluate(with_eval, "2v3", n_episodes=2, seed=0, **WORLD)
+    assert final.summary["global_return"]["mean"] == seen[-1][1]
+    without = bb.train_benchmarl("qmix", "2v3", **kwargs)
+    for (name, p), (_, q) in zip(with_eval.module.named_parameters(), without.module.named_parameters(), strict=True):
+        assert bool((p == q).all()), name
+    # BenchMARL pickled the callback into its config.pkl without the experiment or the function
+    assert with_eval.save_dir is not None and (with_eval.save_dir / "config.pkl").is_file()
+
+    seen.clear()
+    bb.train_benchmarl("qmix", "2v3", on_eval=on_eval, eval_every=0, **kwargs)
+    assert [step for step, _ in seen] == [0, 2000]
+
+
+def test_periodic_evaluation_arguments() -> None:
+    with pytest.raises(ValueError, match="eval_every must be an int >= 0, got -1"):
+        bb.train_benchmarl("qmix", "2v3", 100, on_eval=lambda p, s: None, eval_every=-1)
+    with pytest.raises(TypeError, match="on_eval must be callable"):
+        bb.train_benchmarl("qmix", "2v3", 100, on_eval=3)  # type: ignore[arg-type]
+
+
+@requires_benchmarl
+def test_load_benchmarl_reloads_the_trained_actor(tmp_path: Path) -> None:
+    trained = bb.train_benchmarl("qmix", "2v3", agent_steps=400, seed=1, save_dir=tmp_path / "run", **WORLD, **TINY)
+    assert trained.save_dir is not None
+    # the checkpoint holds the networks, not the replay buffer
+    (checkpoint,) = trained.save_dir.glob("checkpoints/checkpoint_*.pt")
+    assert torch.load(checkpoint, weights_only=False)["buffer_agents"] is None
+    before = {p.name: p.stat().st_mtime_ns for p in trained.save_dir.rglob("*") if p.is_file()}
+    # from the experiment folder, or from the save_dir holding it; also after moving it
+    moved = tmp_path / "moved"
+    (tmp_path / "run").rename(moved)
+    for folder in (moved, moved / trained.save_dir.name):
+        loaded = bb.load_benchmarl(folder)
+        assert loaded.algorithm == "qmix" and loaded.config == trained.config
+        assert loaded.agent_steps == trained.agent_steps == 400
+        for (name, p), (_, q) in zip(trained.module.named_parameters(), loaded.module.named_parameters(), strict=True):
+            assert bool((p == q).all()), name
+        again = evaluate(loaded, "2v3", n_episodes=3, seed=0, **WORLD)
+        assert again.episodes == evaluate(trained, "2v3", n_episodes=3, seed=0, **WORLD).episodes
+    # reloading wrote nothing into the run's folder
+    after = {p.name: p.stat().st_mtime_ns for p in (moved / trained.save_dir.name).rglob("*") if p.is_file()}
+    assert after == before
+    with pytest.raises(FileNotFoundError, match="not a BenchMARL experiment folder"):
+        bb.load_benchmarl(tmp_path)

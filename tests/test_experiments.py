@@ -279,19 +279,25 @@ def test_benchmarl_runs_use_the_bridge(monkeypatch, tmp_path):
 
     calls = []
 
-    def fake_train(algorithm, config, agent_steps, seed, save_dir, experiment_overrides):
-        calls.append((algorithm, agent_steps, seed))
+    def fake_train(algorithm, config, agent_steps, seed, save_dir, experiment_overrides, on_eval, eval_every):
+        # the bridge calls on_eval before training, then on its schedule (here: every batch of 1000)
+        calls.append((algorithm, agent_steps, seed, eval_every))
         policy = RandomPolicy(config, seed=seed)
-        policy.agent_steps = agent_steps  # type: ignore[attr-defined]
+        for step in (0, 1000, 2000, 3000):
+            on_eval(policy, step)
         return policy
 
     monkeypatch.setattr(benchmarl_bridge, "benchmarl_available", lambda: True)
     monkeypatch.setattr(benchmarl_bridge, "train_benchmarl", fake_train)
-    spec = tiny(methods=("masac",), seeds=1)
+    spec = tiny(methods=("masac",), seeds=1, std_window=3)
     result = run_experiment(spec, tmp_path, workers=0, progress=False)
-    assert calls == [("masac", 2048, 0)]
-    (row,) = result.rows
-    assert row["kind"] == "benchmarl" and row["timesteps"] == 2048 and row["return_std"] is None
+    assert calls == [("masac", 2048, 0, spec.eval_every)]
+    # the curve: one row per evaluation; the rolling std from the second point on, over the last 3
+    assert [r["timesteps"] for r in result.rows] == [0, 1000, 2000, 3000]
+    assert all(r["kind"] == "benchmarl" for r in result.rows)
+    assert [r["return_std"] is None for r in result.rows] == [True, False, False, False]
+    returns = [r["global_return"] for r in result.rows]
+    assert result.rows[-1]["return_std"] == pytest.approx(float(np.std(returns[1:], ddof=1)))
 
 
 # ------------------------------------------------------------------------------ reports

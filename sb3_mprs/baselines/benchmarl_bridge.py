@@ -44,7 +44,8 @@ Configuration
 BenchMARL's own YAML defaults (``ExperimentConfig.get_from_yaml()`` and the algorithm's
 ``get_from_yaml()``; an MLP ``[256, 256]``, lr 5e-5, ...) except what this bridge must set: every
 device ``"cpu"``; BenchMARL's evaluation, rendering and JSON output off (we evaluate with ours); no
-logger, or ``["csv"]`` with ``save_dir``; checkpointing only at the end and only with ``save_dir``;
+logger, or ``["csv"]`` with ``save_dir``; checkpointing only at the end and only with ``save_dir``,
+without the replay buffer (networks and optimisers only: :func:`load_benchmarl` reloads the actor);
 the budget as above; the off-policy replay buffer no larger than the budget; minibatches no larger
 than a batch. The buffer matters: a frame holds observation, state and their successors, about
 9.7 / 19.5 / 29.5 KB for 2v3 / 4v6 / 6v9, so BenchMARL's default of 10^6 frames would be 10-30 GB,
@@ -55,13 +56,16 @@ Change anything else through ``experiment_overrides`` / ``algorithm_overrides`` 
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import functools
+import io
 import math
+import shutil
 import tempfile
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, cast
 
@@ -245,12 +249,87 @@ def _build_task_class() -> type:
     return UAVSearchTask
 
 
+def _build_evaluation_callback_class() -> type:
+    from benchmarl.experiment.callback import Callback
+
+    class PeriodicEvaluation(Callback):
+        """A BenchMARL ``Callback`` that hands the policy in training to ``on_eval`` every ``eval_every`` agent-steps.
+
+        The counterpart of :class:`~sb3_mprs.experiments.callbacks.PeriodicEvalCallback` for SB3:
+        ``on_eval(policy, agent_steps)`` is called with a :class:`BenchMARLPolicy` over BenchMARL's live
+        policy (the weights as they are at that moment) once before any training (at the first
+        collected batch, before the first update: ``agent_steps == 0``), then after the first training
+        iteration at or past each multiple of ``eval_every``, and after the last iteration unless it
+        was just evaluated. Agent-steps are BenchMARL's frames times ``n_uavs``.
+
+        Scoring with deterministic actions draws no random number from torch, so the training is
+        the same with or without this callback (tested).
+
+        :param on_eval: ``(policy, agent_steps) -> None``
+        :param eval_every: agent-steps between evaluations (0: only at the start and the end)
+        :param algorithm: the algorithm's name (for the :class:`BenchMARLPolicy`)
+        :param config: the world trained on
+        :param budget: the run's :class:`FrameBudget`
+        """
+
+        def __init__(
+            self,
+            on_eval: Callable[[BenchMARLPolicy, int], None],
+            eval_every: int,
+            algorithm: str,
+            config: SearchConfig,
+            budget: FrameBudget,
+        ) -> None:
+            super().__init__()
+            self.on_eval = on_eval
+            self.eval_every = int(eval_every)
+            self.algorithm = algorithm
+            self.config = config
+            self.budget = budget
+            self.evaluated: list[int] = []
+            """Agent-steps at which ``on_eval`` was called, in order."""
+            self._next: int | None = 0
+
+        def __getstate__(self) -> dict[str, Any]:
+            # BenchMARL pickles its callbacks into config.pkl: not the experiment, not the caller's function
+            state = self.__dict__.copy()
+            state["experiment"] = None
+            state["on_eval"] = None
+            return state
+
+        def _evaluate(self, agent_steps: int) -> None:
+            policy = BenchMARLPolicy(self.experiment.policy, self.algorithm, self.config, self.budget)
+            self.on_eval(policy, agent_steps)
+            self.evaluated.append(agent_steps)
+
+        def on_batch_collected(self, batch: Any) -> None:
+            if not self.evaluated and self.experiment.n_iters_performed == 0:
+                self._evaluate(0)
+                self._next = self.eval_every if self.eval_every > 0 else None
+
+        def on_train_end(self, training_td: Any, group: str) -> None:
+            agent_steps = int(self.experiment.total_frames) * self.config.n_uavs
+            if self._next is not None and agent_steps >= self._next:
+                self._evaluate(agent_steps)
+                while self._next <= agent_steps:
+                    self._next += self.eval_every
+            elif self.experiment.total_frames >= self.budget.frames and self.evaluated[-1:] != [agent_steps]:
+                self._evaluate(agent_steps)
+
+    PeriodicEvaluation.__module__ = __name__
+    PeriodicEvaluation.__qualname__ = "PeriodicEvaluation"
+    return PeriodicEvaluation
+
+
+_LAZY_CLASSES = {"UAVSearchTask": _build_task_class, "PeriodicEvaluation": _build_evaluation_callback_class}
+
+
 def __getattr__(name: str) -> Any:
-    # BenchMARL pickles the task: the class must be reachable as sb3_mprs.baselines.benchmarl_bridge.UAVSearchTask,
-    # without importing BenchMARL when this module is imported
-    if name == "UAVSearchTask":
+    # BenchMARL pickles the task and the callbacks: the classes must be reachable as
+    # sb3_mprs.baselines.benchmarl_bridge.<name>, without importing BenchMARL when this module is imported
+    if name in _LAZY_CLASSES:
         _require_benchmarl()
-        cls = _build_task_class()
+        cls = _LAZY_CLASSES[name]()
         globals()[name] = cls
         return cls
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
@@ -447,6 +526,9 @@ def train_benchmarl(
     algorithm_overrides: Mapping[str, Any] | None = None,
     model_overrides: Mapping[str, Any] | None = None,
     num_threads: int | None = 1,
+    on_eval: Callable[[BenchMARLPolicy, int], None] | None = None,
+    eval_every: int = 0,
+    callbacks: Sequence[Any] = (),
     **overrides: Any,
 ) -> BenchMARLPolicy:
     """Train one of BenchMARL's algorithms on the search world and return its actor.
@@ -472,6 +554,10 @@ def train_benchmarl(
     :param model_overrides: ``MlpConfig`` fields (e.g. ``num_cells=[64, 64]``), for actor and critic
     :param num_threads: ``torch.set_num_threads`` for the run, the previous count restored after
         (nothing is changed when it already matches); ``None``: leave torch's setting alone
+    :param on_eval: called as ``on_eval(policy, agent_steps)`` during training, with the policy as it is
+        then (see :class:`PeriodicEvaluation`): the learning curve of a BenchMARL run
+    :param eval_every: agent-steps between ``on_eval`` calls (0: at the start and the end only)
+    :param callbacks: more BenchMARL ``Callback`` objects for the ``Experiment``
     :param overrides: :class:`SearchConfig` fields to override
     :return: the trained :class:`BenchMARLPolicy`
     """
@@ -485,6 +571,10 @@ def train_benchmarl(
         isinstance(num_threads, bool) or not isinstance(num_threads, (int, np.integer)) or num_threads < 1
     ):
         raise ValueError(f"num_threads must be None or an int >= 1, got {num_threads!r}")
+    if isinstance(eval_every, bool) or not isinstance(eval_every, (int, np.integer)) or eval_every < 0:
+        raise ValueError(f"eval_every must be an int >= 0, got {eval_every!r}")
+    if on_eval is not None and not callable(on_eval):
+        raise TypeError(f"on_eval must be callable (policy, agent_steps) -> None, got {type(on_eval).__name__}")
     budget_keys = sorted(set(experiment_overrides or {}) & set(_BUDGET_FIELDS))
     if budget_keys:
         raise ValueError(f"experiment_overrides may not set {budget_keys}: the budget is agent_steps={agent_steps}")
@@ -509,6 +599,7 @@ def train_benchmarl(
     exp.loggers = ["csv"] if save_dir is not None else []
     exp.checkpoint_interval = 0
     exp.checkpoint_at_end = save_dir is not None
+    exp.exclude_buffer_from_checkpoint = True  # the replay buffer would make the checkpoint GBs (see above)
     exp.restore_file = None
     _apply(exp, experiment_overrides, "ExperimentConfig")
 
@@ -525,6 +616,11 @@ def train_benchmarl(
         exp.off_policy_train_batch_size = min(exp.off_policy_train_batch_size, budget.frames_per_batch)
         exp.off_policy_memory_size = min(exp.off_policy_memory_size, budget.frames)
         exp.off_policy_init_random_frames = min(exp.off_policy_init_random_frames, budget.frames)
+
+    experiment_callbacks = list(callbacks)
+    if on_eval is not None:
+        cls = __getattr__("PeriodicEvaluation")
+        experiment_callbacks.append(cls(on_eval, int(eval_every), algorithm, config, budget))
 
     tmp = None
     if save_dir is None:
@@ -546,6 +642,7 @@ def train_benchmarl(
             model_config=model_config,
             seed=int(seed),
             config=exp,
+            callbacks=experiment_callbacks,
         )
         experiment.run()
         elapsed = time.perf_counter() - start
@@ -562,3 +659,56 @@ def train_benchmarl(
         if tmp is not None:
             tmp.cleanup()
     return BenchMARLPolicy(module, algorithm, config, budget, train_seconds=elapsed, save_dir=exp_folder)
+
+
+def load_benchmarl(save_dir: str | Path) -> BenchMARLPolicy:
+    """Reload the trained actor of a :func:`train_benchmarl` run from its experiment folder.
+
+    Uses BenchMARL's own ``Experiment.reload_from_file`` on the last checkpoint (which holds the
+    networks, not the replay buffer), with every device on CPU.
+
+    :param save_dir: the experiment folder (:attr:`BenchMARLPolicy.save_dir`; it holds ``config.pkl`` and
+        ``checkpoints/checkpoint_<frames>.pt``), or the ``save_dir`` given to :func:`train_benchmarl`
+        if it holds exactly one experiment folder
+    :return: the :class:`BenchMARLPolicy`, in eval mode
+    """
+    _require_benchmarl()
+    from benchmarl.experiment import Experiment
+
+    folder = Path(save_dir)
+    if not (folder / "config.pkl").is_file():
+        inner = sorted(p.parent for p in folder.glob("*/config.pkl"))
+        if len(inner) != 1:
+            raise FileNotFoundError(
+                f"{folder} is not a BenchMARL experiment folder (no config.pkl) and holds {len(inner)} of them, "
+                f"expected exactly one"
+            )
+        folder = inner[0]
+    checkpoints = sorted(folder.glob("checkpoints/checkpoint_*.pt"), key=lambda p: int(p.stem.split("_")[-1]))
+    if not checkpoints:
+        raise FileNotFoundError(f"no checkpoints/checkpoint_*.pt under {folder}: the run saved no checkpoint")
+    # BenchMARL rewrites config.pkl and opens its loggers in the experiment folder it reloads: do that
+    # in a copy, so reloading leaves the run's files as they are (and works from a moved folder)
+    with tempfile.TemporaryDirectory(prefix="sb3_mprs_benchmarl_reload_") as tmp:
+        copy_dir = Path(tmp) / folder.name
+        (copy_dir / "checkpoints").mkdir(parents=True)
+        shutil.copy2(folder / "config.pkl", copy_dir / "config.pkl")
+        restore = copy_dir / "checkpoints" / checkpoints[-1].name
+        shutil.copy2(checkpoints[-1], restore)
+        patch = {"sampling_device": "cpu", "train_device": "cpu", "buffer_device": "cpu", "save_folder": tmp,
+                 "loggers": [], "create_json": False}
+        with contextlib.redirect_stdout(io.StringIO()):  # its "Reloaded experiment ..." line
+            experiment = Experiment.reload_from_file(str(restore), experiment_patch=patch)
+    config: SearchConfig = experiment.task.config["search"]
+    on_policy = experiment.on_policy
+    per_batch = int(experiment.config.collected_frames_per_batch(on_policy))
+    budget = FrameBudget(
+        requested_agent_steps=int(experiment.total_frames) * config.n_uavs,
+        n_agents=config.n_uavs,
+        frames_per_batch=per_batch,
+        n_iters=int(experiment.total_frames) // per_batch,
+        n_envs=int(experiment.config.n_envs_per_worker(on_policy)),
+    )
+    algorithm = {v: k for k, v in _ALGORITHM_CONFIGS.items()}[type(experiment.algorithm_config).__name__]
+    module = copy.deepcopy(experiment.policy).eval()
+    return BenchMARLPolicy(module, algorithm, config, budget, save_dir=folder)

@@ -168,17 +168,25 @@ def _evaluate_once(spec: RunSpec, policy: Any, timesteps: int) -> list[dict[str,
 
 
 def _train_benchmarl(spec: RunSpec, directory: Path) -> list[dict[str, Any]]:
+    """A BenchMARL run, evaluated on the run's schedule during training as the SB3 runs are."""
     from sb3_mprs.baselines import benchmarl_bridge
 
-    policy = benchmarl_bridge.train_benchmarl(
+    rows: list[dict[str, Any]] = []
+
+    def on_eval(policy: Any, agent_steps: int) -> None:
+        rows.extend(_evaluate_once(spec, policy, agent_steps))
+
+    benchmarl_bridge.train_benchmarl(
         spec.method,
         spec.search_config(),
         agent_steps=spec.budget,
         seed=spec.seed,
         save_dir=directory / "benchmarl",
         experiment_overrides=dict(spec.benchmarl_overrides) or None,
+        on_eval=on_eval,
+        eval_every=spec.eval_every,
     )
-    return _evaluate_once(spec, policy, int(getattr(policy, "agent_steps", spec.budget)))
+    return rows
 
 
 def _cooperation(spec: RunSpec, out_dir: Path) -> list[dict[str, Any]]:

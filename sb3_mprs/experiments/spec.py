@@ -12,7 +12,8 @@ A *method* is one of three kinds (:func:`method_kind`):
   ``mprs``, ``no_warmup``, ``fixed``, ``edge``, ``pmax``, ``pcov``, ``none`` = MAPPO, ``ippo``),
   trained for ``budget`` agent-steps and evaluated every ``eval_every`` agent-steps;
 - ``"benchmarl"``: ``qmix`` or ``masac`` from BenchMARL (optional extra), trained for ``budget``
-  agent-steps and evaluated once at the end;
+  agent-steps and evaluated every ``eval_every`` agent-steps (at the end of the first BenchMARL
+  iteration past each multiple: an iteration collects 24k agent-steps on 4v6);
 - ``"heuristic"``: ``scanline``, ``greedy`` (belief planner) or ``random``, evaluated only.
 
 A run with ``cooperative=k`` is the paper's cooperation ablation (Table 6): the trained model of the
@@ -186,8 +187,8 @@ class RunSpec:
     :param scenario: a scenario name (``"2v3"``, ``"4v6"``, ``"6v9"``, ``"field"``)
     :param seed: training seed (env copies, networks); evaluation episodes are seeded from ``eval_seed``
     :param budget: training budget in agent-steps (one step of one UAV, SB3's unit); unused by heuristics
-    :param eval_every: agent-steps between evaluations during training (0: only at the end); unused by
-        heuristics and BenchMARL methods, which are evaluated once
+    :param eval_every: agent-steps between evaluations during training (0: only at the start and the end);
+        unused by heuristics, which are evaluated once
     :param eval_episodes: episodes per evaluation, seeded ``eval_seed .. eval_seed + eval_episodes - 1``
     :param n_envs: env copies for SB3 training (each holds every UAV)
     :param eval_seed: first seed of the evaluation episodes, the same at every evaluation point
