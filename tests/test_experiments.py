@@ -300,6 +300,29 @@ def test_benchmarl_runs_use_the_bridge(monkeypatch, tmp_path):
     assert result.rows[-1]["return_std"] == pytest.approx(float(np.std(returns[1:], ddof=1)))
 
 
+def test_benchmarl_run_end_to_end_curve_and_trajectory(tmp_path):
+    """A real (tiny) QMIX run: evaluated on the schedule, its model reloaded to draw Fig. 14."""
+    from sb3_mprs.baselines import benchmarl_bridge
+
+    if not benchmarl_bridge.benchmarl_available():
+        pytest.skip("BenchMARL extra not installed (pip install sb3_mprs[benchmarl])")
+    spec = tiny(methods=("qmix", "scanline"), seeds=1,
+                benchmarl_overrides={"off_policy_n_optimizer_steps": 5, "off_policy_collected_frames_per_batch": 256})
+    result = run_experiment(spec, tmp_path, workers=0, progress=False)
+    qmix = [r for r in result.rows if r["method"] == "qmix"]
+    # 2048 agent-steps = 1024 frames in 4 iterations of 260 (256 rounded up to 10 env copies), 520
+    # agent-steps each: evaluated before training, after iteration 2 (1040 >= 1024) and at the end (2080)
+    assert [r["timesteps"] for r in qmix] == [0, 1040, 2080]
+    assert qmix[0]["return_std"] is None and qmix[-1]["return_std"] is not None
+    # the checkpoint is the networks only: a few MB at most, not the replay buffer
+    (run,) = [r for r in spec.runs() if r.method == "qmix"]
+    sizes = [p.stat().st_size for p in runner_mod.run_dir(tmp_path, run).rglob("*.pt")]
+    assert sizes and max(sizes) < 5_000_000
+    text = report_mod.write_report(spec, tmp_path, tmp_path / "results").read_text()
+    assert "| QMIX |" in text and "trajectories: QMIX" not in text
+    assert (tmp_path / "results" / "table3_trajectories.png").stat().st_size > 10_000
+
+
 # ------------------------------------------------------------------------------ reports
 def test_report_tables_and_figures(local_run, tmp_path):
     spec, out, _ = local_run

@@ -413,10 +413,14 @@ def _policy_for(run: RunSpec, out_dir: str | os.PathLike) -> Any:
     kind = method_kind(run.method)
     if kind == "heuristic":
         return make_heuristic(run)
-    if kind == "benchmarl":
-        return "BenchMARL models are not reloaded for rendering"
     if not is_finished(out_dir, run):
         return "run not finished"
+    if kind == "benchmarl":
+        from sb3_mprs.baselines.benchmarl_bridge import benchmarl_available, load_benchmarl
+
+        if not benchmarl_available():
+            return "BenchMARL is not installed, so its models are not reloaded for rendering"
+        return load_benchmarl(run_dir(out_dir, run) / "benchmarl")
     from sb3_mprs.mprs_ppo import MPRSPPO
 
     return MPRSPPO.load(run_dir(out_dir, run) / MODEL, device="cpu")
