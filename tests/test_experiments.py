@@ -351,3 +351,31 @@ def test_report_of_ablations_cooperation_weights_and_scales(tmp_path):
     assert {p.name for p in (tmp_path / "results").glob("*.png")} >= {
         "table5_2v3_curves.png", "fig10_weights.png", "fig10_curves.png", "fig12_curves.png"}
     assert rows and os.path.exists(tmp_path / "results" / "fig12.md")
+
+
+def test_report_lists_unfinished_runs_and_only_current_skips(monkeypatch, tmp_path):
+    """A partly finished grid says what is left; a skip note goes once the run has finished."""
+    from sb3_mprs.baselines import benchmarl_bridge
+
+    spec = tiny(methods=("scanline", "greedy"), seeds=2)
+    # a subset first (as a session that ran only part of the grid): seed 0 of both
+    run_experiment(tiny(methods=("scanline", "greedy"), seeds=(0,)), tmp_path, workers=0, progress=False)
+    text = report_mod.write_report(spec, tmp_path, tmp_path / "r", trajectories=False).read_text()
+    pending = sorted(r.run_id for r in spec.runs() if r.seed == 1)
+    assert f"- not finished yet (2 of 4 runs; the same command resumes them): {', '.join(pending)}" in text
+    run_experiment(spec, tmp_path, workers=0, progress=False)
+    assert "not finished yet" not in report_mod.write_report(spec, tmp_path, tmp_path / "r").read_text()
+
+    # a run skipped while BenchMARL was missing is reported as skipped until it has run
+    monkeypatch.setattr(benchmarl_bridge, "benchmarl_available", lambda: False)
+    with_qmix = tiny(methods=("scanline", "qmix"), seeds=1)
+    run_experiment(with_qmix, tmp_path, workers=0, progress=False)
+    text = report_mod.write_report(with_qmix, tmp_path, tmp_path / "r", trajectories=False).read_text()
+    assert "- skipped: qmix: BenchMARL is not installed" in text and "not finished yet" not in text
+    (qmix,) = [r for r in with_qmix.runs() if r.method == "qmix"]
+    marker = runner_mod.run_dir(tmp_path, qmix) / runner_mod.MARKER
+    marker.parent.mkdir(parents=True)
+    marker.write_text("{}")  # as if a later session had run it
+    rows = runner_mod.read_experiment(tiny(methods=("scanline",), seeds=1), tmp_path)
+    text = report_mod.write_report(with_qmix, tmp_path, tmp_path / "r", rows=rows, trajectories=False).read_text()
+    assert "skipped" not in text

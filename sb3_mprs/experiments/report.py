@@ -470,14 +470,23 @@ def _header(spec: ExperimentSpec, out_dir: Path, command: str | None) -> list[st
                  f"points at the end of training (the paper's rolling std of the return curve; window not stated "
                  f"there); episode std: std of the return over the final evaluation's episodes")
     lines.append(f"- paper: {PAPER['source']}; its simulator and budget differ, compare orderings and trends")
+    # what the last `reproduce` skipped or saw fail, for the runs of this spec that are still not finished
+    # (experiment.json may come from a run over a subset, or from before the extra was installed)
+    runs = {r.run_id: r for r in spec.runs()}
+    unfinished = {rid for rid, r in runs.items() if not is_finished(out_dir, r)}
     info = out_dir / spec.name / "experiment.json"
-    if info.is_file():
-        data = json.loads(info.read_text())
-        skipped = sorted(set(data.get("skipped", {}).values()))
-        for note in skipped:
-            lines.append(f"- skipped: {note}")
-        for run_id, err in data.get("failed", {}).items():
+    data = json.loads(info.read_text()) if info.is_file() else {}
+    skipped = data.get("skipped", {})
+    failed = data.get("failed", {})
+    for note in sorted({note for rid, note in skipped.items() if rid in unfinished}):
+        lines.append(f"- skipped: {note}")
+    for run_id, err in failed.items():
+        if run_id in unfinished:
             lines.append(f"- failed: {run_id}: {err}")
+    pending = sorted(unfinished - set(skipped) - set(failed))
+    if pending:
+        lines.append(f"- not finished yet ({len(pending)} of {len(runs)} runs; the same command resumes them): "
+                     + ", ".join(pending))
     lines.append("")
     return lines
 
