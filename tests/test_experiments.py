@@ -379,3 +379,11 @@ def test_report_lists_unfinished_runs_and_only_current_skips(monkeypatch, tmp_pa
     rows = runner_mod.read_experiment(tiny(methods=("scanline",), seeds=1), tmp_path)
     text = report_mod.write_report(with_qmix, tmp_path, tmp_path / "r", rows=rows, trajectories=False).read_text()
     assert "skipped" not in text
+
+
+def test_welch_p_hand_checked():
+    # a = [1, 2, 3], b = [4, 5, 6]: t = -3 / sqrt(1/3 + 1/3) = -3.674, df = 4 (Welch-Satterthwaite), p = 0.02131
+    assert report_mod.welch_p([1.0, 2.0, 3.0], [4.0, 5.0, 6.0]) == pytest.approx(0.021312, abs=1e-5)
+    assert report_mod.welch_p([1.0, 2.0, 3.0], [1.0, 2.0, 3.0]) == pytest.approx(1.0)
+    assert report_mod.welch_p([1.0], [2.0, 3.0]) is None  # one seed: nothing to test
+    assert report_mod.welch_p([2.0, 2.0], [2.0, 2.0]) is None  # heuristics: no variance

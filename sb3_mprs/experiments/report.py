@@ -125,6 +125,19 @@ def _format(stats: tuple[float, float, float, int], scale: float = 1.0, digits: 
     return f"{mean * scale:.{digits}f} [{low * scale:.{digits}f}, {high * scale:.{digits}f}]"
 
 
+def welch_p(a: Sequence[float], b: Sequence[float]) -> float | None:
+    """Two-sided Welch t-test p-value of ``mean(a) == mean(b)`` (``scipy.stats.ttest_ind``, unequal variances).
+
+    ``None`` when either sample has fewer than two values or both are constant (no variance to test against).
+    """
+    from scipy import stats
+
+    x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if x.size < 2 or y.size < 2 or (np.ptp(x) == 0.0 and np.ptp(y) == 0.0):
+        return None
+    return float(stats.ttest_ind(x, y, equal_var=False).pvalue)
+
+
 def _paper(value: Any, digits: int = 2) -> str:
     return "—" if value is None else f"{value:.{digits}f}"
 
@@ -180,17 +193,19 @@ def ablation_table(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], sc
         ret, std = mean_of(method, "global_return"), mean_of(method, "return_std")
         d_ret = "—" if method == baseline or ret is None or not base_return else f"{100 * (ret / base_return - 1):+.2f}"
         d_std = "—" if method == baseline or std is None or not base_std else f"{100 * (std / base_std - 1):+.2f}"
+        p_value = None if method == baseline else welch_p(
+            [r["global_return"] for r in f], [r["global_return"] for r in finals.get(baseline, [])])
         body.append([
             _name(method, "table5"),
             _cell(f, "global_return"), _paper(p.get("global_return")),
-            d_ret, _paper(p.get("delta_return")),
+            d_ret, _paper(p.get("delta_return")), "—" if p_value is None else f"{p_value:.2f}",
             _cell(f, "return_std"), _paper(p.get("return_std")),
             d_std, _paper(p.get("delta_return_std")),
             _cell(f, "detection_rate", 100.0),
             str(len(f)),
         ])
-    header = ["Method", "Global return", "paper", "ΔReturn (%)", "paper", "Return std", "paper", "ΔReturn std (%)",
-              "paper", "Detection rate (%)", "seeds"]
+    header = ["Method", "Global return", "paper", "ΔReturn (%)", "paper", "p", "Return std", "paper",
+              "ΔReturn std (%)", "paper", "Detection rate (%)", "seeds"]
     return _md_table(header, body)
 
 
@@ -541,7 +556,10 @@ def write_report(
         for scenario in spec.scenarios:
             sub = [r for r in rows if r["scenario"] == scenario]
             if name == "table5":
-                lines += [f"## Table 5: ablations ({scenario})", "", ablation_table(sub, spec.methods, scenario), ""]
+                lines += [f"## Table 5: ablations ({scenario})", "", ablation_table(sub, spec.methods, scenario), "",
+                          "p: two-sided Welch t-test of the per-seed final returns against the baseline (MAPPO), "
+                          "`scipy.stats.ttest_ind(equal_var=False)`; not corrected for the six comparisons. "
+                          "With 5 seeds only differences of about two standard errors or more reach p < 0.05.", ""]
             else:
                 lines += [f"## Table 3: comparison ({scenario})", "", method_table(sub, spec.methods, scenario), ""]
             fig_name = f"{name}_{scenario}_curves.png"
