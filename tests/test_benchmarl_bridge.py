@@ -10,6 +10,8 @@ it learns.
 from __future__ import annotations
 
 import math
+import pickle
+import random
 from pathlib import Path
 
 import numpy as np
@@ -284,7 +286,13 @@ def test_periodic_evaluation_schedule_and_no_effect_on_training(tmp_path: Path) 
     for (name, p), (_, q) in zip(with_eval.module.named_parameters(), without.module.named_parameters(), strict=True):
         assert bool((p == q).all()), name
     # BenchMARL pickled the callback into its config.pkl without the experiment or the function
-    assert with_eval.save_dir is not None and (with_eval.save_dir / "config.pkl").is_file()
+    assert with_eval.save_dir is not None
+    with open(with_eval.save_dir / "config.pkl", "rb") as f:
+        for _ in range(7):  # task, task config, algorithm, model, seed, experiment, critic model
+            pickle.load(f)
+        (callback,) = pickle.load(f)
+    assert isinstance(callback, bb.PeriodicEvaluation) and callback.__class__ is bb.PeriodicEvaluation
+    assert callback.on_eval is None and callback.experiment is None and callback.eval_every == 1200
 
     seen.clear()
     bb.train_benchmarl("qmix", "2v3", on_eval=on_eval, eval_every=0, **kwargs)
@@ -305,12 +313,20 @@ def test_load_benchmarl_reloads_the_trained_actor(tmp_path: Path) -> None:
     # the checkpoint holds the networks, not the replay buffer
     (checkpoint,) = trained.save_dir.glob("checkpoints/checkpoint_*.pt")
     assert torch.load(checkpoint, weights_only=False)["buffer_agents"] is None
-    before = {p.name: p.stat().st_mtime_ns for p in trained.save_dir.rglob("*") if p.is_file()}
+    before = {p.relative_to(trained.save_dir): p.stat().st_mtime_ns for p in trained.save_dir.rglob("*")
+              if p.is_file()}
     # from the experiment folder, or from the save_dir holding it; also after moving it
     moved = tmp_path / "moved"
     (tmp_path / "run").rename(moved)
     for folder in (moved, moved / trained.save_dir.name):
+        # BenchMARL's reload seeds torch, numpy and random globally: the caller's state comes back
+        # (numpy's legacy global generator is the one BenchMARL's seed_everything reseeds)
+        torch.manual_seed(123), np.random.seed(123), random.seed(123)  # noqa: NPY002
+        expected = (torch.rand(1).item(), np.random.rand(), random.random())  # noqa: NPY002
+        torch.manual_seed(123), np.random.seed(123), random.seed(123)  # noqa: NPY002
         loaded = bb.load_benchmarl(folder)
+        assert (torch.rand(1).item(), np.random.rand(), random.random()) == expected  # noqa: NPY002
+
         assert loaded.algorithm == "qmix" and loaded.config == trained.config
         assert loaded.agent_steps == trained.agent_steps == 400
         for (name, p), (_, q) in zip(trained.module.named_parameters(), loaded.module.named_parameters(), strict=True):
@@ -318,7 +334,18 @@ def test_load_benchmarl_reloads_the_trained_actor(tmp_path: Path) -> None:
         again = evaluate(loaded, "2v3", n_episodes=3, seed=0, **WORLD)
         assert again.episodes == evaluate(trained, "2v3", n_episodes=3, seed=0, **WORLD).episodes
     # reloading wrote nothing into the run's folder
-    after = {p.name: p.stat().st_mtime_ns for p in (moved / trained.save_dir.name).rglob("*") if p.is_file()}
+    reloaded_dir = moved / trained.save_dir.name
+    after = {p.relative_to(reloaded_dir): p.stat().st_mtime_ns for p in reloaded_dir.rglob("*") if p.is_file()}
     assert after == before
     with pytest.raises(FileNotFoundError, match="not a BenchMARL experiment folder"):
         bb.load_benchmarl(tmp_path)
+
+
+@requires_benchmarl
+def test_lazy_classes_are_built_once() -> None:
+    """The task and callback classes are created on first access and then stay the same objects (pickling needs it)."""
+    first = bb.__getattr__("PeriodicEvaluation")
+    assert bb.__getattr__("PeriodicEvaluation") is first is bb.PeriodicEvaluation
+    task = bb.task_for("2v3", **WORLD)
+    assert type(bb.task_for("2v3", **WORLD)) is type(task) is bb.UAVSearchTask
+    assert pickle.loads(pickle.dumps(task)).config == task.config

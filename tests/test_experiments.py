@@ -387,3 +387,16 @@ def test_welch_p_hand_checked():
     assert report_mod.welch_p([1.0, 2.0, 3.0], [1.0, 2.0, 3.0]) == pytest.approx(1.0)
     assert report_mod.welch_p([1.0], [2.0, 3.0]) is None  # one seed: nothing to test
     assert report_mod.welch_p([2.0, 2.0], [2.0, 2.0]) is None  # heuristics: no variance
+
+
+def test_unloadable_benchmarl_model_becomes_a_note(tmp_path):
+    from sb3_mprs.baselines import benchmarl_bridge
+
+    if not benchmarl_bridge.benchmarl_available():
+        pytest.skip("BenchMARL extra not installed (pip install sb3_mprs[benchmarl])")
+    (run,) = tiny(methods=("qmix",), seeds=1).runs()
+    marker = runner_mod.run_dir(tmp_path, run) / runner_mod.MARKER
+    marker.parent.mkdir(parents=True)
+    marker.write_text("{}")  # finished, but its BenchMARL folder is gone
+    note = report_mod._policy_for(run, tmp_path)
+    assert isinstance(note, str) and note.startswith("its model could not be reloaded (FileNotFoundError")

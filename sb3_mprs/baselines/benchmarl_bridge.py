@@ -45,7 +45,8 @@ BenchMARL's own YAML defaults (``ExperimentConfig.get_from_yaml()`` and the algo
 ``get_from_yaml()``; an MLP ``[256, 256]``, lr 5e-5, ...) except what this bridge must set: every
 device ``"cpu"``; BenchMARL's evaluation, rendering and JSON output off (we evaluate with ours); no
 logger, or ``["csv"]`` with ``save_dir``; checkpointing only at the end and only with ``save_dir``,
-without the replay buffer (networks and optimisers only: :func:`load_benchmarl` reloads the actor);
+holding the networks and target networks, not the optimisers or the replay buffer (resuming from it
+restarts Adam; :func:`load_benchmarl` reloads the actor);
 the budget as above; the off-policy replay buffer no larger than the budget; minibatches no larger
 than a batch. The buffer matters: a frame holds observation, state and their successors, about
 9.7 / 19.5 / 29.5 KB for 2v3 / 4v6 / 6v9, so BenchMARL's default of 10^6 frames would be 10-30 GB,
@@ -62,6 +63,7 @@ import dataclasses
 import functools
 import io
 import math
+import random
 import shutil
 import tempfile
 import time
@@ -265,7 +267,8 @@ def _build_evaluation_callback_class() -> type:
         Scoring with deterministic actions draws no random number from torch, so the training is
         the same with or without this callback (tested).
 
-        :param on_eval: ``(policy, agent_steps) -> None``
+        :param on_eval: ``(policy, agent_steps) -> None``; the policy's ``agent_steps`` / ``budget`` are the
+            whole run's, the second argument is the count so far
         :param eval_every: agent-steps between evaluations (0: only at the start and the end)
         :param algorithm: the algorithm's name (for the :class:`BenchMARLPolicy`)
         :param config: the world trained on
@@ -288,7 +291,9 @@ def _build_evaluation_callback_class() -> type:
             self.budget = budget
             self.evaluated: list[int] = []
             """Agent-steps at which ``on_eval`` was called, in order."""
-            self._next: int | None = 0
+            self.seconds = 0.0
+            """Wall time spent in ``on_eval`` (left out of the run's ``train_seconds``)."""
+            self._next: int | None = None  # next threshold, set at the first evaluation; None: only the end
 
         def __getstate__(self) -> dict[str, Any]:
             # BenchMARL pickles its callbacks into config.pkl: not the experiment, not the caller's function
@@ -298,8 +303,18 @@ def _build_evaluation_callback_class() -> type:
             return state
 
         def _evaluate(self, agent_steps: int) -> None:
-            policy = BenchMARLPolicy(self.experiment.policy, self.algorithm, self.config, self.budget)
-            self.on_eval(policy, agent_steps)
+            if self.on_eval is None:  # unpickled from config.pkl (a reloaded experiment): nothing to call
+                return
+            module = self.experiment.policy
+            modes = [(m, m.training) for m in module.modules()]
+            module.eval()  # as the returned policy is scored (matters for dropout / batch norm only)
+            start = time.perf_counter()
+            try:
+                self.on_eval(BenchMARLPolicy(module, self.algorithm, self.config, self.budget), agent_steps)
+            finally:
+                for m, training in modes:
+                    m.training = training
+                self.seconds += time.perf_counter() - start
             self.evaluated.append(agent_steps)
 
         def on_batch_collected(self, batch: Any) -> None:
@@ -311,7 +326,7 @@ def _build_evaluation_callback_class() -> type:
             agent_steps = int(self.experiment.total_frames) * self.config.n_uavs
             if self._next is not None and agent_steps >= self._next:
                 self._evaluate(agent_steps)
-                while self._next <= agent_steps:
+                while self._next <= agent_steps:  # eval_every > 0 whenever _next is set
                     self._next += self.eval_every
             elif self.experiment.total_frames >= self.budget.frames and self.evaluated[-1:] != [agent_steps]:
                 self._evaluate(agent_steps)
@@ -328,6 +343,8 @@ def __getattr__(name: str) -> Any:
     # BenchMARL pickles the task and the callbacks: the classes must be reachable as
     # sb3_mprs.baselines.benchmarl_bridge.<name>, without importing BenchMARL when this module is imported
     if name in _LAZY_CLASSES:
+        if name in globals():  # built already (explicit calls skip Python's own lookup): one class, always
+            return globals()[name]
         _require_benchmarl()
         cls = _LAZY_CLASSES[name]()
         globals()[name] = cls
@@ -423,7 +440,7 @@ class BenchMARLPolicy:
     :param algorithm: ``"qmix"``, ``"masac"`` or ``"mappo"``
     :param config: the world it was trained on
     :param budget: the training budget
-    :param train_seconds: wall time of the training run
+    :param train_seconds: wall time of the training run (without the ``on_eval`` evaluations)
     :param save_dir: BenchMARL's experiment folder (CSV logs, final checkpoint), if one was kept
     """
 
@@ -618,9 +635,10 @@ def train_benchmarl(
         exp.off_policy_init_random_frames = min(exp.off_policy_init_random_frames, budget.frames)
 
     experiment_callbacks = list(callbacks)
+    evaluator = None
     if on_eval is not None:
-        cls = __getattr__("PeriodicEvaluation")
-        experiment_callbacks.append(cls(on_eval, int(eval_every), algorithm, config, budget))
+        evaluator = __getattr__("PeriodicEvaluation")(on_eval, int(eval_every), algorithm, config, budget)
+        experiment_callbacks.append(evaluator)
 
     tmp = None
     if save_dir is None:
@@ -645,7 +663,7 @@ def train_benchmarl(
             callbacks=experiment_callbacks,
         )
         experiment.run()
-        elapsed = time.perf_counter() - start
+        elapsed = time.perf_counter() - start - (evaluator.seconds if evaluator is not None else 0.0)
         if experiment.total_frames != budget.frames:
             raise RuntimeError(
                 f"BenchMARL collected {experiment.total_frames} frames, expected {budget.frames} ({budget}); "
@@ -687,28 +705,48 @@ def load_benchmarl(save_dir: str | Path) -> BenchMARLPolicy:
     checkpoints = sorted(folder.glob("checkpoints/checkpoint_*.pt"), key=lambda p: int(p.stem.split("_")[-1]))
     if not checkpoints:
         raise FileNotFoundError(f"no checkpoints/checkpoint_*.pt under {folder}: the run saved no checkpoint")
+    import torch
+
     # BenchMARL rewrites config.pkl and opens its loggers in the experiment folder it reloads: do that
-    # in a copy, so reloading leaves the run's files as they are (and works from a moved folder)
-    with tempfile.TemporaryDirectory(prefix="sb3_mprs_benchmarl_reload_") as tmp:
+    # in a copy, so reloading leaves the run's files as they are (and works from a moved folder); the
+    # checkpoint is linked, not copied. It also seeds torch, numpy and random globally, and builds
+    # env copies and a collector: the caller's random state is restored and the experiment closed.
+    patch = {"sampling_device": "cpu", "train_device": "cpu", "buffer_device": "cpu", "restore_map_location": "cpu",
+             "parallel_collection": False, "loggers": [], "create_json": False}
+    # the legacy global generator is what BenchMARL's seed_everything reseeds
+    numpy_state, python_state = np.random.get_state(), random.getstate()  # noqa: NPY002
+    with tempfile.TemporaryDirectory(prefix="sb3_mprs_benchmarl_reload_") as tmp, torch.random.fork_rng():
         copy_dir = Path(tmp) / folder.name
         (copy_dir / "checkpoints").mkdir(parents=True)
         shutil.copy2(folder / "config.pkl", copy_dir / "config.pkl")
         restore = copy_dir / "checkpoints" / checkpoints[-1].name
-        shutil.copy2(checkpoints[-1], restore)
-        patch = {"sampling_device": "cpu", "train_device": "cpu", "buffer_device": "cpu", "save_folder": tmp,
-                 "loggers": [], "create_json": False}
-        with contextlib.redirect_stdout(io.StringIO()):  # its "Reloaded experiment ..." line
-            experiment = Experiment.reload_from_file(str(restore), experiment_patch=patch)
-    config: SearchConfig = experiment.task.config["search"]
-    on_policy = experiment.on_policy
-    per_batch = int(experiment.config.collected_frames_per_batch(on_policy))
-    budget = FrameBudget(
-        requested_agent_steps=int(experiment.total_frames) * config.n_uavs,
+        restore.symlink_to(checkpoints[-1].resolve())
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # its "Reloaded experiment ..." line
+                experiment = Experiment.reload_from_file(str(restore), experiment_patch={**patch, "save_folder": tmp})
+            try:
+                module = copy.deepcopy(experiment.policy).eval()
+                total_frames = int(experiment.total_frames)
+                on_policy = experiment.on_policy
+                per_batch = int(experiment.config.collected_frames_per_batch(on_policy))
+                n_envs = int(experiment.config.n_envs_per_worker(on_policy))
+                config: SearchConfig = experiment.task.config["search"]
+                algorithm_config = type(experiment.algorithm_config).__name__
+            finally:
+                experiment.close()
+        finally:
+            np.random.set_state(numpy_state)  # noqa: NPY002
+            random.setstate(python_state)
+    algorithms = {v: k for k, v in _ALGORITHM_CONFIGS.items()}
+    if algorithm_config not in algorithms:
+        raise ValueError(
+            f"{folder} holds a BenchMARL {algorithm_config} run; load_benchmarl reloads {sorted(algorithms)} only"
+        )
+    budget = FrameBudget(  # the requested count is not stored: the collected one stands in for it
+        requested_agent_steps=total_frames * config.n_uavs,
         n_agents=config.n_uavs,
         frames_per_batch=per_batch,
-        n_iters=int(experiment.total_frames) // per_batch,
-        n_envs=int(experiment.config.n_envs_per_worker(on_policy)),
+        n_iters=total_frames // per_batch,
+        n_envs=n_envs,
     )
-    algorithm = {v: k for k, v in _ALGORITHM_CONFIGS.items()}[type(experiment.algorithm_config).__name__]
-    module = copy.deepcopy(experiment.policy).eval()
-    return BenchMARLPolicy(module, algorithm, config, budget, save_dir=folder)
+    return BenchMARLPolicy(module, algorithms[algorithm_config], config, budget, save_dir=folder)

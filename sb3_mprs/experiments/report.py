@@ -194,7 +194,8 @@ def ablation_table(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], sc
         d_ret = "—" if method == baseline or ret is None or not base_return else f"{100 * (ret / base_return - 1):+.2f}"
         d_std = "—" if method == baseline or std is None or not base_std else f"{100 * (std / base_std - 1):+.2f}"
         p_value = None if method == baseline else welch_p(
-            [r["global_return"] for r in f], [r["global_return"] for r in finals.get(baseline, [])])
+            [r["global_return"] for r in f if r.get("global_return") is not None],
+            [r["global_return"] for r in finals.get(baseline, []) if r.get("global_return") is not None])
         body.append([
             _name(method, "table5"),
             _cell(f, "global_return"), _paper(p.get("global_return")),
@@ -435,7 +436,10 @@ def _policy_for(run: RunSpec, out_dir: str | os.PathLike) -> Any:
 
         if not benchmarl_available():
             return "BenchMARL is not installed, so its models are not reloaded for rendering"
-        return load_benchmarl(run_dir(out_dir, run) / "benchmarl")
+        try:
+            return load_benchmarl(run_dir(out_dir, run) / "benchmarl")
+        except Exception as err:  # one panel is not worth the report: say why it is missing
+            return f"its model could not be reloaded ({type(err).__name__}: {err})"
     from sb3_mprs.mprs_ppo import MPRSPPO
 
     return MPRSPPO.load(run_dir(out_dir, run) / MODEL, device="cpu")
@@ -558,8 +562,9 @@ def write_report(
             if name == "table5":
                 lines += [f"## Table 5: ablations ({scenario})", "", ablation_table(sub, spec.methods, scenario), "",
                           "p: two-sided Welch t-test of the per-seed final returns against the baseline (MAPPO), "
-                          "`scipy.stats.ttest_ind(equal_var=False)`; not corrected for the six comparisons. "
-                          "With 5 seeds only differences of about two standard errors or more reach p < 0.05.", ""]
+                          f"`scipy.stats.ttest_ind(equal_var=False)`, not corrected for the "
+                          f"{max(len(spec.methods) - 1, 1)} comparisons; with {len(spec.seeds)} seeds per method only "
+                          "differences of about two standard errors or more reach p < 0.05.", ""]
             else:
                 lines += [f"## Table 3: comparison ({scenario})", "", method_table(sub, spec.methods, scenario), ""]
             fig_name = f"{name}_{scenario}_curves.png"

@@ -13,7 +13,8 @@ A *method* is one of three kinds (:func:`method_kind`):
   trained for ``budget`` agent-steps and evaluated every ``eval_every`` agent-steps;
 - ``"benchmarl"``: ``qmix`` or ``masac`` from BenchMARL (optional extra), trained for ``budget``
   agent-steps and evaluated every ``eval_every`` agent-steps (at the end of the first BenchMARL
-  iteration past each multiple: an iteration collects 24k agent-steps on 4v6);
+  iteration past each multiple: an iteration collects at most 6,000 frames, 23,840 agent-steps on 4v6
+  at the quick budget);
 - ``"heuristic"``: ``scanline``, ``greedy`` (belief planner) or ``random``, evaluated only.
 
 A run with ``cooperative=k`` is the paper's cooperation ablation (Table 6): the trained model of the
