@@ -219,7 +219,7 @@ class Reproduce:
     report: bool = True
     """write the report after the runs"""
     report_only: bool = False
-    """only write the report from the runs already finished"""
+    """train nothing: rewrite the experiment's results.csv and the report from the runs already finished"""
     progress: bool = True
     """show a progress bar over the runs"""
     tensorboard: bool = False
@@ -370,10 +370,13 @@ def _render(args: Render, argv: Sequence[str]) -> int:
 
 def _reproduce(args: Reproduce, argv: Sequence[str]) -> int:
     from sb3_mprs.experiments.report import write_report
-    from sb3_mprs.experiments.runner import run_experiment
+    from sb3_mprs.experiments.runner import collect, run_experiment
 
     spec = args.experiment_spec()
-    if not args.report_only:
+    if args.report_only:
+        rows = collect(spec, args.out_dir)
+        print(f"{spec.name}: {len(rows)} row(s) from the finished runs in {args.out_dir / spec.name / 'results.csv'}")
+    else:
         result = run_experiment(spec, args.out_dir, backend=args.backend, workers=args.workers,
                                 address=args.address, progress=args.progress, tensorboard=args.tensorboard)
         print(f"{spec.name}: {len(result.executed)} run(s) executed, {len(spec.runs()) - len(result.executed)} "

@@ -95,6 +95,11 @@ def test_reproduce_tiny_table6_then_resume(tmp_path, capsys):
     assert "Cooperative UAVs" in report and "451.43" in report  # the paper's 4-of-4 return beside ours
     assert main(argv) == 0
     assert "0 run(s) executed" in output(capsys)
+    # --report-only trains nothing and rewrites the experiment's rows from the finished runs
+    (tmp_path / "out" / "table6" / "results.csv").unlink()
+    assert main([*argv, "--report-only"]) == 0
+    assert "table6: 4 row(s) from the finished runs" in output(capsys)
+    assert (tmp_path / "out" / "table6" / "results.csv").is_file()
 
 
 def test_reproduce_ray_without_ray_is_a_usage_error(monkeypatch, tmp_path, capsys):

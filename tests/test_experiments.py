@@ -27,6 +27,7 @@ from sb3_mprs.experiments import (
 from sb3_mprs.experiments import report as report_mod
 from sb3_mprs.experiments import runner as runner_mod
 from sb3_mprs.experiments.metrics import ROW_FIELDS
+from sb3_mprs.experiments.storage import read_rows
 
 torch.set_num_threads(1)
 
@@ -400,3 +401,24 @@ def test_unloadable_benchmarl_model_becomes_a_note(tmp_path):
     marker.write_text("{}")  # finished, but its BenchMARL folder is gone
     note = report_mod._policy_for(run, tmp_path)
     assert isinstance(note, str) and note.startswith("its model could not be reloaded (FileNotFoundError")
+
+
+def test_collect_restores_the_whole_grid_after_a_subset_run(tmp_path):
+    """A run over part of a grid rewrites the experiment's results.csv; collect makes it whole again."""
+    from sb3_mprs.experiments import collect
+
+    spec = tiny(methods=("scanline", "greedy"), seeds=2)
+    run_experiment(spec, tmp_path, workers=0, progress=False)
+    whole = read_rows(tmp_path / spec.name / "results.csv", runner_mod.ROW_TYPES)
+    run_experiment(tiny(methods=("greedy",), seeds=(1,)), tmp_path, workers=0, progress=False)  # same name
+    assert len(read_rows(tmp_path / spec.name / "results.csv", runner_mod.ROW_TYPES)) == 1
+    rows = collect(spec, tmp_path)
+    assert rows == whole == read_rows(tmp_path / spec.name / "results.csv", runner_mod.ROW_TYPES)
+    info = json.loads((tmp_path / spec.name / "experiment.json").read_text())
+    assert info["runs"] == [r.run_id for r in spec.runs()] and info["pending"] == [] and info["failed"] == {}
+    # a bigger grid: the runs not done yet are listed as pending, nothing is trained
+    bigger = tiny(methods=("scanline", "greedy"), seeds=3)
+    assert len(collect(bigger, tmp_path)) == len(whole)
+    info = json.loads((tmp_path / spec.name / "experiment.json").read_text())
+    assert info["pending"] == [r.run_id for r in bigger.runs() if r.seed == 2]
+    assert not any(runner_mod.is_finished(tmp_path, r) for r in bigger.runs() if r.seed == 2)

@@ -17,6 +17,7 @@ from sb3_mprs.experiments.report import PAPER, write_report
 from sb3_mprs.experiments.runner import (
     ExperimentError,
     ExperimentResult,
+    collect,
     execute,
     is_finished,
     load_rows,
@@ -54,6 +55,7 @@ __all__ = [
     "PeriodicEvalCallback",
     "ProgressBarCallback",
     "RunSpec",
+    "collect",
     "execute",
     "experiment",
     "is_finished",

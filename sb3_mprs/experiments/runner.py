@@ -485,6 +485,14 @@ def run_experiment(
             failures.setdefault(run.run_id, "its training run failed")
             continue
         rows.extend(load_rows(out_dir, run))
+    _write_experiment(spec, out_dir, rows, skipped, failures)
+    if failures:
+        raise ExperimentError(failures)
+    return ExperimentResult(spec=spec, rows=rows, executed=executed, skipped=skipped, out_dir=out_dir)
+
+
+def _write_experiment(spec: ExperimentSpec, out_dir: Path, rows: list[dict[str, Any]], skipped: dict[str, str],
+                      failed: dict[str, str], pending: Sequence[str] = ()) -> None:
     folder = out_dir / spec.name
     write_rows(folder / RESULTS, rows, ROW_FIELDS)
     atomic_write_json(
@@ -493,13 +501,36 @@ def run_experiment(
             "spec": spec.to_dict(),
             "runs": [run.run_id for run in spec.runs()],
             "skipped": skipped,
-            "failed": failures,
+            "failed": failed,
+            "pending": list(pending),
             "command": " ".join(sys.argv),
         },
     )
-    if failures:
-        raise ExperimentError(failures)
-    return ExperimentResult(spec=spec, rows=rows, executed=executed, skipped=skipped, out_dir=out_dir)
+
+
+def collect(spec: ExperimentSpec, out_dir: str | os.PathLike) -> list[dict[str, Any]]:
+    """Rewrite ``<out_dir>/<name>/results.csv`` and ``experiment.json`` from the runs of ``spec`` finished so far.
+
+    Trains nothing. What ``sb3-mprs reproduce --report-only`` does before its report, so the
+    experiment's files describe the whole grid again after sessions that ran parts of it (a run of
+    ``--methods`` / ``--seeds`` writes its subset there). Unfinished runs are listed as
+    ``skipped`` (BenchMARL runs without the extra), ``failed`` (kept from the last
+    ``experiment.json`` while they stay unfinished) or ``pending``.
+
+    :param spec: the experiment
+    :param out_dir: its output folder
+    :return: the rows of the finished runs
+    """
+    out_dir = Path(out_dir).resolve()
+    _, skipped = _plan(spec, out_dir)
+    info = out_dir / spec.name / "experiment.json"
+    previous = json.loads(info.read_text()) if info.is_file() else {}
+    unfinished = [run.run_id for run in spec.runs() if not is_finished(out_dir, run)]
+    failed = {k: v for k, v in previous.get("failed", {}).items() if k in unfinished and k not in skipped}
+    pending = [k for k in unfinished if k not in skipped and k not in failed]
+    rows = read_experiment(spec, out_dir)
+    _write_experiment(spec, out_dir, rows, {k: v for k, v in skipped.items() if k in unfinished}, failed, pending)
+    return rows
 
 
 def read_experiment(spec: ExperimentSpec, out_dir: str | os.PathLike) -> list[dict[str, Any]]:
