@@ -365,7 +365,12 @@ def test_report_lists_unfinished_runs_and_only_current_skips(monkeypatch, tmp_pa
     pending = sorted(r.run_id for r in spec.runs() if r.seed == 1)
     assert f"- not finished yet (2 of 4 runs; the same command resumes them): {', '.join(pending)}" in text
     run_experiment(spec, tmp_path, workers=0, progress=False)
-    assert "not finished yet" not in report_mod.write_report(spec, tmp_path, tmp_path / "r").read_text()
+    text = report_mod.write_report(spec, tmp_path, tmp_path / "r").read_text()
+    assert "not finished yet" not in text
+    seconds = [json.loads((runner_mod.run_dir(tmp_path, r) / runner_mod.MARKER).read_text())["seconds"]
+               for r in spec.runs()]
+    assert f"- compute: 4 finished runs took {sum(seconds) / 3600:.2f} h of run time" in text
+    assert "mean minutes per run: Scanline" in text and ", Greedy belief " in text
 
     # a run skipped while BenchMARL was missing is reported as skipped until it has run
     monkeypatch.setattr(benchmarl_bridge, "benchmarl_available", lambda: False)

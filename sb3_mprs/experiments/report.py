@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from sb3_mprs.evaluation import bootstrap_ci
-from sb3_mprs.experiments.runner import MODEL, is_finished, make_heuristic, read_experiment, run_dir
+from sb3_mprs.experiments.runner import MARKER, MODEL, is_finished, make_heuristic, read_experiment, run_dir
 from sb3_mprs.experiments.spec import METHOD_NAMES, STD_WINDOW, ExperimentSpec, RunSpec, method_kind
 from sb3_mprs.experiments.storage import atomic_write, atomic_write_text
 from sb3_mprs.shaping.potentials import FIELDS
@@ -469,6 +469,24 @@ def _warmup_steps(spec: ExperimentSpec) -> float | None:
     return float(shaping.warmup_rollouts * n_steps * run.n_envs * run.search_config().n_uavs)
 
 
+def _compute_line(spec: ExperimentSpec, out_dir: Path, runs: Mapping[str, RunSpec], unfinished: set[str]) -> str:
+    """``- compute: ...``: the summed wall time of the finished runs (from ``done.json``) and the mean per method."""
+    per_method: dict[str, list[float]] = defaultdict(list)
+    for run_id, run in runs.items():
+        if run_id in unfinished:
+            continue
+        done = json.loads((run_dir(out_dir, run) / MARKER).read_text())
+        if isinstance(done.get("seconds"), (int, float)):
+            per_method[run.method].append(float(done["seconds"]))
+    if not per_method:
+        return ""
+    total = sum(sum(v) for v in per_method.values())
+    means = ", ".join(f"{_name(m)} {np.mean(v) / 60:.1f}" for m, v in per_method.items())
+    return (f"- compute: {sum(len(v) for v in per_method.values())} finished runs took {total / 3600:.2f} h of "
+            f"run time (each run's wall time from its done.json, summed: runs done in parallel overlap, so the "
+            f"grid took less elapsed time); mean minutes per run: {means}")
+
+
 def _header(spec: ExperimentSpec, out_dir: Path, command: str | None) -> list[str]:
     import sb3_mprs
 
@@ -502,6 +520,9 @@ def _header(spec: ExperimentSpec, out_dir: Path, command: str | None) -> list[st
     for run_id, err in failed.items():
         if run_id in unfinished:
             lines.append(f"- failed: {run_id}: {err}")
+    compute = _compute_line(spec, out_dir, runs, unfinished)
+    if compute:
+        lines.append(compute)
     pending = sorted(unfinished - set(skipped) - set(failed))
     if pending:
         lines.append(f"- not finished yet ({len(pending)} of {len(runs)} runs; the same command resumes them): "
