@@ -299,7 +299,7 @@ def _plot_group(ax: Any, rows: Sequence[Mapping[str, Any]], metric: str, label: 
             lo, hi = finals[0][f"{metric}_ci_low"], finals[0][f"{metric}_ci_high"]
         ax.hlines(m * scale, *x_range, colors=[color], linestyles="--", label=label)
         ax.fill_between(x_range, lo * scale, hi * scale, color=color, alpha=0.12, linewidth=0)
-    elif ts.size == 1:  # evaluated once (BenchMARL)
+    elif ts.size == 1:  # a group evaluated at a single point
         ax.errorbar(ts, mean * scale, yerr=[(mean - low) * scale, (high - mean) * scale], fmt="o", color=color,
                     capsize=3, label=label)
     else:
@@ -322,7 +322,7 @@ def plot_curves(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike, grou
     from matplotlib import colormaps
 
     groups = _group(rows, lambda r: r[group_by])
-    learned = [r["timesteps"] for r in rows if r["kind"] == "learned"]
+    learned = [r["timesteps"] for r in rows if r["kind"] in ("learned", "benchmarl")]
     x_range = (0.0, float(max(learned) if learned else max((r["timesteps"] for r in rows), default=1) or 1))
     fig, axes = _new_figure(3)
     colors = colormaps["tab10"]
@@ -331,7 +331,7 @@ def plot_curves(rows: Sequence[Mapping[str, Any]], path: str | os.PathLike, grou
     for i, name in enumerate(groups):
         label = _name(name, table) if group_by == "method" else name
         for ax, (metric, _, scale) in zip(axes, panels, strict=True):
-            if metric == "return_std" and groups[name][0]["kind"] != "learned":
+            if metric == "return_std" and groups[name][0]["kind"] == "heuristic":  # no curve, no rolling std
                 continue
             _plot_group(ax, groups[name], metric, label, colors(i % 10), x_range, scale)
     for ax, (_, ylabel, _) in zip(axes, panels, strict=True):
