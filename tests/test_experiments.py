@@ -369,7 +369,8 @@ def test_report_lists_unfinished_runs_and_only_current_skips(monkeypatch, tmp_pa
     assert "not finished yet" not in text
     seconds = [json.loads((runner_mod.run_dir(tmp_path, r) / runner_mod.MARKER).read_text())["seconds"]
                for r in spec.runs()]
-    assert f"- compute: 4 finished runs took {sum(seconds) / 3600:.2f} h of run time" in text
+    assert sum(seconds) < 3600  # heuristics: minutes
+    assert f"- compute: 4 finished runs took {sum(seconds) / 60:.1f} min of run time" in text
     assert "mean minutes per run: Scanline" in text and ", Greedy belief " in text
 
     # a run skipped while BenchMARL was missing is reported as skipped until it has run

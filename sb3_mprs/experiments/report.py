@@ -477,12 +477,14 @@ def _compute_line(spec: ExperimentSpec, out_dir: Path, runs: Mapping[str, RunSpe
             continue
         done = json.loads((run_dir(out_dir, run) / MARKER).read_text())
         if isinstance(done.get("seconds"), (int, float)):
-            per_method[run.method].append(float(done["seconds"]))
+            label = _name(run.method) + (" (cooperation, evaluation only)" if run.kind == "cooperation" else "")
+            per_method[label].append(float(done["seconds"]))
     if not per_method:
         return ""
     total = sum(sum(v) for v in per_method.values())
-    means = ", ".join(f"{_name(m)} {np.mean(v) / 60:.1f}" for m, v in per_method.items())
-    return (f"- compute: {sum(len(v) for v in per_method.values())} finished runs took {total / 3600:.2f} h of "
+    took = f"{total / 3600:.2f} h" if total >= 3600 else f"{total / 60:.1f} min"
+    means = ", ".join(f"{m} {np.mean(v) / 60:.1f}" for m, v in per_method.items())
+    return (f"- compute: {sum(len(v) for v in per_method.values())} finished runs took {took} of "
             f"run time (each run's wall time from its done.json, summed: runs done in parallel overlap, so the "
             f"grid took less elapsed time); mean minutes per run: {means}")
 
