@@ -5,7 +5,7 @@ Prints, in one run, agent-steps per second for the 2v3, 4v6 and 6v9 scenarios
 - raw: the PettingZoo ParallelEnv stepped with random actions (resets included);
 - flattened: ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` (8 copies, one process),
 
-beside PettingZoo's MPE ``simple_spread_v3`` (package mpe2, 3 agents) through the same
+beside PettingZoo's MPE ``simple_spread_v4`` (package mpe2, 3 agents) through the same
 flattening, and the ratio of each figure to that reference.
 
     python benchmarks/env_throughput.py [--seconds 3]
@@ -61,14 +61,14 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=3.0, help="measuring time per figure")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    from mpe2 import simple_spread_v3
+    from mpe2 import simple_spread_v4
 
     def spread():
-        return simple_spread_v3.parallel_env(max_cycles=25)
+        return simple_spread_v4.parallel_env(max_cycles=25)
 
     reference = flattened_rate(spread, args.seconds)
     print(f"{'env':<28}{'agent-steps/s':>15}{'ratio to ref':>14}")
-    print(f"{'simple_spread_v3 flattened':<28}{reference:>15,.0f}{1.0:>14.2f}   (reference)")
+    print(f"{'simple_spread_v4 flattened':<28}{reference:>15,.0f}{1.0:>14.2f}   (reference)")
     for scenario in ("2v3", "4v6", "6v9"):
         for label, fn in (("raw", raw_rate), ("flattened", flattened_rate)):
             rate = fn(lambda s=scenario: parallel_env(s), args.seconds)

@@ -413,11 +413,11 @@ def pettingzoo_to_vec_env(
 ) -> PettingZooVecEnv:
     """SB3 ``VecEnv`` with one slot per agent over ``n_envs`` copies of any PettingZoo ``ParallelEnv``.
 
-    The env's agents must all stay until the episode ends (e.g. ``mpe2.simple_spread_v3.parallel_env()``)
+    The env's agents must all stay until the episode ends (e.g. ``mpe2.simple_spread_v4.parallel_env()``)
     and share one observation and one action space.
 
-    >>> from mpe2 import simple_spread_v3
-    >>> venv = pettingzoo_to_vec_env(lambda: simple_spread_v3.parallel_env(max_cycles=25), n_envs=4, seed=0)
+    >>> from mpe2 import simple_spread_v4
+    >>> venv = pettingzoo_to_vec_env(lambda: simple_spread_v4.parallel_env(max_cycles=25), n_envs=4, seed=0)
 
     :param env_fn: builds the env (``render_mode`` goes here)
     :param n_envs: number of env copies; the VecEnv has ``n_envs * n_agents`` slots

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 from gymnasium.spaces import Box, Discrete
-from mpe2 import simple_spread_v3
+from mpe2 import simple_spread_v4
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 from stable_baselines3 import PPO
@@ -420,7 +420,7 @@ def test_ppo_learns_on_it(num_cpus: int) -> None:
 @CPUS
 def test_mpe2_simple_spread_truncation(num_cpus: int) -> None:
     venv = pettingzoo_to_vec_env(
-        lambda: simple_spread_v3.parallel_env(max_cycles=5), n_envs=2, num_cpus=num_cpus, seed=4
+        lambda: simple_spread_v4.parallel_env(max_cycles=5), n_envs=2, num_cpus=num_cpus, seed=4
     )
     assert (venv.n_agents, venv.num_envs, venv.config) == (3, 6, None)
     venv.reset()
