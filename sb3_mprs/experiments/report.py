@@ -469,7 +469,7 @@ def _warmup_steps(spec: ExperimentSpec) -> float | None:
     return float(shaping.warmup_rollouts * n_steps * run.n_envs * run.search_config().n_uavs)
 
 
-def _compute_line(spec: ExperimentSpec, out_dir: Path, runs: Mapping[str, RunSpec], unfinished: set[str]) -> str:
+def _compute_line(out_dir: Path, runs: Mapping[str, RunSpec], unfinished: set[str]) -> str:
     """``- compute: ...``: the summed wall time of the finished runs (from ``done.json``) and the mean per method."""
     per_method: dict[str, list[float]] = defaultdict(list)
     for run_id, run in runs.items():
@@ -522,7 +522,7 @@ def _header(spec: ExperimentSpec, out_dir: Path, command: str | None) -> list[st
     for run_id, err in failed.items():
         if run_id in unfinished:
             lines.append(f"- failed: {run_id}: {err}")
-    compute = _compute_line(spec, out_dir, runs, unfinished)
+    compute = _compute_line(out_dir, runs, unfinished)
     if compute:
         lines.append(compute)
     pending = sorted(unfinished - set(skipped) - set(failed))
