@@ -14,8 +14,9 @@ Every subcommand's options are the fields of its dataclass below (their docstrin
 ``--help``; `tyro <https://brentyi.github.io/tyro/>`_ builds the parser).  A bad value (an unknown
 method, scenario or experiment, a budget below 1...) exits with status 2 and a message listing what
 is allowed.  ``--env KEY=VALUE ...`` (several pairs after one flag) overrides :class:`~sb3_mprs.envs.SearchConfig`
-fields, ``--algo`` :class:`~sb3_mprs.MPRSPPO` arguments and ``--shaping``
-:class:`~sb3_mprs.ShapingConfig` fields; values are JSON (``--env grid_size=6 motion=uniform``).
+fields, ``--algo`` :class:`~sb3_mprs.MPRSPPO` arguments, ``--shaping``
+:class:`~sb3_mprs.ShapingConfig` fields and ``--benchmarl`` BenchMARL ``ExperimentConfig`` fields (the
+``qmix``/``masac`` runs); values are JSON (``--env grid_size=6 motion=uniform``, ``--benchmarl lr=0.0003``).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from typing import Annotated, Any, Literal, Union
 import tyro
 from tyro.conf import Positional
 
+from sb3_mprs.baselines.benchmarl_bridge import check_experiment_overrides as check_benchmarl_overrides
 from sb3_mprs.experiments.spec import EVAL_SEED, HEURISTIC_METHODS, RunSpec, experiment
 
 # The choices, spelled out for the type checker and the help; tests/test_cli.py checks that they match
@@ -105,6 +107,8 @@ class Train:
     """MPRSPPO arguments, KEY=VALUE (learning_rate, n_steps, batch_size, ...)"""
     shaping: tuple[str, ...] = ()
     """ShapingConfig overrides, KEY=VALUE (warmup_rollouts, eta, scale, ...)"""
+    benchmarl: tuple[str, ...] = ()
+    """BenchMARL ExperimentConfig fields for qmix/masac, KEY=VALUE (lr, gamma, off_policy_n_optimizer_steps, ...)"""
 
     def __post_init__(self) -> None:
         self.run_spec()  # validate every value now, so a bad one is a usage error (exit 2)
@@ -114,6 +118,8 @@ class Train:
         learned = self.method not in ("qmix", "masac")
         if not learned and (self.algo or self.shaping):
             raise ValueError(f"--algo and --shaping apply to the SB3 methods, not to {self.method!r}")
+        if learned and self.benchmarl:
+            raise ValueError(f"--benchmarl applies to the BenchMARL methods (qmix, masac), not to {self.method!r}")
         return RunSpec(
             method=self.method,
             scenario=self.scenario,
@@ -126,6 +132,7 @@ class Train:
             env_overrides=parse_overrides(self.env, "--env"),
             algo_overrides=parse_overrides(self.algo, "--algo"),
             shaping_overrides=parse_overrides(self.shaping, "--shaping"),
+            benchmarl_overrides=check_benchmarl_overrides(parse_overrides(self.benchmarl, "--benchmarl")),
         )
 
 
@@ -226,6 +233,8 @@ class Reproduce:
     """also write TensorBoard events for each SB3 run"""
     env: tuple[str, ...] = ()
     """SearchConfig overrides for every run, KEY=VALUE"""
+    benchmarl: tuple[str, ...] = ()
+    """BenchMARL ExperimentConfig fields for the qmix/masac runs, KEY=VALUE (lr, gamma, ...): new runs, other ids"""
 
     def __post_init__(self) -> None:
         self.experiment_spec()
@@ -248,6 +257,7 @@ class Reproduce:
             methods=self.methods,
             n_envs=self.n_envs,
             env_overrides=parse_overrides(self.env, "--env"),
+            benchmarl_overrides=check_benchmarl_overrides(parse_overrides(self.benchmarl, "--benchmarl")),
         )
 
 

@@ -101,6 +101,25 @@ def test_train_rejects_arguments(kwargs: dict, match: str) -> None:
         bb.train_benchmarl(**args)
 
 
+def test_check_experiment_overrides() -> None:
+    assert bb.check_experiment_overrides(None) == {}
+    with pytest.raises(ValueError, match=r"may not set \['max_n_iters'\]"):
+        bb.check_experiment_overrides({"max_n_iters": 3, "lr": 1e-3})
+
+
+@requires_benchmarl
+def test_check_experiment_overrides_names_unknown_fields() -> None:
+    assert bb.check_experiment_overrides({"lr": 3e-4, "gamma": 0.95}) == {"lr": 3e-4, "gamma": 0.95}
+    with pytest.raises(ValueError, match=r"unknown ExperimentConfig field\(s\) \['lrr'\]; allowed: .*'lr'"):
+        bb.check_experiment_overrides({"lrr": 3e-4})
+
+
+def test_check_experiment_overrides_without_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    # nothing to check the keys against: they pass, and the runs that need them are skipped later
+    monkeypatch.setattr(bb, "_import_error", lambda: "ModuleNotFoundError: No module named 'benchmarl'")
+    assert bb.check_experiment_overrides({"lrr": 1}) == {"lrr": 1}
+
+
 def test_missing_extra_raises_import_error(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(bb, "_import_error", lambda: "ModuleNotFoundError: No module named 'benchmarl'")
     assert not bb.benchmarl_available()

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from sb3_mprs import cli
+from sb3_mprs.baselines import benchmarl_bridge
 from sb3_mprs.cli import SUBCOMMANDS, main
 from sb3_mprs.envs import SCENARIOS
 from sb3_mprs.experiments.spec import EXPERIMENTS, METHODS, TRAINABLE_METHODS
@@ -55,6 +56,9 @@ def test_help_exits_0(argv, capsys):
         (["evaluate", "scanline", "--cooperative", "7"], ["cooperative must be in [0, 4]"]),
         (["render", "scanline", "--gif", "None", "--png", "None"], ["--gif or --png"]),
         (["bench", "--workers", "0"], ["workers must be >= 1"]),
+        (["train", "--method", "mprs", "--benchmarl", "lr=0.001"], ["--benchmarl applies to the BenchMARL methods"]),
+        (["train", "--method", "masac", "--benchmarl", "max_n_frames=5"], ["may not set ['max_n_frames']"]),
+        (["reproduce", "table3", "--benchmarl", "lr"], ["--benchmarl takes KEY=VALUE"]),
         ([], ["train", "reproduce"]),
         (["fly"], ["fly", "train", "evaluate"]),
     ],
@@ -64,6 +68,26 @@ def test_bad_arguments_exit_2_with_the_allowed_values(argv, expected, capsys):
     text = " ".join(output(capsys).split())  # undo the help box's line wrapping
     for piece in expected:
         assert piece in text, (piece, text)
+
+
+@pytest.mark.skipif(not benchmarl_bridge.benchmarl_available(), reason="BenchMARL extra not installed")
+def test_unknown_benchmarl_field_is_a_usage_error(capsys):
+    assert main(["train", "--method", "qmix", "--benchmarl", "lrr=0.001"]) == 2
+    assert "unknown ExperimentConfig field(s) ['lrr']" in output(capsys)
+
+
+def test_benchmarl_overrides_reach_only_the_benchmarl_runs():
+    """--benchmarl makes new qmix/masac runs and leaves the ids of the SB3 and heuristic runs alone."""
+    default = {r.method: r for r in cli.Reproduce("table3").experiment_spec().runs() if r.seed == 0}
+    tuned = {r.method: r for r in cli.Reproduce("table3", benchmarl=("lr=0.0003",)).experiment_spec().runs()
+             if r.seed == 0}
+    for method in ("mprs", "none", "scanline", "greedy"):
+        assert tuned[method].run_id == default[method].run_id, method
+    for method in ("qmix", "masac"):
+        assert tuned[method].benchmarl_overrides == {"lr": 0.0003}
+        assert tuned[method].run_id != default[method].run_id, method
+    spec = cli.Train(method="masac", benchmarl=("lr=0.0003", "gamma=0.95")).run_spec()
+    assert spec.benchmarl_overrides == {"lr": 0.0003, "gamma": 0.95}
 
 
 def test_train_evaluate_render_at_a_tiny_budget(tmp_path, capsys):

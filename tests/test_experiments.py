@@ -367,6 +367,9 @@ def test_report_lists_unfinished_runs_and_only_current_skips(monkeypatch, tmp_pa
     run_experiment(spec, tmp_path, workers=0, progress=False)
     text = report_mod.write_report(spec, tmp_path, tmp_path / "r").read_text()
     assert "not finished yet" not in text
+    # Overrides sorts its keys
+    assert ("- overrides of the defaults: SearchConfig {'grid_size': 6}; MPRSPPO {'batch_size': 128, 'n_steps': 64}; "
+            "ShapingConfig {'warmup_rollouts': 2}\n") in text
     seconds = [json.loads((runner_mod.run_dir(tmp_path, r) / runner_mod.MARKER).read_text())["seconds"]
                for r in spec.runs()]
     assert sum(seconds) < 3600  # heuristics: minutes

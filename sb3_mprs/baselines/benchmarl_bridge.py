@@ -521,6 +521,30 @@ class BenchMARLPolicy:
 
 
 # --------------------------------------------------------------------------- training
+def check_experiment_overrides(overrides: Mapping[str, Any] | None) -> dict[str, Any]:
+    """Validate ``experiment_overrides`` of :func:`train_benchmarl` before any training starts.
+
+    The budget fields (``max_n_frames``, ``max_n_iters``) are always refused: the budget is
+    ``agent_steps``. Unknown keys are refused when BenchMARL is installed (without it there is
+    nothing to check them against, and the runs that would use them cannot start anyway).
+
+    :param overrides: ``ExperimentConfig`` field -> value
+    :return: the overrides as a dict
+    """
+    out = dict(overrides or {})
+    budget_keys = sorted(set(out) & set(_BUDGET_FIELDS))
+    if budget_keys:
+        raise ValueError(f"experiment_overrides may not set {budget_keys}: the budget is set by agent_steps")
+    if out and benchmarl_available():
+        from benchmarl.experiment import ExperimentConfig
+
+        allowed = sorted(f.name for f in dataclasses.fields(ExperimentConfig))
+        unknown = sorted(set(out) - set(allowed))
+        if unknown:
+            raise ValueError(f"unknown ExperimentConfig field(s) {unknown}; allowed: {allowed}")
+    return out
+
+
 def _apply(target: Any, overrides: Mapping[str, Any] | None, what: str) -> None:
     if not overrides:
         return
@@ -592,9 +616,7 @@ def train_benchmarl(
         raise ValueError(f"eval_every must be an int >= 0, got {eval_every!r}")
     if on_eval is not None and not callable(on_eval):
         raise TypeError(f"on_eval must be callable (policy, agent_steps) -> None, got {type(on_eval).__name__}")
-    budget_keys = sorted(set(experiment_overrides or {}) & set(_BUDGET_FIELDS))
-    if budget_keys:
-        raise ValueError(f"experiment_overrides may not set {budget_keys}: the budget is agent_steps={agent_steps}")
+    check_experiment_overrides(experiment_overrides)
     config = make_config(scenario_or_config, **overrides)
     _require_benchmarl()
 

@@ -503,6 +503,11 @@ def _header(spec: ExperimentSpec, out_dir: Path, command: str | None) -> list[st
     lines.append(f"- budget {spec.budget:,} agent-steps per training run, evaluated every {spec.eval_every:,} "
                  f"agent-steps on {spec.eval_episodes} fixed episodes (seeds {spec.eval_seed}..."
                  f"{spec.eval_seed + spec.eval_episodes - 1}, deterministic actions)")
+    overrides = [f"{label} {dict(value)}" for label, value in (
+        ("SearchConfig", spec.env_overrides), ("MPRSPPO", spec.algo_overrides),
+        ("ShapingConfig", spec.shaping_overrides), ("BenchMARL ExperimentConfig", spec.benchmarl_overrides)) if value]
+    if overrides:
+        lines.append(f"- overrides of the defaults: {'; '.join(overrides)}")
     lines.append("- cells: mean over seeds of each run's final evaluation [95% bootstrap CI over seeds]; "
                  "† = CI over the evaluation episodes instead (one seed, or the same value for every seed)")
     lines.append(f"- return std: sample std of the evaluation return curve over the last {spec.std_window} evaluation "
