@@ -237,7 +237,10 @@ class Reproduce:
     """BenchMARL ExperimentConfig fields for the qmix/masac runs, KEY=VALUE (lr, gamma, ...): new runs, other ids"""
 
     def __post_init__(self) -> None:
-        self.experiment_spec()
+        spec = self.experiment_spec()
+        if self.benchmarl and not set(spec.methods) & {"qmix", "masac"}:
+            raise ValueError(f"--benchmarl applies to the qmix/masac runs, and {self.target} runs none of them "
+                             f"(methods {', '.join(spec.methods)})")
         if self.workers is not None and self.workers < 0:
             raise ValueError(f"Reproduce.workers must be >= 0, got {self.workers}")
         if self.backend == "ray" and self.workers == 0:

@@ -59,6 +59,7 @@ def test_help_exits_0(argv, capsys):
         (["train", "--method", "mprs", "--benchmarl", "lr=0.001"], ["--benchmarl applies to the BenchMARL methods"]),
         (["train", "--method", "masac", "--benchmarl", "max_n_frames=5"], ["may not set ['max_n_frames']"]),
         (["reproduce", "table3", "--benchmarl", "lr"], ["--benchmarl takes KEY=VALUE"]),
+        (["reproduce", "table5", "--benchmarl", "lr=0.001"], ["table5 runs none of them (methods mprs,"]),
         ([], ["train", "reproduce"]),
         (["fly"], ["fly", "train", "evaluate"]),
     ],
