@@ -32,7 +32,7 @@ import tyro
 from tyro.conf import Positional
 
 from sb3_mprs.baselines.benchmarl_bridge import check_experiment_overrides as check_benchmarl_overrides
-from sb3_mprs.experiments.spec import EVAL_SEED, HEURISTIC_METHODS, RunSpec, experiment
+from sb3_mprs.experiments.spec import BENCHMARL_METHODS, EVAL_SEED, HEURISTIC_METHODS, RunSpec, experiment
 
 # The choices, spelled out for the type checker and the help; tests/test_cli.py checks that they match
 # SCENARIOS, METHODS, TRAINABLE_METHODS and EXPERIMENTS.
@@ -115,7 +115,7 @@ class Train:
 
     def run_spec(self) -> RunSpec:
         """The :class:`~sb3_mprs.experiments.RunSpec` of this run."""
-        learned = self.method not in ("qmix", "masac")
+        learned = self.method not in BENCHMARL_METHODS
         if not learned and (self.algo or self.shaping):
             raise ValueError(f"--algo and --shaping apply to the SB3 methods, not to {self.method!r}")
         if learned and self.benchmarl:
@@ -238,7 +238,7 @@ class Reproduce:
 
     def __post_init__(self) -> None:
         spec = self.experiment_spec()
-        if self.benchmarl and not set(spec.methods) & {"qmix", "masac"}:
+        if self.benchmarl and not set(spec.methods) & set(BENCHMARL_METHODS):
             raise ValueError(f"--benchmarl applies to the qmix/masac runs, and {self.target} runs none of them "
                              f"(methods {', '.join(spec.methods)})")
         if self.workers is not None and self.workers < 0:
