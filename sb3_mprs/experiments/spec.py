@@ -464,7 +464,8 @@ on a loaded 2-core machine (``sb3-mprs bench`` measured 2,900 agent-steps/s per 
 distinct SB3 runs of Tables 3 + 5 take about 2-3 h on 2 cores. The BenchMARL runs of Table 3 cost
 more: with BenchMARL's defaults (1,000 optimiser steps per 6,000-frame iteration, 70% of the time)
 one 4v6 run took 27 min (QMIX) and 36 min (MASAC) with two runs at once on the same machine, so its
-10 runs add 5.2 h of run time (measured: the 55 distinct runs of Tables 3 + 5 took 7.9 h in all)."""
+10 runs add 5.2 h of run time (the ``compute:`` line of ``docs/results/table3.md``; the 55 distinct runs
+of Tables 3 + 5 took 7.9 h in all)."""
 FULL = Budget(budget=3_000_000, seeds=10, eval_points=50, eval_episodes=50)
 """Full budget: 3M agent-steps, 10 seeds as in the paper (which does not state its training length)."""
 
