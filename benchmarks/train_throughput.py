@@ -5,7 +5,8 @@ Prints, in one run (``torch.set_num_threads(1)``):
 - SB3 fps (agent-steps/s over the whole ``learn``, PPO updates included) on 4v6 with 8 env
   copies (``make_vec_env``'s default backend, ``--backend`` to choose) for the presets ``"mprs"``
   (shaping active from the first rollout: ``warmup_rollouts=0``, so the shaping cost is measured)
-  and ``"none"`` (MAPPO), and their ratio, best of ``--repeats`` interleaved runs; and the share of
+  and ``"none"`` (MAPPO), and their ratio, best of ``--repeats`` interleaved runs and the median of
+  the interleaved pairs' ratios (each configuration runs once untimed first, to warm up); and the share of
   the ``"mprs"`` runs' wall time spent inside the shaping callback (timed around its hooks), which
   is less sensitive to a busy machine than the ratio;
 - the zero-cost-env ceiling: the same MPRSPPO configurations on a VecEnv with the same spaces,
@@ -150,6 +151,8 @@ def main() -> None:
     runs = [(preset, env) for preset in ("mprs", "none") for env in (args.backend, "constant")]
     results: dict[tuple[str, str], list[float]] = {run: [] for run in runs}
     shares = []
+    for preset, env in runs:  # warm-up, not timed: imports, numba's cached kernels, torch's first calls
+        fps(preset, 4096, seed=1000, env=env)
     for r in range(args.repeats):
         order = runs if r % 2 == 0 else runs[::-1]  # alternate, so drift hits every configuration
         for preset, env in order:
@@ -168,7 +171,11 @@ def main() -> None:
         ratio = best[(preset, args.backend)] / best[(preset, "constant")]
         print(f"  real / zero-cost ceiling, {preset}: {ratio:.3f}")
     real = args.backend
-    print(f"  ratio mprs / none: {best[('mprs', real)] / best[('none', real)]:.3f} (best of each)")
+    paired = [m / n for m, n in zip(results[("mprs", real)], results[("none", real)], strict=True)]
+    print(
+        f"  ratio mprs / none: {best[('mprs', real)] / best[('none', real)]:.3f} (best of each), "
+        f"{statistics.median(paired):.3f} (median of the {args.repeats} interleaved pairs)"
+    )
     print(
         f"  shaping callback share of mprs wall time: {statistics.median(shares):.1%} (median), "
         f"i.e. ratio {1 - statistics.median(shares):.3f} if nothing else differed"

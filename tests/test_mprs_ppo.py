@@ -445,7 +445,8 @@ class RolloutRecorder(Recorder):
         )
 
 
-def test_shaping_terms_and_weights_match_an_independent_recomputation():
+@pytest.mark.parametrize("numba_flag", ["1", "0"], ids=["compiled-potentials", "numpy-potentials"])
+def test_shaping_terms_and_weights_match_an_independent_recomputation(numba_flag, monkeypatch):
     """Pins the callback's results: rewards and weights recomputed from the potentials, the fusion functions and GAE.
 
     A seeded run (2v3, 2 copies, warm-up of 1 rollout, 4 rollouts, then 2 more in a second ``learn()``) with
@@ -454,7 +455,10 @@ def test_shaping_terms_and_weights_match_an_independent_recomputation():
     fused when ``s`` was reached (0 in the warm-up), carried across rollouts and across the two ``learn()`` calls;
     ``Phi(s') = 0`` on termination and the terminal observation's on truncation.  The Dirichlet parameters must
     follow Algorithm 1 on the fields of the start states and the base-reward GAE (written out in ``_gae``).
+    The reference decodes the states and calls ``compute_potentials``; the callback does so too with
+    ``SB3_MPRS_NUMBA=0``, and otherwise reads them with its compiled kernel (where numba is installed).
     """
+    monkeypatch.setenv("SB3_MPRS_NUMBA", numba_flag)
     env = BaseRewards(make_vec_env("2v3", n_envs=2, seed=5, grid_size=5, n_targets=2, max_steps=8))
     shaping = PRESETS["mprs"][0].replace(warmup_rollouts=1)
     model = MPRSPPO("MlpPolicy", env, shaping=shaping, seed=0, **TINY)

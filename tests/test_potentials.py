@@ -381,3 +381,116 @@ def test_invalid_arguments_are_rejected(kwargs: dict, error: type[Exception], ma
     args.update(kwargs)
     with pytest.raises(error, match=match):
         compute_potentials(args.pop("uav_positions"), args.pop("beliefs"), **args)
+
+
+# ---------------------------------------------------------------- the compiled kernel of the shaping callback
+try:
+    from sb3_mprs.shaping import _kernels as field_kernel
+except ImportError:  # numba is optional: the callback then decodes and calls compute_potentials
+    field_kernel = None  # type: ignore[assignment]
+needs_numba = pytest.mark.skipif(field_kernel is None, reason="numba is not installed")
+
+
+def _random_states(layout, n_copies: int, rng: np.random.Generator, kind: str) -> np.ndarray:
+    """Global state vectors with beliefs of one ``kind``: sparse blobs, dense noise, exact ties or found maps."""
+    g, nt = layout.grid_size, layout.n_targets
+    pos = rng.integers(0, g, size=(n_copies, layout.n_uavs, 2))
+    heads = rng.integers(0, 8, size=(n_copies, layout.n_uavs))
+    beliefs = np.zeros((n_copies, nt, g, g))
+    if kind == "dense":
+        beliefs = rng.random((n_copies, nt, g, g)) * rng.choice([0.1, 1.0])
+    elif kind == "blobs":
+        for b in range(n_copies):
+            for j in range(nt):
+                x, y = rng.integers(0, g, size=2)
+                beliefs[b, j, max(0, x - 2) : x + 3, max(0, y - 1) : y + 2] = rng.random() * 0.3
+                beliefs[b, j, x, y] = 0.6
+    elif kind == "ties":  # every map flat: argmax ties everywhere, support all or nothing
+        beliefs[:] = rng.choice([0.04, 0.05, 0.5], size=(n_copies, nt))[:, :, None, None]
+    found = rng.random((n_copies, nt)) < (0.5 if kind != "found" else 1.0)
+    beliefs[found] = 0.0  # a found target's map is all zeros
+    beliefs /= np.maximum(1.0, beliefs.reshape(n_copies, nt, -1).sum(axis=-1))[:, :, None, None]
+    return layout.encode_batch(pos, heads, rng.random(n_copies), found, beliefs)
+
+
+@needs_numba
+@pytest.mark.parametrize("kind", ["blobs", "dense", "ties", "found"])
+@pytest.mark.parametrize(
+    "shape", [(4, 6, 15), (1, 1, 3), (3, 2, 7), (9, 10, 8)], ids=lambda s: "N{}-T{}-G{}".format(*s)
+)
+def test_compiled_state_potentials_are_bit_identical_to_decode_and_compute(shape, kind) -> None:
+    """The callback's kernel reads the state vectors directly; every potential equals the numpy path's exactly."""
+    from sb3_mprs.envs.state import StateLayout
+    from sb3_mprs.shaping.callback import state_potentials
+    from sb3_mprs.shaping.config import ShapingConfig
+
+    n_uavs, n_targets, grid = shape
+    layout = StateLayout(n_uavs, n_targets, grid)
+    rng = np.random.default_rng(sum(shape) + len(kind))
+    for shaping in (ShapingConfig(), ShapingConfig(c0=2.5, steepness=3.0, centre=0.2, support_threshold=0.5)):
+        states = _random_states(layout, 16, rng, kind)
+        reference = state_potentials(states, layout, shaping, kernel=None)
+        compiled = state_potentials(states, layout, shaping, kernel=field_kernel)
+        np.testing.assert_array_equal(compiled, reference)
+        assert compiled.dtype == reference.dtype == np.float64
+        np.testing.assert_array_equal(state_potentials(states[0], layout, shaping, kernel=field_kernel), reference[:1])
+
+
+@needs_numba
+def test_compiled_state_potentials_on_env_states_and_critic_states() -> None:
+    """States of real episodes (4v6, random actions), as the global state and as agent-specific critic states."""
+    from sb3_mprs.envs.state import StateLayout
+    from sb3_mprs.shaping.callback import state_potentials
+    from sb3_mprs.shaping.config import ShapingConfig
+    from sb3_mprs.vec_env import make_vec_env
+
+    env = make_vec_env("4v6", n_envs=3, seed=1, critic_state="agent_local")
+    layout = StateLayout.from_config(env.config)
+    rng = np.random.default_rng(0)
+    env.reset()
+    states = []
+    for _ in range(120):
+        obs, *_ = env.step(rng.integers(0, 5, size=env.num_envs))
+        states.append(obs["state"])
+    batch = np.concatenate(states)  # critic states, (steps * slots, critic_size)
+    shaping = ShapingConfig()
+    compiled = state_potentials(batch, layout, shaping, kernel=field_kernel)
+    np.testing.assert_array_equal(compiled, state_potentials(batch, layout, shaping, kernel=None))
+    np.testing.assert_array_equal(compiled, state_potentials(batch[:, : layout.size], layout, shaping, kernel=None))
+    assert (compiled > 0).any() and (compiled < 1).all()
+
+
+@pytest.mark.parametrize("compiled", [False, True], ids=["numpy", "numba"])
+@pytest.mark.parametrize(
+    "spoil, match",
+    [
+        (lambda s, lay: s.__setitem__((0, -1), np.nan), r"beliefs must be finite probabilities"),
+        (lambda s, lay: s.__setitem__((1, -3), 1.5), r"beliefs must be finite probabilities in \[0, 1\]"),
+        (lambda s, lay: s.__setitem__((0, -2), -0.25), r"beliefs must be finite probabilities"),
+        (lambda s, lay: s.__setitem__((0, 0), 1.7), r"off the grid|uav_positions must be cells"),
+    ],
+    ids=["nan", "above-one", "negative", "off-grid"],
+)
+def test_state_potentials_reject_bad_states(compiled, spoil, match) -> None:
+    if compiled and field_kernel is None:
+        pytest.skip("numba is not installed")
+    from sb3_mprs.envs.state import StateLayout
+    from sb3_mprs.shaping.callback import state_potentials
+    from sb3_mprs.shaping.config import ShapingConfig
+
+    layout = StateLayout(2, 3, 5)
+    states = _random_states(layout, 2, np.random.default_rng(3), "blobs")
+    spoil(states, layout)
+    with pytest.raises(ValueError, match=match):
+        state_potentials(states, layout, ShapingConfig(), kernel=field_kernel if compiled else None)
+    with pytest.raises(ValueError, match="state vectors must have length"):
+        state_potentials(states[:, :-1], layout, ShapingConfig(), kernel=field_kernel if compiled else None)
+
+
+def test_sb3_mprs_numba_0_turns_the_callback_kernel_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    from sb3_mprs.shaping.callback import _field_kernel
+
+    monkeypatch.setenv("SB3_MPRS_NUMBA", "0")
+    assert _field_kernel() is None
+    monkeypatch.setenv("SB3_MPRS_NUMBA", "1")
+    assert _field_kernel() is field_kernel

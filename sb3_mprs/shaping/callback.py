@@ -19,8 +19,10 @@ It also reports the per-team search metrics (``search/*``) and the fusion state
 from __future__ import annotations
 
 import copy
+import os
 from collections import deque
 from dataclasses import dataclass, field
+from types import ModuleType
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -30,12 +32,24 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_mprs.envs.state import StateLayout
 from sb3_mprs.shaping import fusion
 from sb3_mprs.shaping.config import ShapingConfig
-from sb3_mprs.shaping.potentials import FIELDS, compute_potentials
+from sb3_mprs.shaping.potentials import FIELDS, compute_potentials, potentials_of_sums, sum_coefficient
 
 if TYPE_CHECKING:
     from sb3_mprs.mprs_ppo.mprs_ppo import MPRSPPO
 
 SEARCH_METRICS = ("detection_rate", "global_return", "episode_length", "false_confirmations")
+_BELIEF_TOL = 1e-9  # as sb3_mprs.shaping.potentials: beliefs may exceed 1 by rounding only
+
+
+def _field_kernel() -> ModuleType | None:
+    """The compiled field-distance kernel, or ``None`` (numba missing, or ``SB3_MPRS_NUMBA=0``)."""
+    if os.environ.get("SB3_MPRS_NUMBA", "1") == "0":
+        return None
+    try:
+        from sb3_mprs.shaping import _kernels
+    except ImportError:
+        return None
+    return _kernels
 
 
 @dataclass
@@ -95,6 +109,50 @@ class PotentialCache:
         return self.fused if obs is self.obs else None
 
 
+def state_potentials(
+    states: np.ndarray, layout: StateLayout, shaping: ShapingConfig, kernel: ModuleType | None = None
+) -> np.ndarray:
+    """The three fields' potentials ``(B, 3)`` (:data:`~sb3_mprs.shaping.potentials.FIELDS` order) of state vectors.
+
+    :param states: ``(B, size)`` global states or ``(B, critic_size)`` critic states of ``layout`` (or one
+        state, returned with ``B = 1``)
+    :param layout: the env's state layout
+    :param shaping: the potentials' parameters (``c0``, ``steepness``, ``centre``, ``support_threshold``)
+    :param kernel: the compiled kernel module (:func:`_field_kernel`), which reads the states without
+        decoding them, bit-identically; ``None``: decode and :func:`~sb3_mprs.shaping.potentials.compute_potentials`
+    :raises ValueError: a state of another width, a UAV off the grid, beliefs outside ``[0, 1]`` or NaN
+    """
+    if kernel is None:
+        decoded = layout.decode(states)
+        return compute_potentials(
+            decoded.uav_positions,
+            decoded.beliefs,
+            c0=shaping.c0,
+            steepness=shaping.steepness,
+            centre=shaping.centre,
+            support_threshold=shaping.support_threshold,
+        )
+    states = layout.split(states)[0]  # checks the width
+    if states.ndim == 1:  # one state, as StateLayout.decode takes it
+        states = states[None]
+    if states.ndim != 2:
+        raise ValueError(f"states must be (B, {layout.size}) or ({layout.size},), got shape {states.shape}")
+    sums, no_cell, lo, hi = kernel.field_sums(
+        np.ascontiguousarray(states, dtype=np.float32),
+        layout.n_uavs,
+        layout.n_targets,
+        layout.grid_size,
+        float(shaping.support_threshold),
+        sum_coefficient(shaping.c0, shaping.steepness, layout.n_uavs),
+    )
+    if not (lo >= 0.0 and hi <= 1.0 + _BELIEF_TOL):  # also catches NaN
+        raise ValueError(
+            f"beliefs must be finite probabilities in [0, 1], got values in [{lo}, {hi}]; "
+            "pass the env's belief maps (a found target's map is all zeros)"
+        )
+    return potentials_of_sums(sums, no_cell, steepness=shaping.steepness, centre=shaping.centre)
+
+
 class FusionShapingCallback(BaseCallback):
     """Shapes the rewards of an :class:`~sb3_mprs.MPRSPPO` run and adapts the fusion weights.
 
@@ -136,6 +194,7 @@ class FusionShapingCallback(BaseCallback):
         self._layout = StateLayout.from_config(env_config) if env_config is not None else None
         self.gamma = float(self._algo.gamma)
         self._field_idx = np.array([FIELDS.index(f) for f in self.shaping.fields], dtype=np.int64)
+        self._kernel = _field_kernel() if self.shaping.enabled else None
         if self.shaping.enabled and self._layout is None:
             raise ValueError(
                 "MPRSPPO shaping needs an env built by sb3_mprs.make_vec_env (it reads the SearchConfig "
@@ -176,7 +235,8 @@ class FusionShapingCallback(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         self._active = self.shaping.enabled and self.state.warmup_done(self.shaping)
-        self._weights = self.state.weights.copy() if self._active else np.zeros(len(self.shaping.fields))
+        weights = self.state.weights.copy() if self._active else np.zeros(len(self.shaping.fields))
+        self._weights = fusion.check_weights(weights)  # fused in each step as phi @ weights
         self._rollout_phi = []
         self._rollout_shaping = []
         if self._active:  # the field values (weight-free) of the copies' current states
@@ -187,16 +247,7 @@ class FusionShapingCallback(BaseCallback):
         """Potentials ``(B, n_fields)`` of ``B`` global states (one per env copy)."""
         if self._layout is None:  # _init_callback rejects such an env whenever shaping is enabled
             raise RuntimeError("FusionShapingCallback computes potentials only on an env from make_vec_env")
-        decoded = self._layout.decode(states)
-        phi = compute_potentials(
-            decoded.uav_positions,
-            decoded.beliefs,
-            c0=self.shaping.c0,
-            steepness=self.shaping.steepness,
-            centre=self.shaping.centre,
-            support_threshold=self.shaping.support_threshold,
-        )
-        return phi[:, self._field_idx]
+        return state_potentials(states, self._layout, self.shaping, kernel=self._kernel)[:, self._field_idx]
 
     def _on_step(self) -> bool:
         infos = self.locals["infos"]
@@ -208,24 +259,23 @@ class FusionShapingCallback(BaseCallback):
             return True
         new_obs, dones = self.locals["new_obs"], self.locals["dones"]
         phi_next = self._fields_of(new_obs["state"][::n])  # next states (reset states for finished copies)
-        phi_target = phi_next.copy()  # potential of s' in the shaping term
+        fused_next = phi_next @ self._weights  # fusion.fused_potential, with the weights checked at rollout start
+        fused_target = fused_next  # potential of s' in the shaping term
         done = np.flatnonzero(dones[::n])
         if done.size:
+            fused_target = fused_next.copy()
             truncated = np.array([infos[c * n].get("TimeLimit.truncated", False) for c in done], dtype=bool)
-            phi_target[done[~truncated]] = 0.0  # true termination: phi(terminal) = 0
+            fused_target[done[~truncated]] = 0.0  # true termination: phi(terminal) = 0
             if truncated.any():  # truncation: s' is the terminal observation, not a terminal state
                 finals = np.stack([infos[c * n]["terminal_observation"]["state"] for c in done[truncated]])
-                phi_target[done[truncated]] = self._fields_of(finals)
+                fused_target[done[truncated]] = self._fields_of(finals) @ self._weights
         # F = k (gamma Phi(s') - Phi(s)) on fused potentials: Phi(s) is the one cached when s was reached
         term = fusion.shaping_reward(
-            self._fused,
-            fusion.fused_potential(phi_target, self._weights),
-            weights=None,
-            gamma=self.gamma,
-            scale=self.shaping.scale,
+            self._fused, fused_target, weights=None, gamma=self.gamma, scale=self.shaping.scale
         )
-        self.locals["rewards"] += np.repeat(term, n).astype(self.locals["rewards"].dtype)
-        self._fused = fusion.fused_potential(phi_next, self._weights)
+        rewards = self.locals["rewards"]
+        rewards += np.repeat(term.astype(rewards.dtype), n)
+        self._fused = fused_next
         self._rollout_phi.append(self._phi)
         self._rollout_shaping.append(term)
         self._phi = phi_next

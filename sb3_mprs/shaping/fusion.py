@@ -135,7 +135,7 @@ def fused_potential(phi: np.ndarray, weights: np.ndarray) -> np.ndarray:
     :return: ``(...)``, the fused potential of each state
     """
     phi = np.asarray(phi, dtype=np.float64)
-    weights = _check_weights(weights)
+    weights = check_weights(weights)
     if phi.ndim < 1 or phi.shape[-1] != weights.size:
         raise ValueError(f"phi must have shape (..., F) with F = {weights.size} (the size of weights), got {phi.shape}")
     return phi @ weights
@@ -169,7 +169,7 @@ def shaping_reward(
                 f"fused potentials phi and phi_next must have the same shape, got {phi.shape} and {phi_next.shape}"
             )
         return scale * (gamma * phi_next - phi)
-    weights = _check_weights(weights)
+    weights = check_weights(weights)
     if phi.shape != phi_next.shape or phi.ndim < 1 or phi.shape[-1] != weights.size:
         raise ValueError(
             f"phi and phi_next must have the same shape (..., F) with F = {weights.size} (the size of "
@@ -178,8 +178,8 @@ def shaping_reward(
     return scale * ((gamma * phi_next - phi) @ weights)
 
 
-def _check_weights(weights: np.ndarray) -> np.ndarray:
-    """``weights`` as a float array, checked to be 1-D and finite."""
+def check_weights(weights: np.ndarray) -> np.ndarray:
+    """``weights`` as a float array, checked to be 1-D and finite (a ``ValueError`` otherwise)."""
     weights = np.asarray(weights, dtype=np.float64)
     if weights.ndim != 1 or not np.isfinite(weights).all():
         raise ValueError(f"weights must be a finite 1-D array (F,), got shape {weights.shape}: {weights}")

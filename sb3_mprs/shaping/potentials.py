@@ -197,8 +197,24 @@ def compute_potentials(
     no_cell = np.isinf(dist[:, 0, :])  # a field has a cell for every UAV or for none
     dist += 1.0
     # -a * phi_i / N with phi_i = c0 / (d_i + 1), 0 where d_i is inf
-    scaled = np.divide(-steepness * c0 / dist.shape[1], dist, out=dist)
-    phi = _sigmoid_of_scaled(scaled.sum(axis=1), steepness, centre)  # sigma(mean_i phi_i), (B, F)
+    scaled = np.divide(sum_coefficient(c0, steepness, dist.shape[1]), dist, out=dist)
+    return potentials_of_sums(scaled.sum(axis=1), no_cell, steepness=steepness, centre=centre)
+
+
+def sum_coefficient(c0: float, steepness: float, n_uavs: int) -> float:
+    """``-steepness * c0 / N``: each UAV's term of the sigmoid's argument is this over ``d_i + 1``."""
+    return -steepness * c0 / n_uavs
+
+
+def potentials_of_sums(sums: np.ndarray, no_cell: np.ndarray, *, steepness: float, centre: float) -> np.ndarray:
+    """The last step of :func:`compute_potentials` (parameters unchecked): the sigmoid of each field's
+    ``sum_i coef / (d_i + 1)``, and 0 for a field with no cell.
+
+    :param sums: float array ``(B, 3)``, overwritten
+    :param no_cell: bool array ``(B, 3)``
+    :return: float array ``(B, 3)`` in ``[0, 1]`` (``sums`` itself)
+    """
+    phi = _sigmoid_of_scaled(sums, steepness, centre)  # sigma(mean_i phi_i), (B, F)
     phi[no_cell] = 0.0
     return phi  # in [0, 1] by construction, see _sigmoid_of_scaled
 
