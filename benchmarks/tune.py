@@ -1,0 +1,216 @@
+"""Tune MAPPO (``MPRSPPO(shaping="none")``) on the calibrated 4v6 with Optuna: resumable, pruned on its evaluations.
+
+Each trial trains one seed for ``--budget`` agent-steps with the sampled arguments and is scored by the
+mean detection rate of the last evaluation (``--eval-episodes`` fixed episodes, seeds from 20000: not
+the experiment runner's 10000.., so the study does not tune on the episodes the tables report).  The
+evaluation every ``--eval-every`` agent-steps is reported to Optuna, whose median pruner stops a trial
+that sits below the median of the earlier trials at the same step.  The search space:
+
+- ``learning_rate`` (log-uniform), ``n_steps``, ``batch_size``, ``n_epochs``, ``ent_coef`` (log-uniform),
+  ``gae_lambda``, ``clip_range``;
+- the network: ``net_arch`` (actor and critic MLPs of the same shape) and ``value_norm`` (PopArt).
+
+The study lives in an SQLite file (Optuna's RDB storage), so a killed study resumes where it stopped
+and several processes can work on one study at once (start the script again, on another core).
+``--trials`` is the total over every process and session (complete plus pruned trials).  After each
+trial the whole study is written, atomically, to ``--csv`` (one row per trial: number, state, value,
+the parameters, each evaluation), and the best trial to ``--best`` (JSON).
+
+    pip install "sb3_mprs[tune]"
+    python benchmarks/tune.py [--trials 24] [--budget 400000] [--eval-every 100000] [--eval-episodes 30]
+        [--storage results/tuning/mappo_4v6.db] [--csv results/tuning/mappo_4v6_trials.csv]
+
+The SQLite file is not committed (``.gitignore``); the CSV and the JSON are.  Rerunning with the same
+storage adds trials until ``--trials`` are done; ``--trials 0`` only rewrites the CSV and the JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from sb3_mprs import MPRSPPO, make_vec_env
+from sb3_mprs._files import atomic_write
+from sb3_mprs.envs.config import make_config
+from sb3_mprs.experiments.callbacks import PeriodicEvalCallback
+
+try:
+    import optuna
+except ImportError as exc:  # pragma: no cover - exercised by hand
+    raise SystemExit('benchmarks/tune.py needs Optuna: pip install "sb3_mprs[tune]"') from exc
+
+EVAL_SEED = 20_000
+NET_ARCHS = {"64x2": [64, 64], "128x2": [128, 128], "256x2": [256, 256], "256x3": [256, 256, 256]}
+
+
+def sample(trial: optuna.Trial) -> dict[str, Any]:
+    """The MPRSPPO arguments of one trial (the search space of the module docstring)."""
+    n_steps = trial.suggest_categorical("n_steps", [64, 128, 256])
+    arch = trial.suggest_categorical("net_arch", list(NET_ARCHS))
+    return {
+        "learning_rate": trial.suggest_float("learning_rate", 5e-5, 2e-3, log=True),
+        "n_steps": n_steps,
+        "batch_size": trial.suggest_categorical("batch_size", [256, 512, 1024, 2048]),
+        "n_epochs": trial.suggest_categorical("n_epochs", [3, 5, 10]),
+        "ent_coef": trial.suggest_float("ent_coef", 1e-4, 5e-2, log=True),
+        "gae_lambda": trial.suggest_categorical("gae_lambda", [0.9, 0.95, 0.98]),
+        "clip_range": trial.suggest_categorical("clip_range", [0.1, 0.2, 0.3]),
+        "value_norm": trial.suggest_categorical("value_norm", [False, True]),
+        "policy_kwargs": {"net_arch": list(NET_ARCHS[arch])},
+    }
+
+
+class ReportingEval(PeriodicEvalCallback):
+    """The runner's periodic evaluation, each row reported to the trial; stops training once Optuna prunes."""
+
+    def __init__(self, trial: optuna.Trial, **kwargs: Any) -> None:
+        super().__init__(on_row=self._report, **kwargs)
+        self.trial = trial
+        self.pruned = False
+
+    def _report(self, row: dict[str, Any]) -> None:
+        if row["timesteps"] == 0:  # the untrained policy says nothing about the arguments
+            return
+        self.trial.report(float(row["detection_rate"]), int(row["timesteps"]))
+        self.pruned = self.trial.should_prune()
+
+    def _on_step(self) -> bool:
+        return not self.pruned
+
+
+def objective(trial: optuna.Trial, args: argparse.Namespace) -> float:
+    """Train one seed with the trial's arguments; the mean detection rate of its last evaluation."""
+    torch.set_num_threads(1)
+    kwargs = sample(trial)
+    seed = 100 + trial.number  # fresh seeds, none of them the tables' 0..9
+    env = make_vec_env(args.scenario, n_envs=8, seed=seed)
+    model = MPRSPPO("MlpPolicy", env, shaping="none", seed=seed, **kwargs)
+    evaluation = ReportingEval(
+        trial,
+        config=make_config(args.scenario),
+        eval_every=args.eval_every,
+        n_episodes=args.eval_episodes,
+        eval_seed=EVAL_SEED,
+        identity={
+            "run_id": f"{trial.study.study_name}-trial{trial.number}",
+            "method": "none",
+            "kind": "sb3",
+            "scenario": args.scenario,
+            "seed": seed,
+            "budget": args.budget,
+            "cooperative": None,
+            "n_uavs": make_config(args.scenario).n_uavs,
+        },
+    )
+    model.learn(args.budget, callback=evaluation)
+    env.close()
+    trial.set_user_attr("curve", [[int(r["timesteps"]), float(r["detection_rate"])] for r in evaluation.rows])
+    trial.set_user_attr("final_return", float(evaluation.rows[-1]["global_return"]))
+    if evaluation.pruned:
+        raise optuna.TrialPruned(f"pruned at {model.num_timesteps} agent-steps")
+    value = float(evaluation.rows[-1]["detection_rate"])
+    if not np.isfinite(value):
+        raise ValueError(f"trial {trial.number}: the detection rate is {value}")
+    return value
+
+
+def write_outputs(study: optuna.Study, csv_path: Path, best_path: Path, args: argparse.Namespace) -> None:
+    """The study's trials as CSV and its best trial as JSON (both atomically)."""
+    names = sorted({name for t in study.trials for name in t.params})
+    rows = []
+    for t in study.trials:
+        duration = t.duration.total_seconds() if t.duration is not None else None
+        row = {"number": t.number, "state": t.state.name, "value": t.value, "duration_s": duration}
+        row.update({f"params_{name}": t.params.get(name) for name in names})
+        row["final_return"] = t.user_attrs.get("final_return")
+        row["curve"] = json.dumps(t.user_attrs.get("curve", []))  # [[agent-steps, detection rate], ...]
+        rows.append(row)
+
+    def write(tmp: str) -> None:
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else ["number"])
+            writer.writeheader()
+            writer.writerows(rows)
+
+    atomic_write(csv_path, write)
+    done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    if not done:
+        return
+    best = study.best_trial
+    record = {
+        "study": study.study_name,
+        "scenario": args.scenario,
+        "budget": args.budget,
+        "eval_episodes": args.eval_episodes,
+        "eval_seed": EVAL_SEED,
+        "objective": "mean detection rate of the last evaluation",
+        "n_complete": len(done),
+        "n_pruned": sum(t.state == optuna.trial.TrialState.PRUNED for t in study.trials),
+        "best_number": best.number,
+        "best_value": best.value,
+        "best_params": best.params,
+        "best_curve": best.user_attrs.get("curve"),
+    }
+    atomic_write(best_path, lambda tmp: Path(tmp).write_text(json.dumps(record, indent=2) + "\n"))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trials", type=int, default=24, help="trials in all (complete + pruned), every process")
+    parser.add_argument("--budget", type=int, default=400_000, help="agent-steps per trial")
+    parser.add_argument("--eval-every", type=int, default=100_000, help="agent-steps between evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=30, help="episodes per evaluation")
+    parser.add_argument("--scenario", default="4v6")
+    parser.add_argument("--study", default="mappo-4v6", help="study name inside the storage")
+    parser.add_argument("--storage", type=Path, default=Path("results/tuning/mappo_4v6.db"))
+    parser.add_argument("--csv", type=Path, default=Path("results/tuning/mappo_4v6_trials.csv"))
+    parser.add_argument("--best", type=Path, default=Path("results/tuning/mappo_4v6_best.json"))
+    parser.add_argument("--sampler-seed", type=int, default=0)
+    args = parser.parse_args()
+    for name in ("trials", "budget", "eval_every", "eval_episodes"):
+        value = getattr(args, name)
+        if value < (0 if name == "trials" else 1):
+            parser.error(f"--{name.replace('_', '-')} must be >= {0 if name == 'trials' else 1}, got {value}")
+    if args.eval_every > args.budget:
+        parser.error(f"--eval-every ({args.eval_every}) must be <= --budget ({args.budget}), or nothing is pruned")
+    args.storage.parent.mkdir(parents=True, exist_ok=True)
+    storage = f"sqlite:///{args.storage}"
+    try:
+        n_before = len(optuna.load_study(study_name=args.study, storage=storage).trials)
+    except KeyError:  # a new study
+        n_before = 0
+    study = optuna.create_study(
+        study_name=args.study,
+        storage=storage,
+        load_if_exists=True,
+        direction="maximize",
+        # seeded by the trials already there: a resumed (or second) process does not repeat the first proposals
+        sampler=optuna.samplers.TPESampler(seed=args.sampler_seed + n_before, n_startup_trials=8),
+        pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0),
+    )
+    finished = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    remaining = args.trials - sum(t.state in finished for t in study.trials)
+    if remaining > 0:
+        study.optimize(
+            lambda trial: objective(trial, args),
+            callbacks=[
+                optuna.study.MaxTrialsCallback(args.trials, states=finished),
+                lambda study, _trial: write_outputs(study, args.csv, args.best, args),
+            ],
+            catch=(),
+        )
+    write_outputs(study, args.csv, args.best, args)
+    done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    print(f"{len(study.trials)} trials ({len(done)} complete) in {args.storage}; CSV {args.csv}")
+    if done:
+        print(f"best: trial {study.best_trial.number}, detection {study.best_value:.3f}, {study.best_params}")
+
+
+if __name__ == "__main__":
+    main()
