@@ -5,7 +5,8 @@ into ``<report_dir>/<name>.md`` and its figures ``<report_dir>/<name>_*.png`` (d
 each written atomically.  One module per job:
 
 - :mod:`~sb3_mprs.experiments.report.paper`: the paper's numbers (:data:`PAPER`), as data;
-- :mod:`~sb3_mprs.experiments.report.stats`: final points, bootstrap CIs over seeds, Welch's t-test;
+- :mod:`~sb3_mprs.experiments.report.stats`: final points, bootstrap CIs over seeds, Welch's t-test, convergence
+  speed, rliable's interquartile mean and probability of improvement (optional extra ``stats``);
 - :mod:`~sb3_mprs.experiments.report.tables`: the markdown tables;
 - :mod:`~sb3_mprs.experiments.report.figures`: the curves, the fusion weights, the replayed trajectories;
 - :mod:`~sb3_mprs.experiments.report.header`: what every report says first (runs, budget, missing runs, cost);

@@ -16,11 +16,15 @@ from typing import Any
 from sb3_mprs.experiments.methods import CEILINGS, display_name
 from sb3_mprs.experiments.report.figures import plot_curves, plot_fusion_weights, plot_trajectories
 from sb3_mprs.experiments.report.paper import PAPER
+from sb3_mprs.experiments.report.stats import BOOTSTRAP_SEED, RESAMPLES, final_rows, rliable_unavailable
 from sb3_mprs.experiments.report.tables import (
     ablation_table,
+    convergence_table,
     cooperation_table,
     method_table,
+    rliable_table,
     scale_table,
+    trained_methods,
     weights_table,
 )
 from sb3_mprs.experiments.spec import ExperimentSpec
@@ -83,6 +87,69 @@ def ceiling_note(methods: Sequence[str], table: str = "") -> list[str]:
     ]
 
 
+CONVERGENCE_FRACTION = 0.9
+"""The convergence-speed level: this share of MAPPO's final detection rate (the paper's claim is about speed)."""
+
+
+def training_statistics(
+    rows: list[dict[str, Any]], methods: Sequence[str], scenario: str, table: str = "", baseline: str = "none"
+) -> list[str]:
+    """The convergence-speed table and rliable's statistics of the trained methods (none if the rows have none).
+
+    :param rows: the rows of one scenario
+    :param methods: the report's methods, in table order
+    :param scenario: that scenario
+    :param table: display-name context (``"table5"``)
+    :param baseline: the reference method (MAPPO, ``"none"``)
+    :return: markdown lines
+    """
+    trained = trained_methods(rows, methods)
+    if not trained:
+        return []
+    base = display_name(baseline, table)
+    ref = [
+        r["detection_rate"] for r in final_rows(rows) if r["method"] == baseline and r.get("detection_rate") is not None
+    ]
+    if ref:
+        level = (
+            f"Level: {CONVERGENCE_FRACTION:.0%} of {base}'s final detection rate (the mean of its {len(ref)} "
+            f"seeds' final evaluations, {100 * sum(ref) / len(ref):.1f}%)."
+        )
+    else:
+        level = f"No {base} runs in this report, so no level to reach: the AUC only."
+    lines = [
+        f"## Convergence speed ({scenario})",
+        "",
+        convergence_table(rows, trained, scenario, baseline, CONVERGENCE_FRACTION, table),
+        "",
+        f"{level} Agent-steps to reach it: per run, the first evaluation point whose detection rate is at or "
+        "above the level; a run that never gets there is counted as not reached (later than the budget), so "
+        'the median is "not reached" when half the seeds or more never reach it; median over seeds [95% '
+        f"percentile bootstrap CI of the median, {RESAMPLES} resamples, seed {BOOTSTRAP_SEED}]. Detection AUC: "
+        "the area under the run's detection-rate curve (trapezoid rule over its evaluation points) divided by "
+        "their span, i.e. its mean detection rate over training; mean over seeds [95% bootstrap CI].",
+        "",
+        f"## rliable: interquartile mean and probability of improvement ({scenario})",
+        "",
+        rliable_table(rows, trained, scenario, baseline, table),
+        "",
+    ]
+    if rliable_unavailable() is None:
+        lines += [
+            "Agarwal et al. (2021), package `rliable`, on each run's final evaluation (one task: this scenario). "
+            "IQM: `rliable.metrics.aggregate_iqm`, the mean after dropping the lowest and the highest quarter of "
+            "the seeds, rounded down (`scipy.stats.trim_mean(x, 0.25)`: 3 seeds drop none, 5 seeds 1 at each end, "
+            "10 seeds 2); [95% stratified bootstrap CI, `rliable.library.get_interval_estimates`, percentile, "
+            f"{RESAMPLES} resamples, numpy seed {BOOTSTRAP_SEED}]. "
+            f"P(X > {base}): `rliable.metrics.probability_of_improvement`, the chance that a random seed of X "
+            f"beats a random seed of {base} (ties count half; 0.5 = no difference), for each shaped variant; "
+            "its CI resamples both methods' seeds independently. An improvement is statistically meaningful when "
+            "the CI's lower end is above 0.5.",
+            "",
+        ]
+    return lines
+
+
 def comparison(ctx: Context, table: str = "", figure: str = "Fig. 13") -> Section:
     """Table 3's layout: the methods side by side per scenario, and their curves (Fig. 13)."""
     out = Section()
@@ -90,6 +157,7 @@ def comparison(ctx: Context, table: str = "", figure: str = "Fig. 13") -> Sectio
         sub = [r for r in ctx.rows if r["scenario"] == scenario]
         out.lines += [f"## Table 3: comparison ({scenario})", "", method_table(sub, ctx.spec.methods, scenario), ""]
         out.lines += ceiling_note(ctx.spec.methods, table)
+        out.lines += training_statistics(sub, ctx.spec.methods, scenario, table)
         out.figures.append(
             _curves(
                 ctx,
@@ -140,6 +208,7 @@ def table5(ctx: Context) -> Section:
             "differences of about two standard errors or more reach p < 0.05.",
             "",
         ]
+        out.lines += training_statistics(sub, spec.methods, scenario, "table5")
         out.figures.append(
             _curves(
                 ctx,

@@ -2,7 +2,9 @@
 
 A cell is :func:`cell`: the mean over seeds of each run's final evaluation with its bootstrap CI; a
 method whose value is the same for every seed (a deterministic heuristic) shows the CI over its
-evaluation episodes instead, marked ``†``.
+evaluation episodes instead, marked ``†``.  Two tables summarise the trained methods further:
+:func:`convergence_table` (how fast they learn) and :func:`rliable_table` (rliable's interquartile mean and
+probability of improvement; one line instead when rliable is not installed).
 """
 
 from __future__ import annotations
@@ -12,9 +14,21 @@ from typing import Any
 
 import numpy as np
 
+from sb3_mprs.experiments import methods as registry
 from sb3_mprs.experiments.methods import display_name
 from sb3_mprs.experiments.report.paper import PAPER
-from sb3_mprs.experiments.report.stats import final_rows, group, seed_stats, welch_p
+from sb3_mprs.experiments.report.stats import (
+    BOOTSTRAP_SEED,
+    RESAMPLES,
+    convergence,
+    final_rows,
+    group,
+    improvement_probability,
+    iqm_stats,
+    rliable_unavailable,
+    seed_stats,
+    welch_p,
+)
 from sb3_mprs.shaping.potentials import FIELDS
 
 
@@ -227,3 +241,133 @@ def weights_table(rows: Sequence[Mapping[str, Any]], method: str = "mprs") -> st
             ]
         )
     return md_table(["Field", "Final weight (%)", "paper", "Extreme after warm-up (%)", "paper"], body)
+
+
+def trained_methods(rows: Sequence[Mapping[str, Any]], methods: Sequence[str]) -> list[str]:
+    """The methods of ``methods`` that are trained (learned or BenchMARL) and have training rows in ``rows``."""
+    present = {r["method"] for r in rows if r.get("cooperative") is None}
+    return [m for m in methods if m in present and registry.get(m).kind.trained]
+
+
+def format_steps(steps: float) -> str:
+    """Agent-steps in short: ``"41k"``, ``"1.20M"``; ``inf`` is ``"not reached"``."""
+    if not np.isfinite(steps):
+        return "not reached"
+    if steps >= 1e6:
+        return f"{steps / 1e6:.2f}M"
+    if steps >= 1e3:
+        return f"{steps / 1e3:.0f}k"
+    return f"{steps:.0f}"
+
+
+def convergence_table(
+    rows: Sequence[Mapping[str, Any]],
+    methods: Sequence[str],
+    scenario: str = "4v6",
+    reference: str = "none",
+    fraction: float = 0.9,
+    table: str = "",
+) -> str:
+    """Convergence speed of the trained methods: seeds that reach ``fraction`` of the reference's final detection
+    rate, the agent-steps to get there (median [95% CI] over seeds) and the detection rate's normalised AUC.
+
+    See :func:`~sb3_mprs.experiments.report.stats.convergence`.  A run that never reaches the level counts as
+    "not reached" (later than any run that did), so a median over seeds of which half or more never got there is
+    "not reached" too.
+
+    :param rows: the rows of the report
+    :param methods: the methods in table order (those not trained are left out)
+    :param scenario: the scenario of the rows to use
+    :param reference: the method whose final detection rate sets the level (MAPPO)
+    :param fraction: share of the reference's final detection rate to reach
+    :param table: display-name context (``"table5"``)
+    :return: the markdown table
+    """
+    sub = [r for r in rows if r["scenario"] == scenario and r.get("cooperative") is None]
+    stats = convergence(sub, trained_methods(sub, methods), reference, fraction)
+    body = []
+    for method, c in stats.items():
+        if c.steps_stats is None:
+            reached, steps = "—", "—"
+        else:
+            median, low, high, n = c.steps_stats
+            reached = f"{c.reached}/{n}"
+            single = n == 1 or not np.isfinite([median, low, high]).any()  # one seed, or no seed ever reaches it
+            steps = (
+                format_steps(median)
+                if single
+                else f"{format_steps(median)} [{format_steps(low)}, {format_steps(high)}]"
+            )
+        body.append([display_name(method, table), reached, steps, format_stats(c.auc_stats, 100.0), str(len(c.aucs))])
+    threshold = next((c.threshold for c in stats.values()), None)
+    header = [
+        "Method",
+        "Seeds reaching the level" if threshold is None else f"Seeds reaching {100 * threshold:.1f}%",
+        "Agent-steps to reach it",
+        "Detection AUC (%)",
+        "seeds",
+    ]
+    return md_table(header, body)
+
+
+def rliable_table(
+    rows: Sequence[Mapping[str, Any]],
+    methods: Sequence[str],
+    scenario: str = "4v6",
+    baseline: str = "none",
+    table: str = "",
+    seed: int = BOOTSTRAP_SEED,
+    reps: int = RESAMPLES,
+) -> str:
+    """rliable's statistics of the trained methods' final evaluations: IQM [95% stratified bootstrap CI] of the
+    detection rate (%) and the global return, and each shaped variant's probability of improvement over the
+    baseline on both.
+
+    The probability is given for the learned methods (shaping presets) other than ``baseline``; a method of
+    another kind (BenchMARL) shows ``—`` there.  Without rliable the table is one line, the reason
+    (:func:`~sb3_mprs.experiments.report.stats.rliable_unavailable`).
+
+    :param rows: the rows of the report
+    :param methods: the methods in table order (those not trained are left out)
+    :param scenario: the scenario of the rows to use
+    :param baseline: the method the shaped variants are compared with (MAPPO)
+    :param table: display-name context (``"table5"``)
+    :param seed: seed of the bootstraps
+    :param reps: bootstrap resamples
+    :return: the markdown table, or the line saying why there is none
+    """
+    missing = rliable_unavailable()
+    if missing is not None:
+        return f"{missing}: no interquartile means or probabilities of improvement in this report."
+    sub = [r for r in final_rows(rows) if r["scenario"] == scenario and r.get("cooperative") is None]
+    finals = group(sub, lambda r: r["method"])
+    metrics = (("detection_rate", 100.0), ("global_return", 1.0))
+
+    def values(method: str, metric: str) -> list[float]:
+        return [r[metric] for r in finals.get(method, []) if r.get(metric) is not None]
+
+    body = []
+    for method in trained_methods(sub, methods):
+        cells = [display_name(method, table)]
+        for metric, scale in metrics:
+            x = values(method, metric)
+            cells.append(format_stats(iqm_stats(x, seed=seed, reps=reps), scale) if x else "—")
+        for metric, _ in metrics:
+            x, y = values(method, metric), values(baseline, metric)
+            if method == baseline or registry.get(method).kind is not registry.LEARNED or not x or not y:
+                cells.append("—")
+            else:
+                p, low, high = improvement_probability(x, y, seed=seed, reps=reps)
+                cells.append(f"{p:.2f} [{low:.2f}, {high:.2f}]")
+        cells.append(str(len(finals.get(method, []))))
+        body.append(cells)
+    base = display_name(baseline, table)
+    header = [
+        "Method",
+        "IQM detection rate (%)",
+        "IQM global return",
+        f"P(detection > {base})",
+        f"P(return > {base})",
+        "seeds",
+    ]
+    return md_table(header, body)
