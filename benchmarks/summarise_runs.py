@@ -5,7 +5,11 @@ with each shaping ``scale``): each group is the runs that share method, scenario
 differ only in their seed; a cell is the mean over seeds of each run's final evaluation with a 95%
 percentile bootstrap CI over the seeds (:func:`sb3_mprs.evaluation.bootstrap_ci`), and ``p`` is the
 two-sided Welch t-test of the group's per-seed detection rates against the reference group
-(``--reference``, default MAPPO without overrides), ``scipy.stats.ttest_ind(equal_var=False)``.
+(``--reference``, default MAPPO without overrides), ``scipy.stats.ttest_ind(equal_var=False)``.  When rliable is
+installed (extra ``stats``), the trained rows also show rliable's interquartile mean over seeds of the detection rate
+and the return, with a 95% stratified bootstrap CI (:func:`sb3_mprs.experiments.report.stats.iqm_stats`, seed 0).  A
+run's final evaluation is its row with the largest ``timesteps`` (the later one on a tie: the final evaluation on more
+episodes).
 
     python benchmarks/summarise_runs.py results/calibrated [--reference none] [--out table.md]
 """
@@ -23,6 +27,8 @@ import numpy as np
 from scipy import stats
 
 from sb3_mprs.evaluation import bootstrap_ci
+from sb3_mprs.experiments import methods
+from sb3_mprs.experiments.report.stats import iqm_stats, rliable_unavailable
 
 
 def finished_runs(out_dir: Path) -> list[dict[str, Any]]:
@@ -35,7 +41,7 @@ def finished_runs(out_dir: Path) -> list[dict[str, Any]]:
             rows = list(csv.DictReader(fh))
         if not rows:
             continue
-        final = max(rows, key=lambda r: int(r["timesteps"]))
+        final = rows[max(range(len(rows)), key=lambda i: (int(rows[i]["timesteps"]), i))]  # later row on a tie
         records.append({"spec": spec, "final": final})
     return records
 
@@ -55,17 +61,30 @@ def _cell(values: np.ndarray, scale: float, digits: int) -> str:
     return f"{values.mean() * scale:.{digits}f} [{low * scale:.{digits}f}, {high * scale:.{digits}f}]"
 
 
-def table(records: list[dict[str, Any]], reference: str) -> str:
+def _iqm_cell(values: np.ndarray, scale: float, digits: int) -> str:
+    iqm, low, high, n = iqm_stats(values)
+    if n == 1:
+        return f"{iqm * scale:.{digits}f}"
+    return f"{iqm * scale:.{digits}f} [{low * scale:.{digits}f}, {high * scale:.{digits}f}]"
+
+
+def _trained(method: str) -> bool:
+    return method in methods.METHODS and methods.get(method).kind.trained
+
+
+def table(records: list[dict[str, Any]], reference: str, iqm: bool | None = None) -> str:
+    """The markdown table; ``iqm``: add rliable's IQM columns (default: when rliable can be imported)."""
+    iqm = rliable_unavailable() is None if iqm is None else iqm
     groups: dict[tuple[str, ...], list[dict[str, Any]]] = {}
     for record in records:
         groups.setdefault(group_key(record["spec"]), []).append(record)
     ref = next((v for k, v in groups.items() if k[0] == reference and k[3] == "-"), None)
     ref_det = None if ref is None else np.array([float(r["final"]["detection_rate"]) for r in ref])
-    lines = [
-        "| method | scenario | budget | overrides | seeds | detection rate % | global return | return std | "
-        f"p vs {reference} (detection) |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
+    columns = ["method", "scenario", "budget", "overrides", "seeds", "detection rate %"]
+    columns += ["IQM detection rate %"] if iqm else []
+    columns += ["global return"] + (["IQM global return"] if iqm else [])
+    columns += ["return std", f"p vs {reference} (detection)"]
+    lines = ["| " + " | ".join(columns) + " |", "|" + "|".join("---" for _ in columns) + "|"]
     for key in sorted(groups):
         runs = groups[key]
         det = np.array([float(r["final"]["detection_rate"]) for r in runs])
@@ -75,10 +94,14 @@ def table(records: list[dict[str, Any]], reference: str) -> str:
         if ref_det is not None and runs is not ref and det.size > 1 and ref_det.size > 1 and np.ptp(det) > 0:
             p = f"{stats.ttest_ind(det, ref_det, equal_var=False).pvalue:.2f}"
         seeds = ",".join(str(r["spec"]["seed"]) for r in sorted(runs, key=lambda r: r["spec"]["seed"]))
-        lines.append(
-            f"| {key[0]} | {key[1]} | {int(key[2]):,} | {key[3]} | {seeds} | {_cell(det, 100, 1)} | "
-            f"{_cell(ret, 1, 1)} | {_cell(std, 1, 1) if std.size else '—'} | {p} |"
-        )
+        cells = [key[0], key[1], f"{int(key[2]):,}", key[3], seeds, _cell(det, 100, 1)]
+        if iqm:
+            cells.append(_iqm_cell(det, 100, 1) if _trained(key[0]) else "—")
+        cells.append(_cell(ret, 1, 1))
+        if iqm:
+            cells.append(_iqm_cell(ret, 1, 1) if _trained(key[0]) else "—")
+        cells += [_cell(std, 1, 1) if std.size else "—", p]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -90,8 +113,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not (args.out_dir / "runs").is_dir():
         parser.error(f"{args.out_dir} has no runs/ folder")
-    text = table(finished_runs(args.out_dir), args.reference)
+    missing = rliable_unavailable()
+    text = table(finished_runs(args.out_dir), args.reference, iqm=missing is None)
+    iqm_note = (
+        "IQM: rliable's interquartile mean over seeds (trained rows) [95% stratified bootstrap CI, seed 0]."
+        if missing is None
+        else f"IQM: {missing}: no IQM columns."
+    )
     print(text)
+    print(iqm_note)
     if args.out is not None:
         from sb3_mprs._files import atomic_write
 
@@ -101,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
             f"Generated by `{command}`. Each row is the runs that differ only in their seed; a cell is the mean "
             f"over seeds of each run's final evaluation [95% bootstrap CI over seeds]; p: two-sided Welch t-test "
             f"of the per-seed detection rates against `{args.reference}` without overrides. Heuristic rows are "
-            f"the same for every seed (one value).\n\n{text}\n"
+            f"the same for every seed (one value). {iqm_note}\n\n{text}\n"
         )
         atomic_write(args.out, lambda tmp: Path(tmp).write_text(page))
     return 0

@@ -1,0 +1,87 @@
+"""benchmarks/summarise_runs.py: a run's final row (the later one on a tie), rliable's IQM columns beside the means."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from sb3_mprs.experiments.report import stats
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def hide_rliable(monkeypatch):
+    for name in ("rliable", "rliable.library", "rliable.metrics"):
+        monkeypatch.setitem(sys.modules, name, None)
+
+
+@pytest.fixture
+def summarise(monkeypatch):
+    spec = importlib.util.spec_from_file_location("summarise_runs", ROOT / "benchmarks" / "summarise_runs.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "summarise_runs", module)
+    spec.loader.exec_module(module)
+    return module
+
+
+def write_run(out: Path, run_id: str, method: str, seed: int, rows: list[dict]) -> None:
+    folder = out / "runs" / run_id
+    folder.mkdir(parents=True)
+    spec = {"method": method, "scenario": "4v6", "budget": 200_000, "seed": seed}
+    (folder / "spec.json").write_text(json.dumps(spec))
+    fields = ["run_id", "method", "timesteps", "detection_rate", "global_return", "return_std", "final"]
+    with open(folder / "results.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fields)
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: r.get(k, "") for k in fields})
+    (folder / "done.json").write_text("{}")
+
+
+def probe_dir(tmp_path: Path) -> Path:
+    out = tmp_path / "probe"
+    dets = {0: 0.5, 1: 0.6, 2: 0.7, 3: 1.0}
+    for seed, det in dets.items():
+        rows = [
+            {"timesteps": 0, "detection_rate": 0.1, "global_return": 10.0},
+            {"timesteps": 200_000, "detection_rate": 0.0, "global_return": 0.0, "return_std": 1.0},
+            # the final evaluation at the same timesteps, written after the periodic row: the one to take
+            {
+                "timesteps": 200_000,
+                "detection_rate": det,
+                "global_return": 100 * det,
+                "return_std": 1.0,
+                "final": "true",
+            },
+        ]
+        write_run(out, f"none-s{seed}", "none", seed, rows)
+    write_run(out, "greedy-s0", "greedy", 0, [{"timesteps": 0, "detection_rate": 0.9, "global_return": 90.0}])
+    return out
+
+
+def test_summarise_runs_takes_the_final_row_and_adds_the_iqm(summarise, tmp_path):
+    pytest.importorskip("rliable")
+    text = summarise.table(summarise.finished_runs(probe_dir(tmp_path)), "none")
+    lines = text.splitlines()
+    assert "| detection rate % | IQM detection rate % | global return | IQM global return |" in lines[0]
+    mappo = next(line for line in lines if line.startswith("| none |")).split(" | ")
+    # finals (the later rows) 0.5 0.6 0.7 1.0: mean 70.0; the IQM of four runs drops one at each end: 65.0
+    assert mappo[4] == "0,1,2,3"
+    assert [c.split(" [")[0] for c in mappo[5:9]] == ["70.0", "65.0", "70.0", "65.0"]
+    greedy = next(line for line in lines if line.startswith("| greedy |"))
+    assert greedy.split(" | ")[5:9] == ["90.0", "—", "90.0", "—"]
+
+
+def test_summarise_runs_without_rliable(summarise, tmp_path, monkeypatch, capsys):
+    hide_rliable(monkeypatch)
+    assert summarise.main([str(probe_dir(tmp_path)), "--out", str(tmp_path / "probes.md")]) == 0
+    printed = capsys.readouterr().out
+    assert "IQM detection" not in printed.splitlines()[0]
+    assert f"IQM: {stats.RLIABLE_MISSING}: no IQM columns." in printed
+    assert stats.RLIABLE_MISSING in (tmp_path / "probes.md").read_text()
