@@ -24,7 +24,7 @@ import torch
 from pettingzoo.test import parallel_api_test
 
 from sb3_mprs.baselines import benchmarl_bridge as bb
-from sb3_mprs.baselines.benchmarl_bridge import availability
+from sb3_mprs.baselines.benchmarl_bridge import availability, options
 from sb3_mprs.envs import make_config, parallel_env
 from sb3_mprs.envs.uav_search import UAVSearchEnv
 from sb3_mprs.evaluation import evaluate
@@ -352,6 +352,79 @@ def test_unknown_override_fields() -> None:
         bb.train_benchmarl("mappo", "2v3", 100, experiment_overrides={"learning_rate": 1e-3})
     with pytest.raises(ValueError, match=r"unknown QmixConfig field\(s\) \['mixer'\]"):
         bb.train_benchmarl("qmix", "2v3", 100, algorithm_overrides={"mixer": "vdn"})
+
+
+@requires_benchmarl
+def test_algorithm_and_model_overrides_are_checked_before_training() -> None:
+    # each algorithm's own config: a MASAC field is no QMIX field
+    with pytest.raises(ValueError, match=r"algorithm_overrides: unknown QmixConfig field\(s\) \['alpha_init'\]"):
+        bb.train_benchmarl("qmix", "2v3", 100, algorithm_overrides={"alpha_init": 0.1})
+    with pytest.raises(TypeError, match=r"MasacConfig.alpha_init must be a float, got '1' \(str\)"):
+        bb.train_benchmarl("masac", "2v3", 100, algorithm_overrides={"alpha_init": "1"})
+    with pytest.raises(ValueError, match=r"model_overrides: unknown MlpConfig field\(s\) \['cells'\]"):
+        bb.train_benchmarl("masac", "2v3", 100, model_overrides={"cells": [8]})
+    with pytest.raises(TypeError, match=r"MlpConfig.num_feature_dims must be an int, got 1.5 \(float\)"):
+        bb.check_model_overrides({"num_feature_dims": 1.5})
+    assert bb.check_algorithm_overrides(
+        "masac", {"alpha_init": 1, "discrete_target_entropy_weight": 0.5, "coupled_discrete_values": False}
+    ) == {"alpha_init": 1, "discrete_target_entropy_weight": 0.5, "coupled_discrete_values": False}
+    assert bb.check_algorithm_overrides("qmix", None) == {}
+    with pytest.raises(ValueError, match=r"unknown algorithm 'vdn'; choose one of \['qmix', 'masac', 'mappo'\]"):
+        bb.check_algorithm_overrides("vdn", {})
+
+
+def test_model_class_fields_take_a_torch_nn_name(monkeypatch: pytest.MonkeyPatch) -> None:
+    resolved = options.resolve_model_overrides({"activation_class": "ReLU", "norm_class": None, "num_cells": [8]})
+    assert resolved == {"activation_class": torch.nn.ReLU, "norm_class": None, "num_cells": [8]}
+    assert options.resolve_model_overrides({"layer_class": torch.nn.Linear}) == {"layer_class": torch.nn.Linear}
+    for bad in ("Relu", "functional", "init"):  # not a name, a module, a function
+        with pytest.raises(ValueError, match=rf"\['activation_class'\] must name a torch.nn module class.*got '{bad}'"):
+            bb.check_model_overrides({"activation_class": bad}, "--benchmarl-model")
+    # without the extra nothing is known of the keys, but a class name is still checked
+    monkeypatch.setattr(availability, "_import_error", lambda: "ModuleNotFoundError: No module named 'benchmarl'")
+    assert bb.check_algorithm_overrides("masac", {"alpah": 1}) == {"alpah": 1}
+    assert bb.check_model_overrides({"cells": 1}) == {"cells": 1}
+    with pytest.raises(ValueError, match="must name a torch.nn module class"):
+        bb.check_model_overrides({"activation_class": "Relu"})
+
+
+@requires_benchmarl
+def test_overrides_reach_benchmarl_configs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """What the bridge hands BenchMARL's ``Experiment``: the three configs with the overrides set (no training)."""
+    from sb3_mprs.baselines.benchmarl_bridge import backend
+
+    seen: dict = {}
+
+    class Built(Exception):
+        pass
+
+    def experiment(**kwargs):
+        seen.update(kwargs)
+        raise Built
+
+    monkeypatch.setattr(backend, "Experiment", experiment)
+    with pytest.raises(Built):
+        bb.train_benchmarl(
+            "masac",
+            "2v3",
+            100,
+            experiment_overrides={"off_policy_n_optimizer_steps": 7, "off_policy_memory_size": 50, "lr": 1e-4},
+            algorithm_overrides={
+                "discrete_target_entropy_weight": 0.5,
+                "alpha_init": 0.1,
+                "coupled_discrete_values": False,
+            },
+            model_overrides={"num_cells": [32], "activation_class": "ReLU"},
+        )
+    algorithm, model, exp = seen["algorithm_config"], seen["model_config"], seen["config"]
+    assert (algorithm.discrete_target_entropy_weight, algorithm.alpha_init, algorithm.coupled_discrete_values) == (
+        0.5,
+        0.1,
+        False,
+    )
+    assert algorithm.num_qvalue_nets == 2  # the rest stays BenchMARL's default
+    assert model.num_cells == [32] and model.activation_class is torch.nn.ReLU
+    assert (exp.off_policy_n_optimizer_steps, exp.off_policy_memory_size, exp.lr) == (7, 50, 1e-4)
 
 
 @requires_benchmarl

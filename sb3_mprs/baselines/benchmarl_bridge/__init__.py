@@ -30,10 +30,17 @@ from sb3_mprs.baselines.benchmarl_bridge.api import load_benchmarl, make_torchrl
 from sb3_mprs.baselines.benchmarl_bridge.availability import INSTALL_HINT, benchmarl_available, require_benchmarl
 from sb3_mprs.baselines.benchmarl_bridge.budget import FrameBudget, frame_budget
 from sb3_mprs.baselines.benchmarl_bridge.env import GROUP, LocalObservationEnv, env_seeds
-from sb3_mprs.baselines.benchmarl_bridge.options import BENCHMARL_ALGORITHMS, check_experiment_overrides
+from sb3_mprs.baselines.benchmarl_bridge.options import (
+    ALGORITHM_CONFIGS,
+    BENCHMARL_ALGORITHMS,
+    check_algorithm_overrides,
+    check_experiment_overrides,
+    check_model_overrides,
+)
 from sb3_mprs.baselines.benchmarl_bridge.policy import BenchMARLPolicy
 
 __all__ = [
+    "ALGORITHM_CONFIGS",
     "BENCHMARL_ALGORITHMS",
     "GROUP",
     "INSTALL_HINT",
@@ -41,7 +48,9 @@ __all__ = [
     "FrameBudget",
     "LocalObservationEnv",
     "benchmarl_available",
+    "check_algorithm_overrides",
     "check_experiment_overrides",
+    "check_model_overrides",
     "env_seeds",
     "frame_budget",
     "load_benchmarl",

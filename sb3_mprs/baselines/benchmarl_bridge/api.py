@@ -14,7 +14,12 @@ from typing import TYPE_CHECKING, Any
 
 from sb3_mprs._validation import check_choice, check_int
 from sb3_mprs.baselines.benchmarl_bridge.availability import require_benchmarl
-from sb3_mprs.baselines.benchmarl_bridge.options import BENCHMARL_ALGORITHMS, check_experiment_overrides
+from sb3_mprs.baselines.benchmarl_bridge.options import (
+    BENCHMARL_ALGORITHMS,
+    check_algorithm_overrides,
+    check_experiment_overrides,
+    check_model_overrides,
+)
 from sb3_mprs.baselines.benchmarl_bridge.policy import BenchMARLPolicy
 from sb3_mprs.envs.config import SearchConfig, make_config
 
@@ -59,8 +64,11 @@ def train_benchmarl(
     :param experiment_overrides: ``ExperimentConfig`` fields (e.g. ``lr``, ``gamma``,
         ``off_policy_n_optimizer_steps``, ``on_policy_collected_frames_per_batch``); not the budget
         fields ``max_n_frames`` / ``max_n_iters``
-    :param algorithm_overrides: fields of the algorithm's config (``QmixConfig``, ``MasacConfig``, ``MappoConfig``)
-    :param model_overrides: ``MlpConfig`` fields (e.g. ``num_cells=[64, 64]``), for actor and critic
+    :param algorithm_overrides: fields of the algorithm's config (``QmixConfig``, ``MasacConfig``, ``MappoConfig``),
+        e.g. MASAC's ``discrete_target_entropy_weight`` (default 0.2), ``alpha_init`` (1.0),
+        ``coupled_discrete_values`` (True)
+    :param model_overrides: ``MlpConfig`` fields (e.g. ``num_cells=[64, 64]``), for actor and critic; the class
+        fields also take a ``torch.nn`` name (``activation_class="ReLU"``)
     :param num_threads: ``torch.set_num_threads`` for the run (>= 1), the previous count restored after
         (nothing is changed when it already matches); ``None``: leave torch's setting alone
     :param on_eval: called as ``on_eval(policy, agent_steps)`` during training, with the policy as it is
@@ -71,7 +79,7 @@ def train_benchmarl(
     :param overrides: :class:`SearchConfig` fields to override
     :return: the trained :class:`~sb3_mprs.baselines.benchmarl_bridge.policy.BenchMARLPolicy`
     :raises TypeError: an argument of the wrong type
-    :raises ValueError: an argument out of its range, an unknown algorithm or override field
+    :raises ValueError: an argument out of its range, an unknown algorithm or override field (or ``torch.nn`` name)
     :raises ImportError: the ``benchmarl`` extra is not installed (after the argument checks)
     """
     check_choice("algorithm", algorithm, BENCHMARL_ALGORITHMS)
@@ -82,6 +90,8 @@ def train_benchmarl(
     if on_eval is not None and not callable(on_eval):
         raise TypeError(f"on_eval must be callable (policy, agent_steps) -> None, got {type(on_eval).__name__}")
     check_experiment_overrides(experiment_overrides)
+    check_algorithm_overrides(algorithm, algorithm_overrides)
+    check_model_overrides(model_overrides)
     config = make_config(scenario_or_config, **overrides)
     require_benchmarl()
     from sb3_mprs.baselines.benchmarl_bridge import backend

@@ -46,7 +46,7 @@ import torch
 from sb3_mprs.baselines.benchmarl_bridge.availability import missing_extra_message
 from sb3_mprs.baselines.benchmarl_bridge.budget import FrameBudget, frame_budget
 from sb3_mprs.baselines.benchmarl_bridge.env import GROUP, LocalObservationEnv, env_seeds
-from sb3_mprs.baselines.benchmarl_bridge.options import ALGORITHM_CONFIGS, apply_overrides
+from sb3_mprs.baselines.benchmarl_bridge.options import ALGORITHM_CONFIGS, apply_overrides, resolve_model_overrides
 from sb3_mprs.baselines.benchmarl_bridge.policy import BenchMARLPolicy
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.envs.uav_search import UAVSearchEnv
@@ -302,7 +302,7 @@ def train(
     algorithm_config = getattr(benchmarl.algorithms, ALGORITHM_CONFIGS[algorithm]).get_from_yaml()
     apply_overrides(algorithm_config, algorithm_overrides, type(algorithm_config).__name__)
     model_config = MlpConfig.get_from_yaml()
-    apply_overrides(model_config, model_overrides, "MlpConfig")
+    apply_overrides(model_config, resolve_model_overrides(model_overrides), "MlpConfig")
     exp, budget = experiment_config(config, agent_steps, algorithm_config.on_policy(), save_dir, experiment_overrides)
 
     experiment_callbacks = list(callbacks)

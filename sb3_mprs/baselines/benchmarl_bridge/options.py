@@ -1,13 +1,21 @@
 """Which BenchMARL algorithms the bridge runs, and the checks on what a caller may override.
 
-No BenchMARL import at import time. :func:`check_experiment_overrides` checks field names against
-BenchMARL's ``ExperimentConfig`` only when the extra is installed (through
+No BenchMARL import at import time. :func:`check_experiment_overrides`,
+:func:`check_algorithm_overrides` and :func:`check_model_overrides` check field names (and, for the
+algorithm and model, the types of plain ``bool``/``int``/``float``/``str`` fields) against
+BenchMARL's ``ExperimentConfig``, the algorithm's config (``QmixConfig``, ``MasacConfig``,
+``MappoConfig``) and ``MlpConfig`` only when the extra is installed (through
 :mod:`~sb3_mprs.baselines.benchmarl_bridge.backend`); the budget fields are refused everywhere.
+
+``MlpConfig``'s class fields (:data:`MODEL_CLASS_FIELDS`: ``layer_class``, ``activation_class``,
+``norm_class``) also take the name of a ``torch.nn`` module, e.g. ``"ReLU"``
+(:func:`resolve_model_overrides`), so that a JSON override (a spec, the command line) can set them.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from collections.abc import Mapping
 from typing import Any
 
@@ -21,6 +29,9 @@ ALGORITHM_CONFIGS = {"qmix": "QmixConfig", "masac": "MasacConfig", "mappo": "Map
 
 BUDGET_FIELDS = ("max_n_frames", "max_n_iters")
 """``ExperimentConfig`` fields the bridge owns: the budget comes from ``agent_steps`` only."""
+
+MODEL_CLASS_FIELDS = ("layer_class", "activation_class", "norm_class")
+"""``MlpConfig`` fields that hold a ``torch.nn`` module class; an override may name one (``"ReLU"``)."""
 
 
 def check_experiment_overrides(overrides: Mapping[str, Any] | None) -> dict[str, Any]:
@@ -46,6 +57,114 @@ def check_experiment_overrides(overrides: Mapping[str, Any] | None) -> dict[str,
 
         check_fields(backend.ExperimentConfig, out, "ExperimentConfig")
     return out
+
+
+def check_algorithm_overrides(
+    algorithm: str, overrides: Mapping[str, Any] | None, name: str = "algorithm_overrides"
+) -> dict[str, Any]:
+    """Validate the ``algorithm_overrides`` of ``train_benchmarl`` before any training starts.
+
+    With the extra installed, every key must be a field of the algorithm's config
+    (:data:`ALGORITHM_CONFIGS`: ``QmixConfig``, ``MasacConfig``, ``MappoConfig``) and a field typed
+    ``bool``, ``int``, ``float`` or ``str`` must get a value of that type (an int is a float);
+    without it there is nothing to check against.
+
+    >>> check_algorithm_overrides("masac", {"alpha_init": 0.1, "discrete_target_entropy_weight": 0.5})
+    {'alpha_init': 0.1, 'discrete_target_entropy_weight': 0.5}
+
+    :param algorithm: one of :data:`BENCHMARL_ALGORITHMS`
+    :param overrides: field -> value
+    :param name: how the message names the overrides (``"--benchmarl-algo masac"``)
+    :return: the overrides as a dict
+    :raises ValueError: an unknown algorithm or field
+    :raises TypeError: a value of the wrong type
+    """
+    if algorithm not in ALGORITHM_CONFIGS:
+        raise ValueError(f"{name}: unknown algorithm {algorithm!r}; choose one of {list(ALGORITHM_CONFIGS)}")
+    out = _as_dict(overrides, name)
+    if out and benchmarl_available():
+        import benchmarl.algorithms
+
+        config_class = getattr(benchmarl.algorithms, ALGORITHM_CONFIGS[algorithm])
+        _check_keys_and_types(config_class, out, ALGORITHM_CONFIGS[algorithm], name)
+    return out
+
+
+def check_model_overrides(overrides: Mapping[str, Any] | None, name: str = "model_overrides") -> dict[str, Any]:
+    """Validate the ``model_overrides`` (``MlpConfig`` fields, actor and critic) of ``train_benchmarl``.
+
+    With the extra installed, every key must be an ``MlpConfig`` field and a plain typed field must
+    get a value of its type; a class field (:data:`MODEL_CLASS_FIELDS`) given as a string must name a
+    ``torch.nn`` module (checked with or without the extra).
+
+    :param overrides: field -> value (``{"num_cells": [64, 64], "activation_class": "ReLU"}``)
+    :param name: how the message names the overrides (``"--benchmarl-model"``)
+    :return: the overrides as a dict, as given (class names are resolved by :func:`resolve_model_overrides`)
+    :raises ValueError: an unknown field or ``torch.nn`` name
+    :raises TypeError: a value of the wrong type
+    """
+    out = _as_dict(overrides, name)
+    resolve_model_overrides(out, name)
+    if out and benchmarl_available():
+        from sb3_mprs.baselines.benchmarl_bridge import backend
+
+        _check_keys_and_types(backend.MlpConfig, out, "MlpConfig", name)
+    return out
+
+
+def resolve_model_overrides(overrides: Mapping[str, Any] | None, name: str = "model_overrides") -> dict[str, Any]:
+    """``overrides`` with each class field (:data:`MODEL_CLASS_FIELDS`) given as a name made its ``torch.nn`` class.
+
+    >>> resolve_model_overrides({"activation_class": "ReLU", "num_cells": [64]})["activation_class"]
+    <class 'torch.nn.modules.activation.ReLU'>
+
+    :param overrides: ``MlpConfig`` field -> value
+    :param name: how the message names the overrides
+    :return: a new dict (other values as given)
+    :raises ValueError: a name that is not a ``torch.nn`` module class
+    """
+    out = dict(overrides or {})
+    for key in MODEL_CLASS_FIELDS:
+        value = out.get(key)
+        if not isinstance(value, str):
+            continue
+        import torch
+
+        found = getattr(torch.nn, value, None)
+        if not (isinstance(found, type) and issubclass(found, torch.nn.Module)):
+            raise ValueError(
+                f"{name}[{key!r}] must name a torch.nn module class (e.g. 'ReLU', 'Tanh', 'LayerNorm'), got {value!r}"
+            )
+        out[key] = found
+    return out
+
+
+def _as_dict(overrides: Mapping[str, Any] | None, name: str) -> dict[str, Any]:
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise TypeError(f"{name} must be a mapping of field -> value, got {overrides!r}")
+    return dict(overrides or {})
+
+
+# a field annotated with one of these (the class, or its name under postponed annotations) is type-checked
+_PLAIN_TYPES: dict[Any, tuple[str, Any]] = {
+    bool: ("a bool", lambda v: isinstance(v, bool)),
+    int: ("an int", lambda v: isinstance(v, numbers.Integral) and not isinstance(v, bool)),
+    float: ("a float", lambda v: isinstance(v, numbers.Real) and not isinstance(v, bool)),
+    str: ("a string", lambda v: isinstance(v, str)),
+}
+_PLAIN_TYPES.update({cls.__name__: rule for cls, rule in list(_PLAIN_TYPES.items())})
+
+
+def _check_keys_and_types(config_class: type, overrides: Mapping[str, Any], what: str, name: str) -> None:
+    try:
+        check_fields(config_class, overrides, what)
+    except ValueError as err:
+        raise ValueError(f"{name}: {err}") from None
+    types = {f.name: f.type for f in dataclasses.fields(config_class)}
+    for key, value in overrides.items():
+        rule = _PLAIN_TYPES.get(types[key]) if isinstance(types[key], (type, str)) else None
+        if rule is not None and not rule[1](value):
+            raise TypeError(f"{name}: {what}.{key} must be {rule[0]}, got {value!r} ({type(value).__name__})")
 
 
 def check_fields(config_class: type, overrides: Mapping[str, Any], what: str) -> None:
