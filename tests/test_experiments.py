@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 import torch
 
+from sb3_mprs.baselines.benchmarl_bridge import benchmarl_available
+from sb3_mprs.evaluation import evaluate
 from sb3_mprs.experiments import (
     EXPERIMENTS,
     ExperimentError,
@@ -30,7 +32,7 @@ from sb3_mprs.experiments import (
 from sb3_mprs.experiments import report as report_mod
 from sb3_mprs.experiments import runner as runner_mod
 from sb3_mprs.experiments.metrics import ROW_FIELDS
-from sb3_mprs.experiments.storage import read_rows
+from sb3_mprs.experiments.storage import read_rows, write_rows
 
 torch.set_num_threads(1)
 
@@ -88,6 +90,22 @@ def tiny_run(**changes) -> RunSpec:
             "benchmarl_overrides applies to BenchMARL methods only, got it for 'scanline' (heuristic)",
         ),
         ({"env_overrides": {"grid_size": 1}}, "SearchConfig.grid_size must be an int in [3, 1024], got 1"),
+        (
+            {"final_eval_episodes": 2},
+            "RunSpec.final_eval_episodes must be None or an int in [3, inf) (more than eval_episodes=2",
+        ),
+        (
+            {"method": "scanline", "algo_overrides": {}, "benchmarl_algorithm_overrides": {"alpha_init": 0.1}},
+            "benchmarl_algorithm_overrides applies to BenchMARL methods only, got it for 'scanline' (heuristic)",
+        ),
+        (
+            {"benchmarl_model_overrides": {"num_cells": [8]}},
+            "benchmarl_model_overrides applies to BenchMARL methods only, got it for 'none' (learned)",
+        ),
+        (
+            {"method": "masac", "algo_overrides": {}, "benchmarl_model_overrides": {"activation_class": "Relu"}},
+            "RunSpec.benchmarl_model_overrides['activation_class'] must name a torch.nn module class",
+        ),
     ],
 )
 def test_run_spec_validation_names_field_and_range(changes, message):
@@ -108,6 +126,68 @@ def test_run_spec_validation_names_field_and_range(changes, message):
 def test_run_spec_wrong_type_is_a_type_error_out_of_range_a_value_error(changes, error):
     with pytest.raises(error, match=f"RunSpec.{next(iter(changes))} must be an int"):
         tiny_run(**changes)
+
+
+@pytest.mark.skipif(not benchmarl_available(), reason="BenchMARL extra not installed: no config to check keys against")
+def test_benchmarl_algorithm_overrides_are_checked_against_the_algorithms_config():
+    masac = {"method": "masac", "algo_overrides": {}}
+    with pytest.raises(
+        ValueError, match=r"RunSpec.benchmarl_algorithm_overrides: unknown MasacConfig field\(s\) \['alpah'\]"
+    ):
+        tiny_run(**masac, benchmarl_algorithm_overrides={"alpah": 0.1})
+    # a MASAC field is not QMIX's: each algorithm has its own config
+    with pytest.raises(
+        ValueError, match=r"unknown QmixConfig field\(s\) \['alpha_init'\]; allowed: .*'mixing_embed_dim'"
+    ):
+        tiny_run(method="qmix", algo_overrides={}, benchmarl_algorithm_overrides={"alpha_init": 0.1})
+    with pytest.raises(
+        TypeError, match=r"MasacConfig.discrete_target_entropy_weight must be a float, got 'high' \(str\)"
+    ):
+        tiny_run(**masac, benchmarl_algorithm_overrides={"discrete_target_entropy_weight": "high"})
+    with pytest.raises(TypeError, match=r"MasacConfig.coupled_discrete_values must be a bool, got 0 \(int\)"):
+        tiny_run(**masac, benchmarl_algorithm_overrides={"coupled_discrete_values": 0})
+    with pytest.raises(
+        ValueError, match=r"RunSpec.benchmarl_model_overrides: unknown MlpConfig field\(s\) \['cells'\]"
+    ):
+        tiny_run(**masac, benchmarl_model_overrides={"cells": [8]})
+    spec = tiny_run(
+        **masac,
+        benchmarl_algorithm_overrides={"alpha_init": 1, "discrete_target_entropy_weight": 0.5},  # an int is a float
+        benchmarl_model_overrides={"num_cells": [8], "activation_class": "ReLU"},
+    )
+    assert spec.benchmarl_algorithm_overrides == {"alpha_init": 1, "discrete_target_entropy_weight": 0.5}
+
+
+def test_experiment_spec_benchmarl_algorithm_overrides_are_per_algorithm():
+    spec = tiny(
+        methods=("masac", "qmix", "none"),
+        seeds=1,
+        benchmarl_algorithm_overrides={"masac": {"alpha_init": 0.1}},
+        benchmarl_model_overrides={"num_cells": [16]},
+    )
+    runs = {r.method: r for r in spec.runs()}
+    assert runs["masac"].benchmarl_algorithm_overrides == {"alpha_init": 0.1}
+    assert runs["qmix"].benchmarl_algorithm_overrides == {}
+    assert runs["masac"].benchmarl_model_overrides == runs["qmix"].benchmarl_model_overrides == {"num_cells": [16]}
+    assert runs["none"].benchmarl_model_overrides == {}  # learned runs take none of them: their id is unchanged
+    assert runs["none"].run_id == tiny(methods=("none",), seeds=1).runs()[0].run_id
+    labels = dict(spec.labelled_overrides())
+    assert labels["BenchMARL MasacConfig"] == {"alpha_init": 0.1} and labels["BenchMARL QmixConfig"] == {}
+    assert labels["BenchMARL MlpConfig"] == {"num_cells": [16]} and labels["SearchConfig"] == {"grid_size": 6}
+    assert [k for k, _ in spec.labelled_overrides()][:4] == [
+        "SearchConfig",
+        "MPRSPPO",
+        "ShapingConfig",
+        "BenchMARL ExperimentConfig",
+    ]
+    with pytest.raises(ValueError, match=r"sets 'qmix', which is not one of the experiment's methods \(masac\)"):
+        tiny(methods=("masac",), benchmarl_algorithm_overrides={"qmix": {"mixing_embed_dim": 8}})
+    with pytest.raises(ValueError, match=r"benchmarl_algorithm_overrides: unknown key\(s\) \['none'\]; allowed"):
+        tiny(methods=("none",), benchmarl_algorithm_overrides={"none": {}})
+    with pytest.raises(TypeError, match=r"benchmarl_algorithm_overrides\['masac'\] must be a mapping of MasacConfig"):
+        tiny(methods=("masac",), benchmarl_algorithm_overrides={"masac": 0.1})
+    with pytest.raises(ValueError, match=r"ExperimentSpec.final_eval_episodes must be None or an int in \[3, inf\)"):
+        tiny(final_eval_episodes=1)
 
 
 def test_experiment_spec_validation():
@@ -173,7 +253,8 @@ def test_local_backend_end_to_end(local_run):
     learned = [r for r in result.rows if r["method"] == "none"]
     # evaluations at 0, 1024 and 2048 agent-steps for each seed
     assert sorted({r["timesteps"] for r in learned}) == [0, 1024, 2048] and len(learned) == 6
-    assert all(set(r) == set(ROW_FIELDS) for r in result.rows)
+    assert all(set(r) == set(runner_mod.RESULT_FIELDS) == {*ROW_FIELDS, "final"} for r in result.rows)
+    assert all(r["final"] is None for r in result.rows)  # no final evaluation in this spec
     assert [r["return_std"] is None for r in learned if r["seed"] == 0] == [True, False, False]
     heuristic = [r for r in result.rows if r["method"] == "scanline"]
     assert len(heuristic) == 2 and all(r["timesteps"] == 0 and r["return_std"] is None for r in heuristic)
@@ -307,6 +388,72 @@ def test_cooperation_runs_train_their_model_first(tmp_path):
     assert result.rows[0]["global_return"] == model_final["global_return"]
 
 
+@pytest.fixture(scope="module")
+def final_run(tmp_path_factory):
+    """The tiny MAPPO + Scanline grid of seed 0 with a final evaluation on 5 episodes (periodic ones: 2)."""
+    out = tmp_path_factory.mktemp("final")
+    spec = tiny(methods=("none", "scanline"), seeds=1, final_eval_episodes=5)
+    return spec, out, run_experiment(spec, out, workers=0, progress=False)
+
+
+def test_final_evaluation_is_the_last_row_at_the_last_point(final_run, local_run):
+    spec, out, result = final_run
+    learned = [r for r in result.rows if r["method"] == "none"]
+    assert [r["timesteps"] for r in learned] == [0, 1024, 2048, 2048]
+    assert [r["n_episodes"] for r in learned] == [2, 2, 2, 5]
+    assert [r["final"] for r in learned] == [None, None, None, True]
+    # training and the periodic evaluations are those of the same spec without the final evaluation
+    before = [r for r in local_run[2].rows if r["method"] == "none" and r["seed"] == 0]
+    ignore = {"run_id"}  # and "final", None on both
+    assert [{k: v for k, v in r.items() if k not in ignore} for r in learned[:-1]] == [
+        {k: v for k, v in r.items() if k not in ignore} for r in before
+    ]
+    # the final row scores the saved model on the first 5 evaluation episodes; it is no point of the return curve
+    run = spec.runs()[0]
+    model = methods.load_model(run_dir(out, run) / "model.zip")
+    summary = evaluate(model, run.search_config(), n_episodes=5, seed=run.eval_seed).summary
+    final = learned[-1]
+    assert final["global_return"] == summary["global_return"]["mean"]
+    assert final["detection_rate"] == summary["detection_rate"]["mean"]
+    assert final["return_std"] == learned[-2]["return_std"] is not None
+    assert final["weight_edge"] == learned[-2]["weight_edge"]
+    assert json.loads((run_dir(out, run) / "done.json").read_text())["n_rows"] == 4
+    # a heuristic's single evaluation plays the final evaluation's episodes
+    (heuristic,) = [r for r in result.rows if r["method"] == "scanline"]
+    assert heuristic["n_episodes"] == 5 and heuristic["timesteps"] == 0 and heuristic["final"] is None
+    # the experiment's results.csv holds the column too
+    assert read_rows(out / spec.name / "results.csv", runner_mod.RESULT_TYPES) == result.rows
+
+
+def test_reports_take_the_final_evaluation_and_curves_skip_it(final_run, tmp_path):
+    from sb3_mprs.experiments.report.stats import curve_rows
+
+    spec, _, result = final_run
+    learned = [r for r in result.rows if r["method"] == "none"]
+    finals = {r["run_id"]: r for r in report_mod.final_rows(result.rows)}
+    assert finals[learned[-1]["run_id"]] == learned[-1]  # the later row at the same (largest) timesteps wins
+    assert [r["n_episodes"] for r in finals.values()] == [5, 5]
+    assert curve_rows(result.rows) == [r for r in result.rows if r is not learned[-1]]
+    ts, mean, _, _ = report_mod.curve_stats(learned, "global_return")
+    assert list(ts) == [0, 1024, 2048] and mean[-1] == learned[-2]["global_return"] != learned[-1]["global_return"]
+    # a results.csv written before the column existed reads back with it empty: every row a curve point
+    write_rows(tmp_path / "old.csv", learned[:-1], ROW_FIELDS)
+    old = runner_mod.read_results(tmp_path / "old.csv")
+    assert old == learned[:-1] and curve_rows(old) == old
+
+
+def test_cooperation_runs_play_the_final_evaluation_episodes(final_run):
+    spec, out, result = final_run
+    coop = tiny("table6", methods=("none",), cooperative=(2,), seeds=1, final_eval_episodes=5)
+    assert coop.runs()[0].training_spec() == spec.runs()[0]  # the model of final_run
+    again = run_experiment(coop, out, workers=0, progress=False)
+    assert again.executed == [coop.runs()[0].run_id]  # the training run had finished
+    (row,) = again.rows
+    learned_final = [r for r in result.rows if r["method"] == "none"][-1]
+    # the whole team flying the model scores as the model's final evaluation, on its 5 episodes
+    assert row["n_episodes"] == 5 and row["global_return"] == learned_final["global_return"]
+
+
 def test_benchmarl_runs_are_skipped_when_missing(monkeypatch, tmp_path):
     from sb3_mprs.baselines import benchmarl_bridge
 
@@ -323,9 +470,21 @@ def test_benchmarl_runs_use_the_bridge(monkeypatch, tmp_path):
 
     calls = []
 
-    def fake_train(algorithm, config, agent_steps, seed, save_dir, experiment_overrides, on_eval, eval_every):
+    def fake_train(
+        algorithm,
+        config,
+        agent_steps,
+        seed,
+        save_dir,
+        experiment_overrides,
+        algorithm_overrides,
+        model_overrides,
+        on_eval,
+        eval_every,
+    ):
         # the bridge calls on_eval before training, then on its schedule (here: every batch of 1000)
         calls.append((algorithm, agent_steps, seed, eval_every))
+        assert algorithm_overrides is None and model_overrides is None
         policy = RandomPolicy(config, seed=seed)
         for step in (0, 1000, 2000, 3000):
             on_eval(policy, step)
@@ -344,6 +503,47 @@ def test_benchmarl_runs_use_the_bridge(monkeypatch, tmp_path):
     assert result.rows[-1]["return_std"] == pytest.approx(float(np.std(returns[1:], ddof=1)))
 
 
+def test_benchmarl_runs_get_their_algorithm_and_model_overrides_and_a_final_evaluation(monkeypatch, tmp_path):
+    from sb3_mprs.baselines import RandomPolicy, benchmarl_bridge
+
+    calls = {}
+
+    def fake_train(algorithm, config, agent_steps, seed, save_dir, **kwargs):
+        calls[algorithm] = {k: kwargs[k] for k in ("experiment_overrides", "algorithm_overrides", "model_overrides")}
+        policy = RandomPolicy(config, seed=seed)
+        for step in (0, 1000, 2000):
+            kwargs["on_eval"](policy, step)
+        return policy
+
+    monkeypatch.setattr(benchmarl_bridge, "benchmarl_available", lambda: True)
+    monkeypatch.setattr(benchmarl_bridge, "train_benchmarl", fake_train)
+    spec = tiny(
+        methods=("masac", "qmix"),
+        seeds=1,
+        benchmarl_overrides={"lr": 1e-4},
+        benchmarl_algorithm_overrides={"masac": {"alpha_init": 0.1, "discrete_target_entropy_weight": 0.5}},
+        benchmarl_model_overrides={"num_cells": [32]},
+        final_eval_episodes=3,
+    )
+    result = run_experiment(spec, tmp_path, workers=0, progress=False)
+    assert calls == {
+        "masac": {
+            "experiment_overrides": {"lr": 1e-4},
+            "algorithm_overrides": {"alpha_init": 0.1, "discrete_target_entropy_weight": 0.5},
+            "model_overrides": {"num_cells": [32]},
+        },
+        "qmix": {
+            "experiment_overrides": {"lr": 1e-4},
+            "algorithm_overrides": None,
+            "model_overrides": {"num_cells": [32]},
+        },
+    }
+    for method in ("masac", "qmix"):
+        rows = [r for r in result.rows if r["method"] == method]
+        assert [(r["timesteps"], r["n_episodes"]) for r in rows] == [(0, 2), (1000, 2), (2000, 2), (2000, 3)]
+        assert rows[-1]["return_std"] == rows[-2]["return_std"] is not None
+
+
 def test_benchmarl_run_end_to_end_curve_and_trajectory(tmp_path):
     """A real (tiny) QMIX run: evaluated on the schedule, its recorded episode replayed to draw Fig. 14."""
     from sb3_mprs.baselines import benchmarl_bridge
@@ -354,15 +554,27 @@ def test_benchmarl_run_end_to_end_curve_and_trajectory(tmp_path):
         methods=("qmix", "scanline"),
         seeds=1,
         benchmarl_overrides={"off_policy_n_optimizer_steps": 5, "off_policy_collected_frames_per_batch": 256},
+        benchmarl_algorithm_overrides={"qmix": {"mixing_embed_dim": 8}},
+        benchmarl_model_overrides={"num_cells": [24, 24]},
+        final_eval_episodes=3,
     )
     result = run_experiment(spec, tmp_path, workers=0, progress=False)
     qmix = [r for r in result.rows if r["method"] == "qmix"]
     # 2048 agent-steps = 1024 frames in 4 iterations of 260 (256 rounded up to 10 env copies), 520
-    # agent-steps each: evaluated before training, after iteration 2 (1040 >= 1024) and at the end (2080)
-    assert [r["timesteps"] for r in qmix] == [0, 1040, 2080]
-    assert qmix[0]["return_std"] is None and qmix[-1]["return_std"] is not None
-    # the checkpoint is the networks only: a few MB at most, not the replay buffer
+    # agent-steps each: evaluated before training, after iteration 2 (1040 >= 1024) and at the end (2080),
+    # then the final evaluation of the trained actor on 3 episodes
+    assert [(r["timesteps"], r["n_episodes"]) for r in qmix] == [(0, 2), (1040, 2), (2080, 2), (2080, 3)]
+    assert qmix[0]["return_std"] is None and qmix[-1]["return_std"] == qmix[-2]["return_std"] is not None
     (run,) = [r for r in spec.runs() if r.method == "qmix"]
+    policy = methods.get("qmix").kind.load(run, runner_mod.run_dir(tmp_path, run))
+    assert (
+        qmix[-1]["global_return"]
+        == evaluate(policy, run.search_config(), 3, seed=run.eval_seed).summary["global_return"]["mean"]
+    )
+    # the model overrides reached BenchMARL: the actor's hidden layers have 24 units
+    hidden = [p.shape for p in policy.module.parameters() if p.ndim == 2]
+    assert hidden and all(24 in shape for shape in hidden[:2]), hidden
+    # the checkpoint is the networks only: a few MB at most, not the replay buffer
     sizes = [p.stat().st_size for p in runner_mod.run_dir(tmp_path, run).rglob("*.pt")]
     assert sizes and max(sizes) < 5_000_000
     text = report_mod.write_report(spec, tmp_path, tmp_path / "results").read_text()

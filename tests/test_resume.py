@@ -128,6 +128,25 @@ def test_resume_in_process_reproduces_the_uninterrupted_run(with_checkpoints, un
         assert [r[key] for r in again] == [r[key] for r in full], key
 
 
+def test_resumed_run_with_a_final_evaluation_gives_the_same_results(uninterrupted, tmp_path):
+    """The final evaluation (after training, not checkpointed) is redone by the resumed run: the same bytes."""
+    spec = SPEC.replace(final_eval_episodes=4)
+    whole = tmp_path / "whole"
+    rows = runner_mod.execute(spec, whole, checkpoint_every=EVERY, keep_checkpoints=True)
+    assert [(r["timesteps"], r["n_episodes"]) for r in rows] == [(t, 2) for t in POINTS] + [(SPEC.budget, 4)]
+    # training and the periodic evaluations are those of the run without a final evaluation
+    assert [{**r, "run_id": None} for r in rows[:-1]] == [{**r, "run_id": None} for r in uninterrupted[1]]
+    start = listing(whole)[0]
+    resumed_dir = tmp_path / "resumed"
+    (resumed_dir / checkpoint.FOLDER).mkdir(parents=True)
+    shutil.copy(start.path, resumed_dir / checkpoint.FOLDER / start.path.name)
+    resumed = runner_mod.execute(spec, resumed_dir, checkpoint_every=EVERY, keep_checkpoints=True)
+    assert checkpoint.resumed_from(resumed_dir) == [start.timesteps]
+    assert resumed == rows
+    assert (resumed_dir / "results.csv").read_bytes() == (whole / "results.csv").read_bytes()
+    assert (resumed_dir / "trajectory.json").read_bytes() == (whole / "trajectory.json").read_bytes()
+
+
 def test_checkpoint_of_another_spec_is_not_resumed(with_checkpoints, tmp_path):
     folder, _ = with_checkpoints
     other = dataclasses.replace(SPEC, seed=1)

@@ -7,7 +7,7 @@ tests a kind's name:
 - :data:`LEARNED`: trained by :class:`~sb3_mprs.MPRSPPO` (SB3), its policy is ``runs/<id>/model.zip``, it takes
   ``algo_overrides`` and ``shaping_overrides``;
 - :data:`BENCHMARL`: trained by BenchMARL (optional extra), its policy is ``runs/<id>/benchmarl/``, it takes
-  ``benchmarl_overrides``;
+  ``benchmarl_overrides``, ``benchmarl_algorithm_overrides`` and ``benchmarl_model_overrides``;
 - :data:`HEURISTIC`: not trained (evaluated once), its policy is rebuilt from the spec.  One of them,
   ``"oracle"``, is a privileged ceiling (it sees the targets; :data:`CEILINGS`).
 
@@ -92,15 +92,47 @@ class Kind:
         return None
 
 
-def evaluate_once(spec: RunSpec, policy: Any, timesteps: int) -> Rows:
-    """One evaluation row of ``policy`` over the run's evaluation episodes, at ``timesteps`` agent-steps."""
+def evaluate_once(spec: RunSpec, policy: Any, timesteps: int, n_episodes: int | None = None) -> Rows:
+    """One evaluation row of ``policy`` at ``timesteps`` agent-steps, on the episodes seeded ``eval_seed ..``.
+
+    :param spec: the run
+    :param policy: what to score (SB3's ``predict``)
+    :param timesteps: the row's ``timesteps``
+    :param n_episodes: episodes (default: the run's ``eval_episodes``)
+    :return: the row, in a list
+    """
     from sb3_mprs.evaluation import evaluate
     from sb3_mprs.experiments.metrics import evaluation_row
 
-    result = evaluate(policy, spec.search_config(), n_episodes=spec.eval_episodes, seed=spec.eval_seed)
+    episodes = spec.eval_episodes if n_episodes is None else n_episodes
+    result = evaluate(policy, spec.search_config(), n_episodes=episodes, seed=spec.eval_seed)
     weights = policy.fusion_weights() if callable(getattr(policy, "fusion_weights", None)) else None
     updates = getattr(getattr(policy, "fusion_state", None), "updates", None)
     return [evaluation_row(spec.identity(), timesteps, result.summary, result.episodes, weights, updates)]
+
+
+def final_evaluation(spec: RunSpec, policy: Any, rows: Rows) -> Rows:
+    """The final evaluation of a trained run: ``policy`` (the final model) on ``final_eval_episodes`` episodes.
+
+    The row is at the ``timesteps`` of the last periodic row (the end of training), so it comes after
+    it; ``[]`` when the spec sets no ``final_eval_episodes`` (the last periodic row is the final one).
+
+    :param spec: the run (a trained method, not a cooperation run)
+    :param policy: the trained policy
+    :param rows: the periodic rows of the run
+    :return: ``[row]`` or ``[]``
+    """
+    if spec.final_eval_episodes is None:
+        return []
+    if not spec.method_info.kind.trained or spec.cooperative is not None:
+        raise ValueError(
+            f"run {spec.run_id} is evaluated once (no periodic evaluations), on final_eval_episodes episodes: "
+            f"it has no separate final evaluation"
+        )
+    if not rows:
+        raise ValueError(f"run {spec.run_id} has no periodic evaluation row to follow")
+    timesteps = max(int(row["timesteps"]) for row in rows)
+    return evaluate_once(spec, policy, timesteps, spec.final_eval_episodes)
 
 
 class _Learned(Kind):
@@ -163,7 +195,8 @@ class _Learned(Kind):
 
     def seconds(self, spec: RunSpec, speed: Throughput) -> float | None:
         points = 2 + (spec.budget // spec.eval_every if spec.eval_every else 0)
-        return spec.budget / speed.fps + points * spec.eval_episodes * speed.eval_s_per_episode
+        episodes = points * spec.eval_episodes + (spec.final_eval_episodes or 0)
+        return spec.budget / speed.fps + episodes * speed.eval_s_per_episode
 
 
 class _BenchMARL(Kind):
@@ -192,6 +225,8 @@ class _BenchMARL(Kind):
             seed=spec.seed,
             save_dir=directory / BENCHMARL_DIR,
             experiment_overrides=dict(spec.benchmarl_overrides) or None,
+            algorithm_overrides=dict(spec.benchmarl_algorithm_overrides) or None,
+            model_overrides=dict(spec.benchmarl_model_overrides) or None,
             on_eval=on_eval,
             eval_every=spec.eval_every,
         )
@@ -207,21 +242,26 @@ class _Heuristic(Kind):
     def run(
         self, spec: RunSpec, directory: Path, tensorboard: bool, progress: bool, checkpoint_every: int | None = None
     ) -> tuple[Rows, Any]:
-        rows = evaluate_once(spec, self.load(spec, directory), 0)
+        rows = evaluate_once(spec, self.load(spec, directory), 0, spec.final_episodes)
         return rows, self.load(spec, directory)  # a fresh policy: the trajectory starts from its seed too
 
     def load(self, spec: RunSpec, directory: Path) -> Any:
         return get(spec.method).make(spec.search_config(), seed=spec.seed)
 
     def seconds(self, spec: RunSpec, speed: Throughput) -> float | None:
-        return spec.eval_episodes * speed.heuristic_s_per_episode
+        return spec.final_episodes * speed.heuristic_s_per_episode
 
 
 LEARNED: Kind = _Learned(
     "learned", "learned", trained=True, overrides=("algo_overrides", "shaping_overrides"), cooperative=True
 )
 """Shaping presets of :class:`~sb3_mprs.MPRSPPO`, trained with SB3."""
-BENCHMARL: Kind = _BenchMARL("benchmarl", "BenchMARL", trained=True, overrides=("benchmarl_overrides",))
+BENCHMARL: Kind = _BenchMARL(
+    "benchmarl",
+    "BenchMARL",
+    trained=True,
+    overrides=("benchmarl_overrides", "benchmarl_algorithm_overrides", "benchmarl_model_overrides"),
+)
 """BenchMARL algorithms (optional extra ``sb3_mprs[benchmarl]``; skipped when it is not installed)."""
 HEURISTIC: Kind = _Heuristic("heuristic", "heuristic", trained=False)
 """Hand-written policies of :mod:`sb3_mprs.baselines`, evaluated, never trained."""

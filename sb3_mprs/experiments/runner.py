@@ -3,7 +3,8 @@
 Layout under ``out_dir``::
 
     runs/<run_id>/spec.json       the RunSpec and what its defaults resolved to (RunSpec.record; from_dict reads it)
-    runs/<run_id>/results.csv     one row per evaluation point (metrics.ROW_FIELDS)
+    runs/<run_id>/results.csv     one row per evaluation point (RESULT_FIELDS), then the final evaluation on
+                                  final_eval_episodes episodes when the spec sets it (same timesteps, final=true)
     runs/<run_id>/progress.csv    SB3's logs (and TensorBoard events with tensorboard=True)
     runs/<run_id>/model.zip       the trained model (learned methods; benchmarl/ for BenchMARL's), not in git
     runs/<run_id>/trajectory.json one evaluation episode's actions and metrics (trajectory.py), for Fig. 14
@@ -77,7 +78,7 @@ from typing import Any
 from sb3_mprs._validation import check_bool, check_choice, check_int
 from sb3_mprs.experiments import checkpoint, methods, trajectory
 from sb3_mprs.experiments.lock import LOCK_SUFFIX, Claimed, RunLock, holder
-from sb3_mprs.experiments.metrics import ROW_FIELDS, ROW_TYPES, with_rolling_std
+from sb3_mprs.experiments.metrics import ROW_TYPES, with_rolling_std
 from sb3_mprs.experiments.spec import ExperimentSpec, RunSpec
 from sb3_mprs.experiments.storage import atomic_write_json, read_rows, write_rows
 
@@ -89,6 +90,16 @@ RAY_MAX_RETRIES = 3
 """Times Ray reruns a run whose worker died (a system failure, not an exception of the run)."""
 
 RESULTS = "results.csv"
+FINAL = "final"
+"""Column of ``results.csv`` that marks a run's final evaluation on ``final_eval_episodes`` episodes (``true``;
+empty on every other row, and absent from the files of runs stored before it): the reports take that row as
+the run's final point (:func:`~sb3_mprs.experiments.report.stats.final_rows`) and leave it off the learning
+curves (:func:`~sb3_mprs.experiments.report.stats.curve_rows`)."""
+RESULT_TYPES: dict[str, type] = {**ROW_TYPES, FINAL: bool}
+"""Columns of a run's (and an experiment's) ``results.csv`` and their types: the evaluation rows'
+(:data:`~sb3_mprs.experiments.metrics.ROW_TYPES`) and :data:`FINAL`."""
+RESULT_FIELDS: tuple[str, ...] = tuple(RESULT_TYPES)
+"""Column order of ``results.csv``."""
 MARKER = "done.json"
 MODEL = methods.MODEL
 SPEC = "spec.json"
@@ -188,7 +199,12 @@ def load_rows(out_dir: str | os.PathLike, spec: RunSpec) -> list[dict[str, Any]]
     """Rows of a finished run (``FileNotFoundError`` naming the run if it has not finished)."""
     if not is_finished(out_dir, spec):
         raise FileNotFoundError(f"run {spec.run_id} has not finished under {Path(out_dir) / 'runs'}")
-    return read_rows(run_dir(out_dir, spec) / RESULTS, ROW_TYPES)
+    return read_results(run_dir(out_dir, spec) / RESULTS)
+
+
+def read_results(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """The rows of a ``results.csv`` (:data:`RESULT_TYPES`); a file written before :data:`FINAL` gets it empty."""
+    return [{**row, FINAL: row.get(FINAL)} for row in read_rows(path, RESULT_TYPES)]
 
 
 # ------------------------------------------------------------------------------ one run
@@ -208,7 +224,7 @@ def _cooperation(spec: RunSpec, out_dir: Path) -> list[dict[str, Any]]:
         _run_or_wait(source, out_dir)
     model = source.method_info.kind.load(source, run_dir(out_dir, source))
     team = MixedTeamPolicy(model, spec.cooperative, spec.search_config(), seed=spec.eval_seed)
-    return methods.evaluate_once(spec, team, int(model.num_timesteps))
+    return methods.evaluate_once(spec, team, int(model.num_timesteps), spec.final_episodes)
 
 
 def execute(
@@ -237,7 +253,10 @@ def execute(
         budget rounded up to a multiple of ``eval_every``; ``0``: none)
     :param keep_checkpoints: leave the checkpoints (and the record of the resumes) in ``directory``
         when the run has finished (default: delete them)
-    :return: the rows written to ``results.csv`` (with ``return_std``)
+    :return: the rows written to ``results.csv`` (with ``return_std``): the evaluation points in order of
+        ``timesteps`` then, for a trained run whose spec sets ``final_eval_episodes``, the final evaluation
+        (on that many episodes, at the last point's ``timesteps``, with the last point's ``return_std``,
+        :data:`FINAL` true)
     """
     import torch
 
@@ -245,15 +264,20 @@ def execute(
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     atomic_write_json(directory / SPEC, spec.record())
+    final: list[dict[str, Any]] = []
     if spec.cooperative is None:
         rows, policy = spec.method_info.kind.run(
             spec, directory, tensorboard, progress, checkpoint_every=checkpoint_every
         )
+        if spec.method_info.kind.trained:
+            final = methods.final_evaluation(spec, policy, rows)  # [] without final_eval_episodes
         _write_trajectory(spec, policy, directory)
     else:
         rows = _cooperation(spec, Path(out_dir) if out_dir is not None else directory.parent.parent)
-    rows = with_rolling_std(rows, spec.std_window)
-    write_rows(directory / RESULTS, rows, ROW_FIELDS)
+    rows = [{**row, FINAL: None} for row in with_rolling_std(rows, spec.std_window)]
+    # the final evaluation is no point of the return curve: it carries the curve's spread at its end
+    rows += [{**row, "return_std": rows[-1]["return_std"], FINAL: True} for row in final]
+    write_rows(directory / RESULTS, rows, RESULT_FIELDS)
     if not keep_checkpoints:
         checkpoint.clear(directory)
     return rows
@@ -372,11 +396,11 @@ def run_one(
     :param tensorboard: also write TensorBoard events
     :param progress: show a tqdm bar over the agent-steps
     :param checkpoint_every: agent-steps between a learned run's checkpoints (see :func:`execute`)
-    :return: the run's rows (:data:`~sb3_mprs.experiments.metrics.ROW_FIELDS`)
+    :return: the run's rows (:data:`RESULT_FIELDS`)
     :raises ~sb3_mprs.experiments.lock.Claimed: another live runner holds the run
     """
     claim_and_run(spec, out_dir, tensorboard=tensorboard, progress=progress, checkpoint_every=checkpoint_every)
-    return read_rows(run_dir(out_dir, spec) / RESULTS, ROW_TYPES)
+    return read_results(run_dir(out_dir, spec) / RESULTS)
 
 
 def _run_or_wait(spec: RunSpec, out_dir: Path, poll: float = POLL_S) -> None:
@@ -676,7 +700,7 @@ def _write_experiment(
     pending: Sequence[str] = (),
 ) -> None:
     folder = out_dir / spec.name
-    write_rows(folder / RESULTS, rows, ROW_FIELDS)
+    write_rows(folder / RESULTS, rows, RESULT_FIELDS)
     atomic_write_json(
         folder / "experiment.json",
         {

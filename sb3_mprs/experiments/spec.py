@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from sb3_mprs._validation import check_choice, check_int
+from sb3_mprs.baselines.benchmarl_bridge.options import ALGORITHM_CONFIGS
 from sb3_mprs.envs.config import SCENARIOS, SearchConfig, make_config
 from sb3_mprs.experiments import methods as registry
 from sb3_mprs.shaping.config import PRESETS, ShapingConfig
@@ -93,7 +94,15 @@ def method_kind(method: str) -> str:
 
 
 _SEED_MAX = 2**31 - 1
-_RUN_OVERRIDES = ("algo_overrides", "shaping_overrides", "benchmarl_overrides")  # env_overrides: every kind
+_RUN_OVERRIDES = (  # env_overrides: every kind
+    "algo_overrides",
+    "shaping_overrides",
+    "benchmarl_overrides",
+    "benchmarl_algorithm_overrides",
+    "benchmarl_model_overrides",
+)
+_PER_ALGORITHM = ("benchmarl_algorithm_overrides",)
+"""ExperimentSpec fields keyed by BenchMARL method (``{"masac": {...}}``); the RunSpec gets its method's entry."""
 
 
 class Overrides(Mapping[str, Any]):
@@ -162,6 +171,31 @@ class Overrides(Mapping[str, Any]):
         return repr(dict(self))
 
 
+LATER_FIELDS = frozenset({"benchmarl_algorithm_overrides", "benchmarl_model_overrides", "final_eval_episodes"})
+"""Spec fields added after runs were stored under ids hashed without them: ``to_dict`` leaves each one out while it
+has its default, so every spec that does not set them keeps its run id (pinned by ``tests/test_spec_run_ids.py``)."""
+
+
+def check_final_eval_episodes(owner: str, value: Any, eval_episodes: int) -> int | None:
+    """``value`` checked as a spec's ``final_eval_episodes``: ``None``, or an int above ``eval_episodes``.
+
+    :param owner: ``"RunSpec"`` or ``"ExperimentSpec"``, for the message
+    :param value: the field's value
+    :param eval_episodes: the spec's episodes per periodic evaluation
+    :return: the value
+    :raises TypeError: not ``None`` nor an int
+    :raises ValueError: not above ``eval_episodes`` (the last periodic evaluation already plays that many)
+    """
+    name = f"{owner}.final_eval_episodes"
+    check_int(name, value, 1, allow_none=True)
+    if value is not None and value <= eval_episodes:
+        raise ValueError(
+            f"{name} must be None or an int in [{eval_episodes + 1}, inf) (more than eval_episodes={eval_episodes}; "
+            f"None: the last periodic evaluation, on {eval_episodes} episodes, is the final one), got {value!r}"
+        )
+    return value
+
+
 @functools.lru_cache(maxsize=1)
 def _algo_defaults() -> dict[str, Any]:
     """The defaults of the algorithm arguments a spec may set: :class:`~sb3_mprs.MPRSPPO`'s, else SB3 ``PPO``'s."""
@@ -198,6 +232,20 @@ class RunSpec:
         methods only
     :param shaping_overrides: :class:`~sb3_mprs.ShapingConfig` fields applied to the preset, learned methods only
     :param benchmarl_overrides: BenchMARL ``ExperimentConfig`` fields, BenchMARL methods only
+    :param benchmarl_algorithm_overrides: fields of the BenchMARL algorithm's config (``QmixConfig`` for
+        ``qmix``, ``MasacConfig`` for ``masac``: ``discrete_target_entropy_weight``, ``alpha_init``,
+        ``coupled_discrete_values``...), BenchMARL methods only
+    :param benchmarl_model_overrides: BenchMARL ``MlpConfig`` fields of actor and critic (``num_cells``; the
+        class fields take a ``torch.nn`` name, ``{"activation_class": "ReLU"}``), BenchMARL methods only
+    :param final_eval_episodes: ``None`` (the last periodic evaluation is the final one) or the episodes of
+        one more evaluation of the final model after training, seeded ``eval_seed ..`` (the periodic
+        evaluations' episodes come first), more than ``eval_episodes``; it is the run's last row, at the
+        same ``timesteps`` as the last periodic one. A heuristic's or a cooperation run's single
+        evaluation plays this many episodes instead of ``eval_episodes``
+
+    The fields after ``benchmarl_overrides`` came after the first runs were stored: :meth:`to_dict` (and
+    so :attr:`run_id`) leaves each of them out while it has its default, so a spec that does not set
+    them keeps the id it had before they existed.
     """
 
     method: str
@@ -214,6 +262,9 @@ class RunSpec:
     algo_overrides: Mapping[str, Any] = Overrides()
     shaping_overrides: Mapping[str, Any] = Overrides()
     benchmarl_overrides: Mapping[str, Any] = Overrides()
+    benchmarl_algorithm_overrides: Mapping[str, Any] = Overrides()
+    benchmarl_model_overrides: Mapping[str, Any] = Overrides()
+    final_eval_episodes: int | None = None
 
     def __post_init__(self) -> None:
         check_choice("RunSpec.method", self.method, METHODS)
@@ -226,11 +277,14 @@ class RunSpec:
         check_int("RunSpec.n_envs", self.n_envs, 1)
         check_int("RunSpec.eval_seed", self.eval_seed, 0, _SEED_MAX)
         check_int("RunSpec.std_window", self.std_window, 2)
+        check_final_eval_episodes("RunSpec", self.final_eval_episodes, self.eval_episodes)
         for name, allowed in (
             ("env_overrides", _SEARCH_FIELDS),
             ("algo_overrides", _ALGO_FIELDS),
             ("shaping_overrides", _SHAPING_FIELDS),
             ("benchmarl_overrides", None),
+            ("benchmarl_algorithm_overrides", None),
+            ("benchmarl_model_overrides", None),
         ):
             object.__setattr__(self, name, Overrides.build("RunSpec", name, getattr(self, name), allowed))
         for name in _RUN_OVERRIDES:
@@ -239,6 +293,14 @@ class RunSpec:
                 raise ValueError(
                     f"RunSpec.{name} applies to {takers} methods only, got it for {self.method!r} ({kind.label})"
                 )
+        if self.benchmarl_algorithm_overrides or self.benchmarl_model_overrides:
+            # keys (and plain-typed values) against BenchMARL's dataclasses, when the extra imports
+            from sb3_mprs.baselines.benchmarl_bridge import options
+
+            options.check_algorithm_overrides(
+                self.method, self.benchmarl_algorithm_overrides, "RunSpec.benchmarl_algorithm_overrides"
+            )
+            options.check_model_overrides(self.benchmarl_model_overrides, "RunSpec.benchmarl_model_overrides")
         config = self.search_config()  # validates env_overrides
         if self.cooperative is not None:
             if not kind.cooperative:
@@ -261,6 +323,11 @@ class RunSpec:
     def kind(self) -> str:
         """The rows' ``kind`` column: the method's kind name, or ``"cooperation"`` for a run with ``cooperative``."""
         return "cooperation" if self.cooperative is not None else self.method_info.kind.name
+
+    @property
+    def final_episodes(self) -> int:
+        """Episodes of the run's final evaluation: ``final_eval_episodes``, or ``eval_episodes`` when it is ``None``."""
+        return self.eval_episodes if self.final_eval_episodes is None else self.final_eval_episodes
 
     def identity(self) -> dict[str, Any]:
         """The columns that name the run in each of its rows (run id, method, kind, scenario, seed...)."""
@@ -336,10 +403,17 @@ class RunSpec:
 
     # ------------------------------------------------------------------ (de)serialisation
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable dict (overrides as dicts); :meth:`from_dict` inverts it."""
+        """JSON-serialisable dict (overrides as dicts); :meth:`from_dict` inverts it.
+
+        The fields added after the first runs were stored (:data:`LATER_FIELDS`) are left out while they
+        have their default, so the dict, and the run id hashed from it, of a spec that does not set them
+        is what it was before they existed.
+        """
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if f.name in LATER_FIELDS and value == f.default:
+                continue
             out[f.name] = dict(value) if isinstance(value, Overrides) else value
         return out
 
@@ -352,6 +426,8 @@ class RunSpec:
         """Build a spec from :meth:`to_dict`'s (or :meth:`record`'s) output; unknown keys raise ``ValueError``.
 
         A ``"resolved"`` entry (:meth:`record`) is derived, not read: the spec resolves through today's defaults.
+        A field that is missing takes its default (the fields of :data:`LATER_FIELDS` are missing from the
+        ``spec.json`` of a run that does not set them).
         """
         names = {f.name for f in dataclasses.fields(cls)}
         data = {k: v for k, v in data.items() if k != RESOLVED}
@@ -388,6 +464,12 @@ class ExperimentSpec:
     :param shaping_overrides: :class:`~sb3_mprs.ShapingConfig` fields for the learned runs
     :param benchmarl_overrides: BenchMARL ``ExperimentConfig`` fields for the BenchMARL runs
     :param description: one line for reports
+    :param benchmarl_algorithm_overrides: per BenchMARL method, fields of its algorithm's config:
+        ``{"masac": {"alpha_init": 0.1}, "qmix": {"mixing_embed_dim": 64}}`` (QMIX and MASAC have different
+        configs, so a field names its algorithm); each key must be one of the experiment's methods
+    :param benchmarl_model_overrides: BenchMARL ``MlpConfig`` fields for the BenchMARL runs
+    :param final_eval_episodes: episodes of each run's final evaluation (:class:`RunSpec`); ``None``: the last
+        periodic evaluation is the final one
     """
 
     name: str
@@ -406,6 +488,9 @@ class ExperimentSpec:
     shaping_overrides: Mapping[str, Any] = Overrides()
     benchmarl_overrides: Mapping[str, Any] = Overrides()
     description: str = ""
+    benchmarl_algorithm_overrides: Mapping[str, Any] = Overrides()
+    benchmarl_model_overrides: Mapping[str, Any] = Overrides()
+    final_eval_episodes: int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or not all(c.isalnum() or c in "-_" for c in self.name):
@@ -429,15 +514,39 @@ class ExperimentSpec:
             check_choice("ExperimentSpec.scenarios[...]", scenario, SCENARIOS)
         for seed in self.seeds:
             check_int("ExperimentSpec.seeds[...]", seed, 0, _SEED_MAX)
-        for name in ("env_overrides", "algo_overrides", "shaping_overrides", "benchmarl_overrides"):
+        for name in (
+            "env_overrides",
+            "algo_overrides",
+            "shaping_overrides",
+            "benchmarl_overrides",
+            "benchmarl_model_overrides",
+        ):
             object.__setattr__(self, name, Overrides.build("ExperimentSpec", name, getattr(self, name), None))
+        name = "benchmarl_algorithm_overrides"
+        per_algorithm = Overrides.build("ExperimentSpec", name, getattr(self, name), frozenset(BENCHMARL_METHODS))
+        for method in per_algorithm:
+            if not isinstance(per_algorithm[method], dict):
+                raise TypeError(
+                    f"ExperimentSpec.{name}[{method!r}] must be a mapping of "
+                    f"{ALGORITHM_CONFIGS[method]} fields, got {per_algorithm[method]!r}"
+                )
+            if method not in self.methods:
+                raise ValueError(
+                    f"ExperimentSpec.{name} sets {method!r}, which is not one of the experiment's methods "
+                    f"({', '.join(self.methods)}); drop it, or add {method!r} to the methods"
+                )
+        object.__setattr__(self, name, per_algorithm)
+        check_final_eval_episodes("ExperimentSpec", self.final_eval_episodes, self.eval_episodes)
         self.runs()  # every run must be valid
 
     def runs(self) -> list[RunSpec]:
         """The runs, in the order method, scenario, seed, cooperative count."""
         runs: list[RunSpec] = []
         for method in self.methods:
-            extra = {name: getattr(self, name) for name in registry.get(method).kind.overrides}
+            extra = {
+                name: getattr(self, name).get(method, {}) if name in _PER_ALGORITHM else getattr(self, name)
+                for name in registry.get(method).kind.overrides
+            }
             for scenario in self.scenarios:
                 for seed in self.seeds:
                     base = RunSpec(
@@ -451,6 +560,7 @@ class ExperimentSpec:
                         eval_seed=self.eval_seed,
                         std_window=self.std_window,
                         env_overrides=self.env_overrides,
+                        final_eval_episodes=self.final_eval_episodes,
                         **extra,
                     )
                     if self.cooperative:
@@ -463,11 +573,32 @@ class ExperimentSpec:
         """A validated copy with ``changes``."""
         return dataclasses.replace(self, **changes)
 
+    def labelled_overrides(self) -> list[tuple[str, Mapping[str, Any]]]:
+        """Every group of overrides with the class it overrides, for a report's header (empty groups included).
+
+        ``[("SearchConfig", env_overrides), ("MPRSPPO", algo_overrides), ("ShapingConfig", shaping_overrides),
+        ("BenchMARL ExperimentConfig", benchmarl_overrides), ("BenchMARL QmixConfig", ...),
+        ("BenchMARL MasacConfig", ...), ("BenchMARL MlpConfig", benchmarl_model_overrides)]``, one entry per
+        BenchMARL method of the registry.
+        """
+        out: list[tuple[str, Mapping[str, Any]]] = [
+            ("SearchConfig", self.env_overrides),
+            ("MPRSPPO", self.algo_overrides),
+            ("ShapingConfig", self.shaping_overrides),
+            ("BenchMARL ExperimentConfig", self.benchmarl_overrides),
+        ]
+        for method in BENCHMARL_METHODS:
+            out.append((f"BenchMARL {ALGORITHM_CONFIGS[method]}", self.benchmarl_algorithm_overrides.get(method, {})))
+        out.append(("BenchMARL MlpConfig", self.benchmarl_model_overrides))
+        return out
+
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable dict."""
+        """JSON-serialisable dict; the fields of :data:`LATER_FIELDS` are left out while they have their default."""
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if f.name in LATER_FIELDS and value == f.default:
+                continue
             if isinstance(value, Overrides):
                 value = dict(value)
             elif isinstance(value, tuple):
