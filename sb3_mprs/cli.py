@@ -26,8 +26,10 @@ wrote), so give it only files you trust.
 
 ``--env KEY=VALUE ...`` (several pairs after one flag) overrides :class:`~sb3_mprs.envs.SearchConfig`
 fields, ``--algo`` :class:`~sb3_mprs.MPRSPPO` arguments, ``--shaping``
-:class:`~sb3_mprs.ShapingConfig` fields and ``--benchmarl`` BenchMARL ``ExperimentConfig`` fields (the
-``qmix``/``masac`` runs); values are JSON (``--env grid_size=6 motion=uniform``, ``--benchmarl lr=0.0003``).
+:class:`~sb3_mprs.ShapingConfig` fields, and for the ``qmix``/``masac`` runs ``--benchmarl`` BenchMARL
+``ExperimentConfig`` fields, ``--benchmarl-algo`` the algorithm's config (``QmixConfig``,
+``MasacConfig``; ``[ALGO.]KEY=VALUE``, e.g. ``masac.alpha_init=0.1``) and ``--benchmarl-model``
+``MlpConfig`` fields; values are JSON (``--env grid_size=6 motion=uniform``, ``--benchmarl lr=0.0003``).
 """
 
 from __future__ import annotations
@@ -49,9 +51,17 @@ import tyro
 from tyro.conf import Positional
 
 from sb3_mprs._validation import check_bool, check_int, check_real
+from sb3_mprs.baselines.benchmarl_bridge import check_algorithm_overrides, check_model_overrides
 from sb3_mprs.baselines.benchmarl_bridge import check_experiment_overrides as check_benchmarl_overrides
 from sb3_mprs.experiments import methods
-from sb3_mprs.experiments.spec import BENCHMARL_METHODS, EVAL_SEED, HEURISTIC_METHODS, RunSpec, experiment
+from sb3_mprs.experiments.spec import (
+    BENCHMARL_METHODS,
+    EVAL_SEED,
+    EXPERIMENTS,
+    HEURISTIC_METHODS,
+    RunSpec,
+    experiment,
+)
 
 # The choices, spelled out for the type checker and the help; tests/test_cli.py checks that they match
 # SCENARIOS, METHODS, TRAINABLE_METHODS and EXPERIMENTS.
@@ -119,6 +129,47 @@ def parse_overrides(items: Sequence[str], option: str) -> dict[str, Any]:
             out[key] = json.loads(raw)
         except json.JSONDecodeError:
             out[key] = raw
+    return out
+
+
+def parse_algorithm_overrides(
+    items: Sequence[str], option: str, algorithms: Sequence[str]
+) -> dict[str, dict[str, Any]]:
+    """``["[ALGO.]KEY=VALUE", ...]`` -> ``{algo: {key: value}}``, each checked against ``algo``'s config.
+
+    QMIX and MASAC have different configs, so a key names its algorithm (``masac.alpha_init=0.1``); a
+    key without one is for the only BenchMARL method of the runs.
+
+    :param items: the pairs
+    :param option: the option's name, for the messages (``--benchmarl-algo``)
+    :param algorithms: the BenchMARL methods of the runs the option applies to
+    :return: per algorithm, its overrides
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key = item.partition("=")[0]
+        algorithm, dot, name = key.partition(".")
+        if "=" not in item or not key or (dot and not (algorithm and name)):
+            raise ValueError(
+                f"{option} takes [ALGO.]KEY=VALUE pairs (e.g. {option} masac.alpha_init=0.1), got {item!r}"
+            )
+        value = parse_overrides([item], option)[key]
+        if not dot:
+            if len(algorithms) != 1:
+                raise ValueError(
+                    f"{option} {item!r}: name the algorithm, as <algorithm>.{key}=VALUE (e.g. "
+                    f"{algorithms[0] if algorithms else 'masac'}.{key}), since the runs hold "
+                    f"{', '.join(algorithms) or 'no BenchMARL method'}"
+                )
+            algorithm, name = algorithms[0], key
+        elif algorithm not in algorithms:
+            raise ValueError(
+                f"{option} {item!r}: {algorithm!r} is not a BenchMARL method of these runs; "
+                f"they hold {', '.join(algorithms) or 'none'}"
+            )
+        out.setdefault(algorithm, {})[name] = value
+    for algorithm, fields in out.items():
+        check_algorithm_overrides(algorithm, fields, f"{option} {algorithm}")
     return out
 
 
@@ -234,6 +285,12 @@ class Train:
     """ShapingConfig overrides, KEY=VALUE (warmup_rollouts, eta, scale, ...)"""
     benchmarl: tuple[str, ...] = ()
     """BenchMARL ExperimentConfig fields for qmix/masac, KEY=VALUE (lr, gamma, off_policy_n_optimizer_steps, ...)"""
+    benchmarl_algo: tuple[str, ...] = ()
+    """BenchMARL algorithm config fields for qmix/masac (QmixConfig, MasacConfig), KEY=VALUE (masac: alpha_init, discrete_target_entropy_weight, coupled_discrete_values, ...)"""  # noqa: E501
+    benchmarl_model: tuple[str, ...] = ()
+    """BenchMARL MlpConfig fields for qmix/masac, KEY=VALUE (num_cells=[64,64], activation_class=ReLU, ...)"""
+    final_eval_episodes: int | None = None
+    """episodes of one more evaluation of the trained model after training (more than --eval-episodes); None: the last evaluation is the final one"""  # noqa: E501
     overwrite: bool = False
     """replace a run of another spec already in --out-dir (without it, that is a usage error)"""
 
@@ -264,10 +321,17 @@ class Train:
         takes = methods.get(self.method).kind.overrides
         if (self.algo or self.shaping) and "algo_overrides" not in takes:
             raise ValueError(f"--algo and --shaping apply to the SB3 methods, not to {self.method!r}")
-        if self.benchmarl and "benchmarl_overrides" not in takes:
-            raise ValueError(
-                f"--benchmarl applies to the BenchMARL methods ({', '.join(BENCHMARL_METHODS)}), not to {self.method!r}"
-            )
+        for option, given in (
+            ("--benchmarl", self.benchmarl),
+            ("--benchmarl-algo", self.benchmarl_algo),
+            ("--benchmarl-model", self.benchmarl_model),
+        ):
+            if given and "benchmarl_overrides" not in takes:
+                raise ValueError(
+                    f"{option} applies to the BenchMARL methods ({', '.join(BENCHMARL_METHODS)}), "
+                    f"not to {self.method!r}"
+                )
+        algorithm = parse_algorithm_overrides(self.benchmarl_algo, "--benchmarl-algo", (self.method,))
         return RunSpec(
             method=self.method,
             scenario=self.scenario,
@@ -281,6 +345,11 @@ class Train:
             algo_overrides=check_algo_overrides(parse_overrides(self.algo, "--algo")),
             shaping_overrides=parse_overrides(self.shaping, "--shaping"),
             benchmarl_overrides=check_benchmarl_overrides(parse_overrides(self.benchmarl, "--benchmarl")),
+            benchmarl_algorithm_overrides=algorithm.get(self.method, {}),
+            benchmarl_model_overrides=check_model_overrides(
+                parse_overrides(self.benchmarl_model, "--benchmarl-model"), "--benchmarl-model"
+            ),
+            final_eval_episodes=self.final_eval_episodes,
         )
 
 
@@ -363,6 +432,8 @@ class Reproduce:
     """agent-steps between evaluations; None: budget / 25 (quick) or budget / 50 (full)"""
     eval_episodes: int | None = None
     """episodes per evaluation; None: 20 (quick) or 50 (full)"""
+    final_eval_episodes: int | None = None
+    """episodes of one more evaluation of each trained model after training, and of each heuristic's and cooperation run's single evaluation (more than --eval-episodes): new runs, other ids; None: the last periodic evaluation is the final one"""  # noqa: E501
     n_envs: int = 8
     """env copies per SB3 run"""
     backend: Literal["local", "ray"] = "local"
@@ -391,6 +462,10 @@ class Reproduce:
     """ShapingConfig overrides for the SB3 runs, KEY=VALUE (scale, warmup_rollouts, ...): new runs, other ids"""
     benchmarl: tuple[str, ...] = ()
     """BenchMARL ExperimentConfig fields for the qmix/masac runs, KEY=VALUE (lr, gamma, ...): new runs, other ids"""
+    benchmarl_algo: tuple[str, ...] = ()
+    """BenchMARL algorithm config fields, ALGO.KEY=VALUE (masac.alpha_init=0.1, masac.discrete_target_entropy_weight=0.5, qmix.mixing_embed_dim=64; ALGO. may be left out when the runs hold one BenchMARL method): new runs of that algorithm, other ids"""  # noqa: E501
+    benchmarl_model: tuple[str, ...] = ()
+    """BenchMARL MlpConfig fields for the qmix/masac runs, KEY=VALUE (num_cells=[64,64], activation_class=ReLU): new runs, other ids"""  # noqa: E501
     checkpoint_every: int | None = None
     """agent-steps between checkpoints of a learned run (a killed run resumes from the last); None: budget / 20"""
     wait: bool = True
@@ -409,11 +484,6 @@ class Reproduce:
                 f"--algo and --shaping apply to the SB3 runs, and {self.target} runs none of them "
                 f"(methods {', '.join(spec.methods)})"
             )
-        if self.benchmarl and not set(spec.methods) & set(BENCHMARL_METHODS):
-            raise ValueError(
-                f"--benchmarl applies to the qmix/masac runs, and {self.target} runs none of them "
-                f"(methods {', '.join(spec.methods)})"
-            )
         check_int("Reproduce.workers", self.workers, 0, allow_none=True)
         check_int("Reproduce.checkpoint_every", self.checkpoint_every, 0, allow_none=True)
         if self.backend == "ray" and self.workers == 0:
@@ -423,6 +493,18 @@ class Reproduce:
 
     def experiment_spec(self) -> Any:
         """The :class:`~sb3_mprs.experiments.ExperimentSpec`."""
+        chosen = EXPERIMENTS[self.target].methods if self.methods is None else self.methods
+        algorithms = tuple(m for m in chosen if m in BENCHMARL_METHODS)
+        for option, given in (
+            ("--benchmarl", self.benchmarl),
+            ("--benchmarl-algo", self.benchmarl_algo),
+            ("--benchmarl-model", self.benchmarl_model),
+        ):
+            if given and not algorithms:
+                raise ValueError(
+                    f"{option} applies to the qmix/masac runs, and {self.target} runs none of them "
+                    f"(methods {', '.join(chosen)})"
+                )
         return experiment(
             self.target,
             quick=not self.full,
@@ -436,6 +518,13 @@ class Reproduce:
             algo_overrides=check_algo_overrides(parse_overrides(self.algo, "--algo")),
             shaping_overrides=parse_overrides(self.shaping, "--shaping"),
             benchmarl_overrides=check_benchmarl_overrides(parse_overrides(self.benchmarl, "--benchmarl")),
+            benchmarl_algorithm_overrides=parse_algorithm_overrides(
+                self.benchmarl_algo, "--benchmarl-algo", algorithms
+            ),
+            benchmarl_model_overrides=check_model_overrides(
+                parse_overrides(self.benchmarl_model, "--benchmarl-model"), "--benchmarl-model"
+            ),
+            final_eval_episodes=self.final_eval_episodes,
         )
 
 

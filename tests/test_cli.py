@@ -11,7 +11,9 @@ from sb3_mprs import cli
 from sb3_mprs.baselines import benchmarl_bridge
 from sb3_mprs.cli import SUBCOMMANDS, main
 from sb3_mprs.envs import SCENARIOS
+from sb3_mprs.experiments.metrics import ROW_TYPES
 from sb3_mprs.experiments.spec import EXPERIMENTS, METHODS, TRAINABLE_METHODS
+from sb3_mprs.experiments.storage import read_rows
 
 torch.set_num_threads(1)
 
@@ -69,6 +71,43 @@ def test_help_exits_0(argv, capsys):
         (["reproduce", "table3", "--shaping", "scal=3"], ["scal"]),
         (["reproduce", "table3", "--algo", "n_steps=0"], ["n_steps", "got 0"]),
         (["reproduce", "table3", "--checkpoint-every", "-5"], ["Reproduce.checkpoint_every", "got -5"]),
+        (
+            ["reproduce", "table3", "--benchmarl-algo", "alpha_init=0.1"],
+            ["--benchmarl-algo 'alpha_init=0.1': name the algorithm, as <algorithm>.alpha_init=VALUE", "masac, qmix"],
+        ),
+        (
+            ["reproduce", "table3", "--methods", "masac", "--benchmarl-algo", "qmix.mixing_embed_dim=8"],
+            ["'qmix' is not a BenchMARL method of these runs; they hold masac"],
+        ),
+        (["reproduce", "table3", "--benchmarl-algo", "masac."], ["--benchmarl-algo takes [ALGO.]KEY=VALUE"]),
+        (
+            ["reproduce", "table5", "--benchmarl-algo", "masac.alpha_init=0.1"],
+            ["--benchmarl-algo applies to the qmix/masac runs, and table5 runs none of them"],
+        ),
+        (
+            ["reproduce", "table5", "--benchmarl-model", "num_cells=[8]"],
+            ["--benchmarl-model applies to the qmix/masac runs, and table5 runs none of them"],
+        ),
+        (
+            ["train", "--method", "none", "--benchmarl-algo", "alpha_init=0.1"],
+            ["--benchmarl-algo applies to the BenchMARL methods (qmix, masac), not to 'none'"],
+        ),
+        (
+            ["train", "--method", "masac", "--benchmarl-algo", "qmix.mixing_embed_dim=8"],
+            ["'qmix' is not a BenchMARL method of these runs; they hold masac"],
+        ),
+        (
+            ["train", "--method", "masac", "--benchmarl-model", "activation_class=Relu"],
+            ["--benchmarl-model['activation_class'] must name a torch.nn module class", "got 'Relu'"],
+        ),
+        (
+            ["train", "--final-eval-episodes", "20"],
+            ["RunSpec.final_eval_episodes must be None or an int in [21, inf) (more than eval_episodes=20", "got 20"],
+        ),
+        (
+            ["reproduce", "table3", "--eval-episodes", "50", "--final-eval-episodes", "50"],
+            ["ExperimentSpec.final_eval_episodes must be None or an int in [51, inf)", "got 50"],
+        ),
         ([], ["train", "reproduce"]),
         (["fly"], ["fly", "train", "evaluate"]),
     ],
@@ -84,6 +123,55 @@ def test_bad_arguments_exit_2_with_the_allowed_values(argv, expected, capsys):
 def test_unknown_benchmarl_field_is_a_usage_error(capsys):
     assert main(["train", "--method", "qmix", "--benchmarl", "lrr=0.001"]) == 2
     assert "unknown ExperimentConfig field(s) ['lrr']" in output(capsys)
+
+
+@pytest.mark.skipif(not benchmarl_bridge.benchmarl_available(), reason="BenchMARL extra not installed")
+def test_unknown_benchmarl_algorithm_or_model_field_is_a_usage_error(capsys):
+    assert main(["train", "--method", "masac", "--benchmarl-algo", "alpah_init=0.1"]) == 2
+    assert "--benchmarl-algo masac: unknown MasacConfig field(s) ['alpah_init']" in output(capsys)
+    assert main(["reproduce", "table3", "--benchmarl-algo", "qmix.alpha_init=0.1"]) == 2
+    assert "--benchmarl-algo qmix: unknown QmixConfig field(s) ['alpha_init']" in output(capsys)
+    assert main(["reproduce", "table3", "--benchmarl-algo", "masac.discrete_target_entropy_weight=high"]) == 2
+    assert "MasacConfig.discrete_target_entropy_weight must be a float, got 'high' (str)" in output(capsys)
+    assert main(["train", "--method", "qmix", "--benchmarl-model", "cells=[8]"]) == 2
+    assert "--benchmarl-model: unknown MlpConfig field(s) ['cells']" in output(capsys)
+
+
+def test_benchmarl_algorithm_and_model_overrides_reach_their_runs():
+    """--benchmarl-algo masac.KEY=VALUE makes new MASAC runs only; --benchmarl-model new QMIX and MASAC runs."""
+    default = {r.method: r for r in cli.Reproduce("table3").experiment_spec().runs() if r.seed == 0}
+    tuned = {
+        r.method: r
+        for r in cli.Reproduce(
+            "table3", benchmarl_algo=("masac.alpha_init=0.1", "masac.discrete_target_entropy_weight=0.5")
+        )
+        .experiment_spec()
+        .runs()
+        if r.seed == 0
+    }
+    for method in ("mprs", "none", "scanline", "greedy", "oracle", "qmix"):
+        assert tuned[method].run_id == default[method].run_id, method
+    assert tuned["masac"].benchmarl_algorithm_overrides == {"alpha_init": 0.1, "discrete_target_entropy_weight": 0.5}
+    assert tuned["masac"].run_id != default["masac"].run_id
+    spec = cli.Reproduce(
+        "table3", benchmarl_algo=("qmix.mixing_embed_dim=64",), benchmarl_model=("num_cells=[64, 64]",)
+    ).experiment_spec()
+    assert dict(spec.benchmarl_algorithm_overrides) == {"qmix": {"mixing_embed_dim": 64}}
+    models = {r.method: r.benchmarl_model_overrides for r in spec.runs() if r.seed == 0}
+    assert models["qmix"] == models["masac"] == {"num_cells": [64, 64]} and models["mprs"] == {}
+    # a key without its algorithm is for the only BenchMARL method of the runs
+    only = cli.Reproduce("table3", methods=("masac", "greedy"), benchmarl_algo=("alpha_init=0.1",)).experiment_spec()
+    assert dict(only.benchmarl_algorithm_overrides) == {"masac": {"alpha_init": 0.1}}
+    train = cli.Train(method="masac", benchmarl_algo=("coupled_discrete_values=false", "masac.alpha_init=0.5"))
+    assert train.run_spec().benchmarl_algorithm_overrides == {"coupled_discrete_values": False, "alpha_init": 0.5}
+
+
+def test_final_eval_episodes_reaches_every_run():
+    spec = cli.Reproduce("table3", eval_episodes=50, final_eval_episodes=200).experiment_spec()
+    assert spec.final_eval_episodes == 200
+    assert {(r.eval_episodes, r.final_eval_episodes) for r in spec.runs()} == {(50, 200)}
+    assert cli.Train(final_eval_episodes=100).run_spec().final_eval_episodes == 100
+    assert cli.Train().run_spec().final_eval_episodes is None
 
 
 def test_benchmarl_overrides_reach_only_the_benchmarl_runs():
@@ -137,6 +225,8 @@ def test_train_evaluate_render_at_a_tiny_budget(tmp_path, capsys):
         "256",
         "--eval-episodes",
         "1",
+        "--final-eval-episodes",
+        "3",
         "--out-dir",
         str(out),
         "--no-progress",
@@ -144,7 +234,10 @@ def test_train_evaluate_render_at_a_tiny_budget(tmp_path, capsys):
     assert main(argv) == 0
     for name in ("model.zip", "progress.csv", "results.csv", "spec.json"):
         assert (out / name).stat().st_size > 0, name
-    assert "fusion weights" in output(capsys)
+    text = output(capsys)
+    assert "fusion weights" in text and "512 agent-steps, seed 0; 3 evaluation episodes:" in text  # the final one
+    rows = read_rows(out / "results.csv", ROW_TYPES)
+    assert [(r["timesteps"], r["n_episodes"]) for r in rows] == [(0, 1), (256, 1), (512, 1), (512, 3)]
     assert (
         main(
             [
