@@ -107,7 +107,7 @@ def show_env(config: SearchConfig, seed: int) -> dict:
     print(f"agents {env.possible_agents}; action space {env.action_space(agent)}")
     print(
         f"observation: local {obs_space['local'].shape}, state {obs_space['state'].shape} "
-        f"(= env.state_space {env.state_space.shape})"
+        f"(the critic's input, {config.critic_state!r}: env.state_space {env.state_space.shape} and the agent's part)"
     )
     cells = ", ".join(f"{tuple(int(v) for v in o)}: {p:.2f}" for o, p in zip(offsets, p_detect, strict=True))
     print(f"sensor footprint ({len(offsets)} cells, offset: pD): {cells}")

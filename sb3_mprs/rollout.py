@@ -181,7 +181,7 @@ def predict_actions(policy: Policy, local: np.ndarray, state_size: int, determin
 
     :param policy: a :class:`Policy` (pass plain callables through :func:`as_policy` first)
     :param local: the UAVs' local observations ``(N, L)``, in agent order
-    :param state_size: length of the global state (the zeroed ``"state"`` entry)
+    :param state_size: length of the zeroed ``"state"`` entry (the policy's: the global state and the agent part)
     :param deterministic: passed to ``predict``
     :return: int64 actions ``(N,)``
     :raises ValueError: not ``N`` actions, or an action outside ``[0, N_ACTIONS - 1]``

@@ -190,7 +190,7 @@ def test_copies_are_views_of_one_engine() -> None:
     copies = venv.env_copies
     assert all(isinstance(env, UAVSearchEnv) and env.engine is venv.engine for env in copies)
     for c, env in enumerate(copies):
-        np.testing.assert_array_equal(env.state(), obs["state"][2 * c])
+        np.testing.assert_array_equal(env.state(), obs["state"][2 * c][: env.state().size])  # the global part
         assert env.agents == env.possible_agents and env.num_steps == 0
     venv.step(np.zeros(6, dtype=np.int64))
     assert venv.get_attr("num_steps") == [1] * 6

@@ -324,3 +324,12 @@ def test_move_prob_and_dt(uav_speed, target_speed, cell, move_prob, dt):
     assert math.isclose(cfg.dt, dt)
     # move_prob = target_speed * dt / cell (the spec's definition)
     assert math.isclose(cfg.move_prob, target_speed * cfg.dt / cell, abs_tol=1e-15)
+
+
+def test_from_dict_reads_a_record_without_critic_state_as_the_global_critic():
+    """Records written before ``critic_state`` existed ran the plain global critic, whatever today's default."""
+    record = dataclasses.asdict(SearchConfig())
+    del record["critic_state"]
+    assert SearchConfig().critic_state == "agent_local"
+    assert SearchConfig.from_dict(record) == SearchConfig(critic_state="global")
+    assert SearchConfig.from_dict(dataclasses.asdict(SearchConfig())) == SearchConfig()  # a full record round-trips

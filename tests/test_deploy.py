@@ -283,7 +283,10 @@ def test_bridge_matches_env(scenario: str, overrides: dict, seeds: range) -> Non
         while env.agents:
             expected = np.stack([obs[a]["local"] for a in env.possible_agents])
             np.testing.assert_array_equal(mission.local_observations(), expected)
-            np.testing.assert_array_equal(mission.observation()["state"][0], env.state())
+            np.testing.assert_array_equal(
+                mission.observation()["state"], np.stack([obs[a]["state"] for a in env.possible_agents])
+            )
+            np.testing.assert_array_equal(mission.observation()["state"][0][: env.state().size], env.state())
             found_before = env.target_found.copy()
             waypoints = mission.step(policy)
             actions = {a: wp.action for a, wp in zip(env.possible_agents, waypoints, strict=True)}
@@ -507,7 +510,8 @@ def test_mission_asks_the_policy_with_the_state_zeroed(exported: dict[str, Path]
     np.testing.assert_array_equal(
         obs["local"], SearchMission(target_starts_m=(45.0, 55.0), uav_starts_m=(5.0, 5.0)).local_observations()
     )
-    assert obs["state"].shape == (1, parallel_env("field").state_space.shape[0]) and not obs["state"].any()
+    state_size = parallel_env("field").observation_space("uav_0")["state"].shape[0]  # the critic's input
+    assert obs["state"].shape == (1, state_size) and not obs["state"].any()
     assert obs["deterministic"] is True
     assert isinstance(load_actor(exported["torchscript"]), Policy)
 

@@ -127,7 +127,14 @@ def test_engine_matches_the_per_copy_reference_bit_for_bit(
         states, locals_ = engine.states(), engine.local_observations()
         slot_local, slot_state = engine.slot_observations()
         np.testing.assert_array_equal(slot_local, locals_.reshape(slot_local.shape))
-        np.testing.assert_array_equal(slot_state, np.repeat(states, config.n_uavs, axis=0))
+        # every slot's critic input: the copy's global state, then (the default "agent_local") its one-hot and local
+        n, size = config.n_uavs, states.shape[1]
+        np.testing.assert_array_equal(slot_state[:, :size], np.repeat(states, n, axis=0))
+        layout = StateLayout.from_config(config)
+        critic = layout.critic_states(states, locals_.reshape(n_copies, n, -1)).reshape(slot_state.shape)
+        np.testing.assert_array_equal(slot_state, critic)
+        if config.critic_state == "agent_local":
+            np.testing.assert_array_equal(slot_state[:, size + n :], slot_local)
         for c, world in enumerate(worlds):
             state, local = world.observations()
             np.testing.assert_array_equal(states[c], state)

@@ -12,6 +12,7 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, see
 
 from sb3_mprs.envs import SCENARIOS, UAVSearchEnv, belief, parallel_env, uav_search_v0
 from sb3_mprs.envs.kinematics import step_uavs
+from sb3_mprs.envs.state import StateLayout
 
 SCENARIO_NAMES = sorted(SCENARIOS)
 METRIC_KEYS = {
@@ -82,6 +83,7 @@ def test_pettingzoo_state_test(name):
 
 
 OPTIONS = [
+    pytest.param({"critic_state": "global"}, id="global"),
     pytest.param({"critic_state": "agent_id"}, id="agent_id"),
     pytest.param({"critic_state": "agent_local"}, id="agent_local"),
     pytest.param({"local_obs": "paper"}, id="paper"),
@@ -127,7 +129,11 @@ def test_agents_and_spaces(name):
         assert env.action_space(agent) == gymnasium.spaces.Discrete(5)
         assert env.observation_space(agent) is env.observation_space(agent)
         assert set(env.observation_space(agent).spaces) == {"local", "state"}
-        assert env.observation_space(agent)["state"] == env.state_space
+        # obs["state"]: the global state (state_space), then the default critic input's agent-specific part
+        space, size = env.observation_space(agent)["state"], env.state_space.shape[0]
+        assert space.shape == (StateLayout.from_config(env.config).critic_size,) and space.shape[0] > size
+        np.testing.assert_array_equal(space.low[:size], env.state_space.low)
+        np.testing.assert_array_equal(space.high[:size], env.state_space.high)
 
 
 # ------------------------------------------------------------------------------------- state
@@ -147,7 +153,7 @@ def test_state_matches_space_and_every_observation(name):
         np.testing.assert_array_equal(state[-nt * g * g :], env.beliefs.astype(np.float32).ravel())
         assert state[10 * cfg.n_uavs] == np.float32(env.num_steps / cfg.max_steps)
         for agent in env.possible_agents:
-            np.testing.assert_array_equal(obs[agent]["state"], state)
+            np.testing.assert_array_equal(obs[agent]["state"][: state.size], state)  # then the agent's part
             assert env.observation_space(agent).contains(obs[agent])
             # "local" ends with the coverage map C = sum_j b_j
             np.testing.assert_allclose(obs[agent]["local"][-g * g :], env.coverage.ravel(), rtol=1e-6, atol=1e-7)

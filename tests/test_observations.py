@@ -40,11 +40,16 @@ def test_config_rejects_unknown_options_naming_the_field(field, value):
         SearchConfig(**{field: value})
 
 
-def test_defaults_are_the_plain_global_state_and_the_rich_observation():
+def test_defaults_are_the_agent_specific_critic_state_and_the_rich_observation():
+    """The default critic input is "agent_local" (chosen by measurement, docs/results/calibrated/probes.md);
+    the "global" option feeds the plain global state."""
     cfg = SearchConfig()
-    assert (cfg.critic_state, cfg.local_obs) == ("global", "rich")
+    assert (cfg.critic_state, cfg.local_obs) == ("agent_local", "rich")
     env = parallel_env("4v6")
-    assert env.observation_space("uav_0")["state"] == env.state_space
+    local = env.observation_space("uav_0")["local"].shape[0]
+    assert env.observation_space("uav_0")["state"].shape == (env.state_space.shape[0] + 4 + local,)
+    plain = parallel_env("4v6", critic_state="global")
+    assert plain.observation_space("uav_0")["state"] == plain.state_space == env.state_space
 
 
 # ----------------------------------------------------------------------------- critic state

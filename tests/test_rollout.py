@@ -80,7 +80,7 @@ def test_torch_policies_satisfy_the_protocol() -> None:
     obs, _ = env.reset(seed=1)
     local = np.stack([obs[a]["local"] for a in env.possible_agents])
     for policy in (mprs, ppo):
-        actions = predict_actions(policy, local, env.state_space.shape[0])
+        actions = predict_actions(policy, local, env.observation_space(env.possible_agents[0])["state"].shape[0])
         assert actions.shape == (CFG.n_uavs,) and actions.dtype == np.int64
     row = run_episode(env, LocalActor.from_model(mprs), seed=1)
     assert row == evaluate(mprs, CFG, n_episodes=1, seed=1).episodes[0]  # the actor alone acts as the model does
@@ -149,7 +149,7 @@ def test_run_episode_calls_the_policy_once_per_step_and_the_hook_after_each() ->
     row = run_episode(env, spy, seed=5, deterministic=False, on_step=lambda e: seen_steps.append(int(e.num_steps)))
     assert seen_steps == list(range(row["episode_length"] + 1))  # after the reset, then after every step
     assert len(spy.calls) == row["episode_length"]
-    state_size = env.state_space.shape[0]
+    state_size = env.observation_space(env.possible_agents[0])["state"].shape[0]  # critic input
     for call in spy.calls:
         obs = call["observation"]
         assert obs["local"].shape == (CFG.n_uavs, env.observation_space("uav_0")["local"].shape[0])

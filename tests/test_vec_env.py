@@ -350,7 +350,7 @@ def test_get_set_attr_and_env_method_one_process(backend: str) -> None:
     venv.env_method("reset", seed=0, indices=[0, 1])  # called once for copy 0, not once per slot
     states = venv.env_method("state", indices=[0, 1, 2])
     assert len(states) == 3 and states[0] is states[1]
-    np.testing.assert_array_equal(states[0], obs["state"][0])
+    np.testing.assert_array_equal(states[0], obs["state"][0][: states[0].size])  # the global part
     assert venv.get_attr("num_steps") == [0, 0, 2, 2]
     with pytest.raises(IndexError):
         venv.get_attr("config", indices=[4])

@@ -74,11 +74,14 @@ class SearchConfig:
     """The actor's ``obs["local"]``: ``"rich"`` (own pose, agent one-hot, time, remaining targets, a per-action
     lookahead, teammates' cells, the coverage map) or ``"paper"`` (Hong et al. 2025, Sec. 3.2: own pose and
     every target's belief map, nothing else); :class:`~sb3_mprs.envs.state.LocalLayout` lists the blocks."""
-    critic_state: str = "global"
+    critic_state: str = "agent_local"
     """The critic's ``obs["state"]`` of each UAV: ``"global"`` (the global state, the same for every UAV of a
     world), ``"agent_id"`` (followed by the UAV's one-hot) or ``"agent_local"`` (followed by the one-hot and
     the UAV's own ``obs["local"]``: the agent-specific "AS" state of Yu et al. 2022).  ``env.state()`` and
-    ``state_space`` stay the global state; :class:`~sb3_mprs.envs.state.StateLayout` decodes either."""
+    ``state_space`` stay the global state; :class:`~sb3_mprs.envs.state.StateLayout` decodes either.  The
+    default, ``"agent_local"``, was chosen by measurement (MAPPO, calibrated 4v6, 1M agent-steps, 5 seeds:
+    detection 67.3% against 64.3% with ``"global"`` and 64.7% with ``"agent_id"``; docs/results/calibrated/probes.md);
+    the first default was ``"global"``."""
     find_reward: float = 50.0
     """Reward for each target a UAV finds."""
     prior_reward_scale: float = 20.0
@@ -132,12 +135,15 @@ class SearchConfig:
 
     @classmethod
     def from_dict(cls, fields: Mapping[str, Any]) -> SearchConfig:
-        """A config from ``dataclasses.asdict`` output, older files included (``motion`` -> ``outward_bias``).
+        """A config from ``dataclasses.asdict`` output, older files included (``motion`` -> ``outward_bias``;
+        a record without ``critic_state`` predates the option, so its critic read the plain global state).
 
         :raises TypeError: unknown field names
         :raises ValueError: a value out of range, or a ``motion`` that contradicts an ``outward_bias``
         """
-        return cls(**_migrate(dict(fields)))
+        fields = dict(fields)
+        fields.setdefault("critic_state", "global")  # written before the option (and its "agent_local" default)
+        return cls(**_migrate(fields))
 
     def replace(self, **overrides: Any) -> SearchConfig:
         """Return a copy with ``overrides`` applied (validated); unknown names raise ``TypeError``.
@@ -223,9 +229,16 @@ def make_config(scenario_or_config: str | SearchConfig = "4v6", **overrides: Any
     return base.replace(**overrides) if overrides else base
 
 
-HARD_WORLD: dict[str, Any] = {"outward_bias": 1.0, "eta_exist": 0.5, "sensor_lambda": 0.5, "p_min": 0.2}
+HARD_WORLD: dict[str, Any] = {
+    "outward_bias": 1.0,
+    "eta_exist": 0.5,
+    "sensor_lambda": 0.5,
+    "p_min": 0.2,
+    "critic_state": "global",
+}
 """The overrides of the *hard* world, the first default before the calibration of issue 13: the strict outward
-kernel, the confirmation threshold 0.5 and the own-cell footprint (``make_config("4v6", **HARD_WORLD)``, or
+kernel, the confirmation threshold 0.5, the own-cell footprint and the plain global critic input
+(``make_config("4v6", **HARD_WORLD)``, or
 :func:`hard_world`).  In it random and Scanline teams detect 5-8 % of the targets and even the oracle about
 2/3; the reports under ``docs/results/hard_world/`` were made there."""
 
