@@ -14,7 +14,7 @@ $(VENV)/.demo: setup.cfg pyproject.toml
 	touch $@
 
 $(VENV)/.installed: $(VENV)/.demo
-	$(PY) -m pip install --quiet -e ".[demo,test,lint,deploy,docs,ray,tune]"
+	$(PY) -m pip install --quiet -e ".[demo,test,lint,deploy,docs,ray,tune,stats]"
 	touch $@
 
 # The BenchMARL extra (QMIX, MASAC).  torchvision==0.28.0 is the release built for torch 2.13:

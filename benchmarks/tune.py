@@ -18,7 +18,7 @@ the parameters, each evaluation), and the best trial to ``--best`` (JSON).
 
     pip install "sb3_mprs[tune]"
     python benchmarks/tune.py [--trials 24] [--budget 400000] [--eval-every 100000] [--eval-episodes 30]
-        [--storage results/tuning/mappo_4v6.db] [--csv results/tuning/mappo_4v6_trials.csv]
+        [--storage results/tuning/mappo_4v6.db] [--csv results/tuning/mappo_4v6_trials.csv] [--env KEY=VALUE ...]
 
 The SQLite file is not committed (``.gitignore``); the CSV and the JSON are.  Rerunning with the same
 storage adds trials until ``--trials`` are done; ``--trials 0`` only rewrites the CSV and the JSON.
@@ -37,6 +37,7 @@ import torch
 
 from sb3_mprs import MPRSPPO, make_vec_env
 from sb3_mprs._files import atomic_write
+from sb3_mprs.cli import parse_overrides
 from sb3_mprs.envs.config import make_config
 from sb3_mprs.experiments.callbacks import PeriodicEvalCallback
 
@@ -89,11 +90,11 @@ def objective(trial: optuna.Trial, args: argparse.Namespace) -> float:
     torch.set_num_threads(1)
     kwargs = sample(trial)
     seed = 100 + trial.number  # fresh seeds, none of them the tables' 0..9
-    env = make_vec_env(args.scenario, n_envs=8, seed=seed)
+    env = make_vec_env(make_config(args.scenario, **args.env_overrides), n_envs=8, seed=seed)
     model = MPRSPPO("MlpPolicy", env, shaping="none", seed=seed, **kwargs)
     evaluation = ReportingEval(
         trial,
-        config=make_config(args.scenario),
+        config=make_config(args.scenario, **args.env_overrides),
         eval_every=args.eval_every,
         n_episodes=args.eval_episodes,
         eval_seed=EVAL_SEED,
@@ -110,6 +111,8 @@ def objective(trial: optuna.Trial, args: argparse.Namespace) -> float:
     )
     model.learn(args.budget, callback=evaluation)
     env.close()
+    trial.set_user_attr("env_overrides", args.env_overrides)
+    trial.set_user_attr("critic_state", env.config.critic_state)
     trial.set_user_attr("curve", [[int(r["timesteps"]), float(r["detection_rate"])] for r in evaluation.rows])
     trial.set_user_attr("final_return", float(evaluation.rows[-1]["global_return"]))
     if evaluation.pruned:
@@ -129,6 +132,7 @@ def write_outputs(study: optuna.Study, csv_path: Path, best_path: Path, args: ar
         row = {"number": t.number, "state": t.state.name, "value": t.value, "duration_s": duration}
         row.update({f"params_{name}": t.params.get(name) for name in names})
         row["final_return"] = t.user_attrs.get("final_return")
+        row["critic_state"] = t.user_attrs.get("critic_state", "global")  # trials before the option ran "global"
         row["curve"] = json.dumps(t.user_attrs.get("curve", []))  # [[agent-steps, detection rate], ...]
         rows.append(row)
 
@@ -150,6 +154,8 @@ def write_outputs(study: optuna.Study, csv_path: Path, best_path: Path, args: ar
         "eval_episodes": args.eval_episodes,
         "eval_seed": EVAL_SEED,
         "objective": "mean detection rate of the last evaluation",
+        "env_overrides": best.user_attrs.get("env_overrides", {}),
+        "critic_state": best.user_attrs.get("critic_state", "global"),
         "n_complete": len(done),
         "n_pruned": sum(t.state == optuna.trial.TrialState.PRUNED for t in study.trials),
         "best_number": best.number,
@@ -172,7 +178,13 @@ def main() -> None:
     parser.add_argument("--csv", type=Path, default=Path("results/tuning/mappo_4v6_trials.csv"))
     parser.add_argument("--best", type=Path, default=Path("results/tuning/mappo_4v6_best.json"))
     parser.add_argument("--sampler-seed", type=int, default=0)
+    parser.add_argument("--env", nargs="*", default=[], help="SearchConfig overrides KEY=VALUE for every trial")
     args = parser.parse_args()
+    try:
+        args.env_overrides = parse_overrides(args.env, "--env")
+        make_config(args.scenario, **args.env_overrides)
+    except (TypeError, ValueError) as err:
+        parser.error(str(err))
     for name in ("trials", "budget", "eval_every", "eval_episodes"):
         value = getattr(args, name)
         if value < (0 if name == "trials" else 1):

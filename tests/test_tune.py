@@ -61,6 +61,8 @@ def test_a_study_runs_resumes_and_records_every_trial(tmp_path):
         (["--trials", "-1"], "--trials must be >= 0"),
         (["--eval-episodes", "0"], "--eval-episodes must be >= 1"),
         (["--eval-every", "8192"], "--eval-every (8192) must be <= --budget (4096)"),
+        (["--env", "critic_state=nope"], "SearchConfig.critic_state"),
+        (["--env", "grid"], "--env takes KEY=VALUE pairs"),
     ],
 )
 def test_bad_arguments_are_refused_before_anything_is_written(tmp_path, args, message):

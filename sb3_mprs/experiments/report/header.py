@@ -53,17 +53,13 @@ def header_lines(spec: ExperimentSpec, out_dir: Path, command: str | None) -> li
         f"- budget {spec.budget:,} agent-steps per training run, evaluated every {spec.eval_every:,} "
         f"agent-steps on {spec.eval_episodes} fixed episodes (seeds {spec.eval_seed}..."
         f"{spec.eval_seed + spec.eval_episodes - 1}, deterministic actions)"
-    )
-    overrides = [
-        f"{label} {dict(value)}"
-        for label, value in (
-            ("SearchConfig", spec.env_overrides),
-            ("MPRSPPO", spec.algo_overrides),
-            ("ShapingConfig", spec.shaping_overrides),
-            ("BenchMARL ExperimentConfig", spec.benchmarl_overrides),
+        + (
+            f"; the final evaluation on {spec.final_eval_episodes} episodes (seeds {spec.eval_seed}...)"
+            if spec.final_eval_episodes
+            else ""
         )
-        if value
-    ]
+    )
+    overrides = [f"{label} {dict(value)}" for label, value in spec.labelled_overrides() if value]
     if overrides:
         lines.append(f"- overrides of the defaults: {'; '.join(overrides)}")
     lines.append(

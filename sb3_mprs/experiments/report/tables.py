@@ -21,6 +21,7 @@ from sb3_mprs.experiments.report.stats import (
     BOOTSTRAP_SEED,
     RESAMPLES,
     convergence,
+    curve_rows,
     final_rows,
     group,
     improvement_probability,
@@ -228,7 +229,7 @@ def weights_table(rows: Sequence[Mapping[str, Any]], method: str = "mprs") -> st
     for f in FIELDS:
         finals, extremes = [], []
         for run_rows in runs.values():
-            curve = [r[f"weight_{f}"] for r in sorted(run_rows, key=lambda r: r["timesteps"])]
+            curve = [r[f"weight_{f}"] for r in sorted(curve_rows(run_rows), key=lambda r: r["timesteps"])]
             finals.append(curve[-1])
             extremes.append(max(curve) if f == "pmax" else min(curve))
         body.append(
