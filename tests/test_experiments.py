@@ -730,8 +730,10 @@ def test_trajectory_mismatch_is_an_error_and_a_report_note(local_run, tmp_path):
     wrong = {**recorded, "metrics": {**recorded["metrics"], "n_found": recorded["metrics"]["n_found"] + 1}}
     with pytest.raises(trajectory.ReplayMismatch, match=r"the replay ended with n_found"):
         trajectory.replay(wrong)
-    with pytest.raises(trajectory.ReplayMismatch, match="the episode had not ended after the 3 recorded steps"):
-        trajectory.replay({**recorded, "actions": recorded["actions"][:3]})
+    cut = len(recorded["actions"]) - 1  # one step short of the recorded end
+    assert cut >= 1
+    with pytest.raises(trajectory.ReplayMismatch, match=f"the episode had not ended after the {cut} recorded steps"):
+        trajectory.replay({**recorded, "actions": recorded["actions"][:cut]})
     with pytest.raises(trajectory.ReplayMismatch, match="no longer builds a SearchConfig"):
         trajectory.config_of({**recorded, "config": {**recorded["config"], "old_field": 1}})
     trajectory.write(file, wrong)
@@ -876,7 +878,7 @@ def test_resolved_records_every_field_of_the_world_the_shaping_and_the_algorithm
     assert resolved["centralised_critic"] is True
     algo = resolved["algo_kwargs"]
     assert algo["learning_rate"] == 1e-4  # the override
-    assert algo["n_steps"] == 128 and algo["gamma"] == 0.99  # MPRSPPO's own default, SB3 PPO's default
+    assert algo["n_steps"] == 256 and algo["gamma"] == 0.99  # MPRSPPO's own default, SB3 PPO's default
     import inspect
 
     assert algo["n_steps"] == inspect.signature(MPRSPPO.__init__).parameters["n_steps"].default

@@ -92,7 +92,7 @@ def test_decentralised_execution_state_never_changes_actions(critic_state):
 
 def test_none_preset_reproduces_plain_ppo():
     kwargs = dict(seed=3, **TINY, learning_rate=5e-4, ent_coef=0.01)
-    ours = MPRSPPO("MlpPolicy", tiny_env(seed=3), shaping="none", **kwargs)
+    ours = MPRSPPO("MlpPolicy", tiny_env(seed=3), shaping="none", value_norm=False, **kwargs)  # PopArt off: plain PPO
     ours.learn(96)
     plain = PPO(CentralisedCriticPolicy, tiny_env(seed=3), **kwargs)
     plain.learn(96)
