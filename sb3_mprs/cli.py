@@ -422,8 +422,10 @@ class Reproduce:
     """experiment: table3 (methods), table5 (ablations), table6 (cooperation), fig10 (weights), fig12 (scales)"""
     full: bool = False
     """the full budget (3M agent-steps, 10 seeds) instead of the quick one (1M, 5 seeds)"""
+    paper: bool = False
+    """the paper-scale budget (5M agent-steps, 10 seeds, 50 episodes every 100k, the final evaluation on 200)"""
     budget: int | None = None
-    """agent-steps per run; None: the quick (1M) or full (3M) budget"""
+    """agent-steps per run; None: the quick (1M), full (3M) or paper-scale (5M) budget"""
     seeds: tuple[int, ...] | None = None
     """training seeds; None: 0..4 (quick) or 0..9 (full)"""
     methods: tuple[Method, ...] | None = None
@@ -505,9 +507,15 @@ class Reproduce:
                     f"{option} applies to the qmix/masac runs, and {self.target} runs none of them "
                     f"(methods {', '.join(chosen)})"
                 )
+        if self.full and self.paper:
+            raise ValueError("--full and --paper are two budgets: give one of them")
+        extra: dict[str, Any] = {}
+        if self.final_eval_episodes is not None or not self.paper:  # the paper budget brings its own
+            extra["final_eval_episodes"] = self.final_eval_episodes
         return experiment(
             self.target,
             quick=not self.full,
+            scale="paper" if self.paper else None,
             budget=self.budget,
             seeds=self.seeds,
             eval_every=self.eval_every,
@@ -524,7 +532,7 @@ class Reproduce:
             benchmarl_model_overrides=check_model_overrides(
                 parse_overrides(self.benchmarl_model, "--benchmarl-model"), "--benchmarl-model"
             ),
-            final_eval_episodes=self.final_eval_episodes,
+            **extra,
         )
 
 

@@ -616,18 +616,22 @@ class Budget:
     :param seeds: number of seeds (``0 .. seeds - 1``)
     :param eval_points: evaluations over training (``eval_every = budget // eval_points``)
     :param eval_episodes: episodes per evaluation
+    :param final_eval_episodes: episodes of the final evaluation (``None``: the last periodic one is final)
     """
 
     budget: int
     seeds: int
     eval_points: int
     eval_episodes: int
+    final_eval_episodes: int | None = None
 
     def __post_init__(self) -> None:
         check_int("Budget.budget", self.budget, 1)
         check_int("Budget.seeds", self.seeds, 1)
         check_int("Budget.eval_points", self.eval_points, 1)
         check_int("Budget.eval_episodes", self.eval_episodes, 1)
+        if self.final_eval_episodes is not None:
+            check_int("Budget.final_eval_episodes", self.final_eval_episodes, self.eval_episodes + 1)
 
 
 QUICK = Budget(budget=1_000_000, seeds=5, eval_points=25, eval_episodes=20)
@@ -637,6 +641,11 @@ Why this budget, and what it costs on a 2-core machine, is in ``docs/experiments
 budget"); the measured run times are the ``compute:`` lines of the reports in ``docs/results/``."""
 FULL = Budget(budget=3_000_000, seeds=10, eval_points=50, eval_episodes=50)
 """Full budget: 3M agent-steps, 10 seeds as in the paper (which does not state its training length)."""
+PAPER = Budget(budget=5_000_000, seeds=10, eval_points=50, eval_episodes=50, final_eval_episodes=200)
+"""The paper-scale budget of issue 15: 5M agent-steps, 10 seeds, an evaluation every 100k agent-steps (2% of the
+budget) on 50 episodes and the final one on 200."""
+BUDGETS: dict[str, Budget] = {"quick": QUICK, "full": FULL, "paper": PAPER}
+"""The budgets by name (``experiment(..., scale=name)``, ``sb3-mprs reproduce --full`` / ``--paper``)."""
 
 
 @dataclass(frozen=True)
@@ -679,9 +688,10 @@ def experiment(
     eval_every: int | None = None,
     eval_episodes: int | None = None,
     methods: Sequence[str] | None = None,
+    scale: str | None = None,
     **fields: Any,
 ) -> ExperimentSpec:
-    """A ready experiment of :data:`EXPERIMENTS` at the quick (default) or full budget, with overrides.
+    """A ready experiment of :data:`EXPERIMENTS` at the quick (default), full or paper-scale budget, with overrides.
 
     >>> spec = experiment("table5", budget=200_000, seeds=3)      # 7 methods x 3 seeds
     >>> len(spec.runs())
@@ -694,6 +704,8 @@ def experiment(
     :param eval_every: agent-steps between evaluations (default: ``budget // eval_points``)
     :param eval_episodes: episodes per evaluation
     :param methods: a subset of the experiment's methods (or any methods) instead of its own
+    :param scale: a budget of :data:`BUDGETS` by name (``"quick"``, ``"full"``, ``"paper"``), which takes the
+        place of ``quick``; the paper-scale one also sets ``final_eval_episodes`` (unless given)
     :param fields: any other :class:`ExperimentSpec` field (``n_envs``, ``scenarios``, ``cooperative``,
         ``env_overrides``, ...), replacing the experiment's own
     :return: the :class:`ExperimentSpec`
@@ -701,7 +713,10 @@ def experiment(
     if name not in EXPERIMENTS:
         raise ValueError(f"unknown experiment {name!r}; choose one of {sorted(EXPERIMENTS)}")
     template = EXPERIMENTS[name]
-    defaults = QUICK if quick else FULL
+    if scale is None:
+        defaults = QUICK if quick else FULL
+    else:
+        defaults = BUDGETS[check_choice("experiment scale", scale, tuple(BUDGETS))]
     budget = int(check_int("experiment budget", defaults.budget if budget is None else budget, 1) or 1)
     if seeds is None:
         seeds = defaults.seeds
@@ -723,5 +738,7 @@ def experiment(
         "cooperative": template.cooperative,
         "description": template.description,
     }
+    if defaults.final_eval_episodes is not None:
+        values["final_eval_episodes"] = defaults.final_eval_episodes
     values.update(fields)
     return ExperimentSpec(**values)
