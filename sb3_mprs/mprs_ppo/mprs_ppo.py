@@ -48,12 +48,7 @@ class MPRSPPO(PPO):
     :param n_epochs: epochs per rollout
     :param ent_coef: entropy coefficient
     :param value_norm: normalise the critic's targets by running return statistics (PopArt, as the
-        reference MAPPO's value normalisation); sets the policy's ``value_normalization``.  ``None`` (the
-        default): on for :class:`~sb3_mprs.policies.CentralisedCriticPolicy`, off for other policy classes
-
-    The defaults of ``learning_rate``, ``n_steps``, ``batch_size``, ``ent_coef`` and ``value_norm`` come from
-    an Optuna study of MAPPO on the calibrated 4v6 (``benchmarks/tune.py``, ``results/tuning/``; the
-    earlier defaults were 5e-4, 128, 512, 0.01 and off).
+        reference MAPPO's value normalisation); sets the policy's ``value_normalization``
     :param kwargs: any other argument of SB3's ``PPO`` (``gamma``, ``gae_lambda``,
         ``clip_range``, ``normalize_advantage``, ``seed``, ``tensorboard_log``, ``verbose``...)
     """
@@ -70,12 +65,12 @@ class MPRSPPO(PPO):
         env: GymEnv | str | None,
         shaping: str | ShapingConfig | None = "mprs",
         centralised_critic: bool | None = None,
-        learning_rate: float = 1e-3,
-        n_steps: int = 256,
-        batch_size: int = 256,
+        learning_rate: float = 5e-4,
+        n_steps: int = 128,
+        batch_size: int = 512,
         n_epochs: int = 5,
-        ent_coef: float = 1e-4,
-        value_norm: bool | None = None,
+        ent_coef: float = 0.01,
+        value_norm: bool = False,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
@@ -83,8 +78,7 @@ class MPRSPPO(PPO):
         if centralised_critic is None:
             centralised_critic = True if preset_critic is None else preset_critic
         self.centralised_critic = check_bool("centralised_critic", centralised_critic)
-        auto_value_norm = value_norm is None
-        value_norm = check_bool("value_norm", True if auto_value_norm else value_norm)
+        value_norm = check_bool("value_norm", value_norm)
         if isinstance(env, str) and env in SCENARIOS:
             from sb3_mprs.vec_env import make_vec_env
 
@@ -94,7 +88,7 @@ class MPRSPPO(PPO):
         if isinstance(policy_class, type) and issubclass(policy_class, CentralisedCriticPolicy):
             policy_kwargs.setdefault("critic_key", "state" if centralised_critic else "local")
             policy_kwargs.setdefault("value_normalization", value_norm)
-        elif value_norm and not auto_value_norm:
+        elif value_norm:
             raise ValueError("value_norm=True needs a CentralisedCriticPolicy (the 'MlpPolicy' of MPRSPPO)")
         self.fusion_state = FusionState.initial(self.shaping)
         self._shaping_cache: PotentialCache | None = None  # the callback's potentials of the current states
