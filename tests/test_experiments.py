@@ -878,7 +878,7 @@ def test_resolved_records_every_field_of_the_world_the_shaping_and_the_algorithm
     assert resolved["centralised_critic"] is True
     algo = resolved["algo_kwargs"]
     assert algo["learning_rate"] == 1e-4  # the override
-    assert algo["n_steps"] == 256 and algo["gamma"] == 0.99  # MPRSPPO's own default, SB3 PPO's default
+    assert algo["n_steps"] == 128 and algo["gamma"] == 0.99  # MPRSPPO's own default, SB3 PPO's default
     import inspect
 
     assert algo["n_steps"] == inspect.signature(MPRSPPO.__init__).parameters["n_steps"].default
