@@ -32,13 +32,18 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_mprs.envs.state import StateLayout
 from sb3_mprs.shaping import fusion
 from sb3_mprs.shaping.config import ShapingConfig
-from sb3_mprs.shaping.potentials import FIELDS, compute_potentials, potentials_of_sums, sum_coefficient
+from sb3_mprs.shaping.potentials import (
+    FIELDS,
+    check_belief_range,
+    compute_potentials,
+    potentials_of_sums,
+    sum_coefficient,
+)
 
 if TYPE_CHECKING:
     from sb3_mprs.mprs_ppo.mprs_ppo import MPRSPPO
 
 SEARCH_METRICS = ("detection_rate", "global_return", "episode_length", "false_confirmations")
-_BELIEF_TOL = 1e-9  # as sb3_mprs.shaping.potentials: beliefs may exceed 1 by rounding only
 
 
 def _field_kernel() -> ModuleType | None:
@@ -145,11 +150,7 @@ def state_potentials(
         float(shaping.support_threshold),
         sum_coefficient(shaping.c0, shaping.steepness, layout.n_uavs),
     )
-    if not (lo >= 0.0 and hi <= 1.0 + _BELIEF_TOL):  # also catches NaN
-        raise ValueError(
-            f"beliefs must be finite probabilities in [0, 1], got values in [{lo}, {hi}]; "
-            "pass the env's belief maps (a found target's map is all zeros)"
-        )
+    check_belief_range(lo, hi)
     return potentials_of_sums(sums, no_cell, steepness=shaping.steepness, centre=shaping.centre)
 
 

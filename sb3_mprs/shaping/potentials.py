@@ -113,6 +113,15 @@ def _sigmoid_of_scaled(neg_ax: np.ndarray, steepness: float, centre: float) -> n
     return np.divide(1.0, neg_ax, out=neg_ax)
 
 
+def check_belief_range(lo: float, hi: float) -> None:
+    """Raise ``ValueError`` unless the smallest and largest belief ``lo``, ``hi`` are probabilities (NaN fails)."""
+    if not (lo >= 0.0 and hi <= 1.0 + _BELIEF_TOL):  # also catches NaN
+        raise ValueError(
+            f"beliefs must be finite probabilities in [0, 1], got values in [{lo}, {hi}]; "
+            "pass the env's belief maps (a found target's map is all zeros)"
+        )
+
+
 def field_distances(uav_positions: np.ndarray, beliefs: np.ndarray, support_threshold: float) -> np.ndarray:
     """Distance from each UAV to each field's nearest cell.
 
@@ -150,12 +159,7 @@ def field_distances(uav_positions: np.ndarray, beliefs: np.ndarray, support_thre
     # pmax: per-target argmax cells; a target without mass points to the sentinel column
     peak = flat.argmax(axis=-1)  # (B, n_t)
     peak_value = np.take(flat, peak + _map_offsets(n_copies * n_targets, n_cells).reshape(peak.shape))
-    b_lo, b_hi = flat.min(), peak_value.max()
-    if not (b_lo >= 0.0 and b_hi <= 1.0 + _BELIEF_TOL):  # also catches NaN
-        raise ValueError(
-            f"beliefs must be finite probabilities in [0, 1], got values in [{b_lo}, {b_hi}]; "
-            "pass the env's belief maps (a found target's map is all zeros)"
-        )
+    check_belief_range(flat.min(), peak_value.max())
     alive = peak_value > 0.0
     peak[~alive] = n_cells
     squared[..., 1] = table[flat_pos[:, :, None], peak[:, None, :]].min(axis=-1)
