@@ -30,6 +30,8 @@ fields, ``--algo`` :class:`~sb3_mprs.MPRSPPO` arguments, ``--shaping``
 ``ExperimentConfig`` fields, ``--benchmarl-algo`` the algorithm's config (``QmixConfig``,
 ``MasacConfig``; ``[ALGO.]KEY=VALUE``, e.g. ``masac.alpha_init=0.1``) and ``--benchmarl-model``
 ``MlpConfig`` fields; values are JSON (``--env grid_size=6 motion=uniform``, ``--benchmarl lr=0.0003``).
+``reproduce --scenario-budget SCENARIO=AGENT_STEPS ...`` gives scenarios their own budgets (``fig12`` scales
+2v3's and 6v9's from 4v6's ``--budget`` by their number of UAVs unless ``--no-scale-budgets``).
 """
 
 from __future__ import annotations
@@ -170,6 +172,36 @@ def parse_algorithm_overrides(
         out.setdefault(algorithm, {})[name] = value
     for algorithm, fields in out.items():
         check_algorithm_overrides(algorithm, fields, f"{option} {algorithm}")
+    return out
+
+
+def parse_scenario_budgets(items: Sequence[str], option: str, scenarios: Sequence[str]) -> dict[str, int]:
+    """``["SCENARIO=AGENT_STEPS", ...]`` -> ``{scenario: agent_steps}`` (an ``ExperimentSpec.scenario_budgets``).
+
+    :param items: the pairs (``2v3=2500000``; ``_`` may group digits, ``2_500_000``)
+    :param option: the option's name, for the messages (``--scenario-budget``)
+    :param scenarios: the scenarios of the experiment, the allowed keys
+    :return: per scenario, its budget in agent-steps
+    """
+    out: dict[str, int] = {}
+    for item in items:
+        scenario, sep, raw = item.partition("=")
+        if not sep or not scenario:
+            raise ValueError(f"{option} takes SCENARIO=AGENT_STEPS pairs (e.g. {option} 2v3=2500000), got {item!r}")
+        if scenario not in scenarios:
+            raise ValueError(
+                f"{option} {item!r}: {scenario!r} is not a scenario of these runs; they hold {', '.join(scenarios)}"
+            )
+        if scenario in out:
+            raise ValueError(f"{option} gives {scenario!r} twice; give each scenario once")
+        try:
+            value = int(raw.strip())
+        except ValueError:
+            raise ValueError(
+                f"{option} {item!r}: the budget must be an int number of agent-steps in [1, inf) "
+                f"(e.g. {scenario}=2500000), got {raw!r}"
+            ) from None
+        out[scenario] = int(check_int(f"{option} {scenario}", value, 1) or 1)
     return out
 
 
@@ -425,7 +457,11 @@ class Reproduce:
     paper: bool = False
     """the paper-scale budget (5M agent-steps, 10 seeds, 50 episodes every 100k, the final evaluation on 200)"""
     budget: int | None = None
-    """agent-steps per run; None: the quick (1M), full (3M) or paper-scale (5M) budget"""
+    """agent-steps per run; None: the quick (1M), full (3M) or paper-scale (5M) budget; fig12: per 4v6 run, the other scenarios get it scaled by their UAVs (2v3 half, 6v9 1.5x)"""  # noqa: E501
+    scenario_budget: tuple[str, ...] = ()
+    """per-scenario budgets instead of --budget, SCENARIO=AGENT_STEPS (2v3=2500000 6v9=7500000), evaluated as many times (--eval-every scaled in proportion): new runs, other ids; given, it replaces fig12's scaling"""  # noqa: E501
+    scale_budgets: bool = True
+    """fig12: scale the 2v3 and 6v9 budgets from 4v6's by their number of UAVs (--no-scale-budgets: --budget for every scenario)"""  # noqa: E501
     seeds: tuple[int, ...] | None = None
     """training seeds; None: 0..4 (quick) or 0..9 (full)"""
     methods: tuple[Method, ...] | None = None
@@ -512,6 +548,12 @@ class Reproduce:
         extra: dict[str, Any] = {}
         if self.final_eval_episodes is not None or not self.paper:  # the paper budget brings its own
             extra["final_eval_episodes"] = self.final_eval_episodes
+        if self.scenario_budget:
+            extra["scenario_budgets"] = parse_scenario_budgets(
+                self.scenario_budget, "--scenario-budget", EXPERIMENTS[self.target].scenarios
+            )
+        elif not self.scale_budgets:
+            extra["scenario_budgets"] = {}  # one budget for every scenario (None: the experiment's scaling)
         return experiment(
             self.target,
             quick=not self.full,

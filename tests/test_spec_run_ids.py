@@ -184,7 +184,12 @@ def test_existing_specs_keep_their_run_ids(name, resolved_then):
 
 def test_the_ready_grid_keeps_its_run_ids(resolved_then):
     spelled = experiment(
-        "table3", seeds=1, benchmarl_algorithm_overrides={}, benchmarl_model_overrides={}, final_eval_episodes=None
+        "table3",
+        seeds=1,
+        benchmarl_algorithm_overrides={},
+        benchmarl_model_overrides={},
+        final_eval_episodes=None,
+        scenario_budgets={},
     )
     for runs in (experiment("table3", seeds=1).runs(), spelled.runs()):  # the defaults spelled out: the same grid
         for run in runs:
@@ -240,7 +245,8 @@ def test_new_fields_round_trip_through_spec_json(spec):
     record = json.loads(json.dumps(spec.record()))
     again = RunSpec.from_dict(record)
     assert again == spec and again.run_id == spec.run_id and again.record() == record
-    defaults = {name: RunSpec.__dataclass_fields__[name].default for name in LATER_FIELDS}
+    fields = RunSpec.__dataclass_fields__
+    defaults = {name: fields[name].default for name in LATER_FIELDS if name in fields}  # not ExperimentSpec's
     set_fields = {name for name, default in defaults.items() if getattr(spec, name) != default}
     assert set_fields and set_fields <= set(spec.to_dict())  # a field that is set is hashed
     for name in set_fields:  # and each of them makes another run

@@ -21,7 +21,9 @@ same spec without ``cooperative`` (:meth:`RunSpec.training_spec`) flies ``k`` UA
 randomly (:class:`~sb3_mprs.baselines.MixedTeamPolicy`).
 
 Ready experiments (:data:`EXPERIMENTS`, built by :func:`experiment`): ``table3``, ``table5``,
-``table6``, ``fig10`` and ``fig12``, each at a ``quick`` budget (default) or the ``full`` one.
+``table6``, ``fig10`` and ``fig12``, each at a ``quick`` budget (default), the ``full`` or the ``paper`` one.
+``fig12`` compares task scales, so its budget is 4v6's and 2v3 and 6v9 get it scaled by their number of
+UAVs (:attr:`ExperimentSpec.scenario_budgets`): the same number of environment steps at every scale.
 """
 
 from __future__ import annotations
@@ -171,9 +173,42 @@ class Overrides(Mapping[str, Any]):
         return repr(dict(self))
 
 
-LATER_FIELDS = frozenset({"benchmarl_algorithm_overrides", "benchmarl_model_overrides", "final_eval_episodes"})
-"""Spec fields added after runs were stored under ids hashed without them: ``to_dict`` leaves each one out while it
-has its default, so every spec that does not set them keeps its run id (pinned by ``tests/test_spec_run_ids.py``)."""
+LATER_FIELDS = frozenset(
+    {"benchmarl_algorithm_overrides", "benchmarl_model_overrides", "final_eval_episodes", "scenario_budgets"}
+)
+"""Spec fields (of :class:`RunSpec` or :class:`ExperimentSpec`) added after runs were stored under ids hashed without
+them: ``to_dict`` leaves each one out while it has its default, so every spec that does not set them keeps its run
+id and its ``experiment.json`` (pinned by ``tests/test_spec_run_ids.py``)."""
+
+REFERENCE_SCENARIO = "4v6"
+"""The scenario whose budget a task-scale experiment (``fig12``) is given; the others get it scaled by their
+number of UAVs (:func:`scaled_budgets`)."""
+
+
+def scaled_budgets(
+    budget: int,
+    scenarios: Iterable[str],
+    env_overrides: Mapping[str, Any] = Overrides(),
+    reference: str = REFERENCE_SCENARIO,
+) -> dict[str, int]:
+    """Budgets scaled by task size: ``budget`` is ``reference``'s, and each other scenario gets
+    ``max(1, budget * n_uavs(scenario) // n_uavs(reference))`` agent-steps, the same number of environment
+    steps (an agent-step is one step of one UAV).
+
+    >>> scaled_budgets(5_000_000, ("2v3", "4v6", "6v9"))
+    {'2v3': 2500000, '6v9': 7500000}
+
+    :param budget: the reference scenario's budget in agent-steps
+    :param scenarios: scenario names (``reference`` among them or not)
+    :param env_overrides: :class:`~sb3_mprs.envs.SearchConfig` fields of every run (an ``n_uavs`` there counts)
+    :param reference: the scenario ``budget`` is for
+    :return: the budget of each scenario whose budget differs from ``budget`` (an
+        :attr:`ExperimentSpec.scenario_budgets`)
+    """
+    check_int("scaled_budgets budget", budget, 1)
+    sizes = {s: make_config(s, **dict(env_overrides)).n_uavs for s in (reference, *scenarios)}
+    scaled = {s: max(1, budget * sizes[s] // sizes[reference]) for s in scenarios}
+    return {s: b for s, b in scaled.items() if b != budget}
 
 
 def check_final_eval_episodes(owner: str, value: Any, eval_episodes: int) -> int | None:
@@ -452,8 +487,9 @@ class ExperimentSpec:
     :param methods: methods, from :data:`METHODS`
     :param scenarios: scenario names
     :param seeds: training seeds
-    :param budget: training budget in agent-steps per run
-    :param eval_every: agent-steps between evaluations (0: only at the end)
+    :param budget: training budget in agent-steps per run (a scenario of ``scenario_budgets`` has its own)
+    :param eval_every: agent-steps between evaluations (0: only at the end); scaled with the budget for a scenario
+        of ``scenario_budgets``
     :param eval_episodes: episodes per evaluation
     :param n_envs: env copies for SB3 training
     :param cooperative: cooperative-UAV counts of the cooperation ablation; ``()`` for ordinary runs
@@ -470,6 +506,10 @@ class ExperimentSpec:
     :param benchmarl_model_overrides: BenchMARL ``MlpConfig`` fields for the BenchMARL runs
     :param final_eval_episodes: episodes of each run's final evaluation (:class:`RunSpec`); ``None``: the last
         periodic evaluation is the final one
+    :param scenario_budgets: per scenario, a budget in agent-steps that replaces ``budget`` for its runs, which
+        are evaluated every ``eval_every`` scaled in proportion, so every scenario has as many evaluation
+        points (:meth:`budget_of`); each key must be one of the experiment's scenarios. ``fig12`` sets it by
+        task size (:func:`scaled_budgets`)
     """
 
     name: str
@@ -491,6 +531,7 @@ class ExperimentSpec:
     benchmarl_algorithm_overrides: Mapping[str, Any] = Overrides()
     benchmarl_model_overrides: Mapping[str, Any] = Overrides()
     final_eval_episodes: int | None = None
+    scenario_budgets: Mapping[str, int] = Overrides()
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or not all(c.isalnum() or c in "-_" for c in self.name):
@@ -537,7 +578,43 @@ class ExperimentSpec:
                 )
         object.__setattr__(self, name, per_algorithm)
         check_final_eval_episodes("ExperimentSpec", self.final_eval_episodes, self.eval_episodes)
+        check_int("ExperimentSpec.budget", self.budget, 1)
+        check_int("ExperimentSpec.eval_every", self.eval_every, 0)
+        name = "scenario_budgets"
+        value = getattr(self, name)
+        if isinstance(value, Mapping) and not isinstance(value, Overrides):  # NumPy ints are ints here too
+            value = {
+                k: int(v) if isinstance(v, numbers.Integral) and not isinstance(v, bool) else v
+                for k, v in value.items()
+            }
+        budgets = Overrides.build("ExperimentSpec", name, value, None)
+        for scenario in budgets:
+            if scenario not in self.scenarios:
+                raise ValueError(
+                    f"ExperimentSpec.{name} sets {scenario!r}, which is not one of the experiment's scenarios "
+                    f"({', '.join(self.scenarios)}); drop it, or add {scenario!r} to the scenarios"
+                )
+            check_int(f"ExperimentSpec.{name}[{scenario!r}]", budgets[scenario], 1)
+        object.__setattr__(self, name, budgets)
         self.runs()  # every run must be valid
+
+    def budget_of(self, scenario: str) -> tuple[int, int]:
+        """The training budget and the evaluation interval of ``scenario``'s runs, in agent-steps.
+
+        ``(budget, eval_every)``, or for a scenario of :attr:`scenario_budgets` its budget ``b`` and
+        ``max(1, round(eval_every * b / budget))`` (0 stays 0: evaluated only at the start and the end), so
+        every scenario has the same number of evaluation points.
+
+        :param scenario: one of the experiment's scenarios
+        :return: ``(budget, eval_every)`` of its runs
+        """
+        check_choice("ExperimentSpec.budget_of scenario", scenario, self.scenarios)
+        if scenario not in self.scenario_budgets:
+            return self.budget, self.eval_every
+        budget = int(self.scenario_budgets[scenario])
+        if self.eval_every == 0:
+            return budget, 0
+        return budget, max(1, round(self.eval_every * budget / self.budget))
 
     def runs(self) -> list[RunSpec]:
         """The runs, in the order method, scenario, seed, cooperative count."""
@@ -548,13 +625,14 @@ class ExperimentSpec:
                 for name in registry.get(method).kind.overrides
             }
             for scenario in self.scenarios:
+                budget, eval_every = self.budget_of(scenario)
                 for seed in self.seeds:
                     base = RunSpec(
                         method=method,
                         scenario=scenario,
                         seed=seed,
-                        budget=self.budget,
-                        eval_every=self.eval_every,
+                        budget=budget,
+                        eval_every=eval_every,
                         eval_episodes=self.eval_episodes,
                         n_envs=self.n_envs,
                         eval_seed=self.eval_seed,
@@ -650,10 +728,19 @@ BUDGETS: dict[str, Budget] = {"quick": QUICK, "full": FULL, "paper": PAPER}
 
 @dataclass(frozen=True)
 class _Template:
+    """A ready experiment: its methods, scenarios and report line.
+
+    :param cooperative: the cooperative-UAV counts of a cooperation ablation
+    :param scale_budgets: an experiment that compares task scales: the budget given is
+        :data:`REFERENCE_SCENARIO`'s and each other scenario gets it scaled by its number of UAVs
+        (:func:`scaled_budgets`)
+    """
+
     methods: tuple[str, ...]
     scenarios: tuple[str, ...]
     description: str
     cooperative: tuple[int, ...] = field(default=())
+    scale_budgets: bool = False
 
 
 EXPERIMENTS: dict[str, _Template] = {
@@ -675,7 +762,13 @@ EXPERIMENTS: dict[str, _Template] = {
         cooperative=(4, 3, 2, 1),
     ),
     "fig10": _Template(("mprs",), ("4v6",), "Figs. 9-10: MPRS-MAPPO training curves and fusion weights on 4v6"),
-    "fig12": _Template(("mprs",), ("2v3", "4v6", "6v9"), "Fig. 12: MPRS-MAPPO at three task scales"),
+    "fig12": _Template(
+        ("mprs",),
+        ("2v3", "4v6", "6v9"),
+        "Fig. 12: MPRS-MAPPO at three task scales, budgets scaled by the number of UAVs (2v3 half of 4v6's, "
+        "6v9 1.5 times: the same environment steps)",
+        scale_budgets=True,
+    ),
 }
 """The ready experiments; :func:`experiment` turns one into an :class:`ExperimentSpec`."""
 
@@ -689,6 +782,7 @@ def experiment(
     eval_episodes: int | None = None,
     methods: Sequence[str] | None = None,
     scale: str | None = None,
+    scenario_budgets: Mapping[str, int] | None = None,
     **fields: Any,
 ) -> ExperimentSpec:
     """A ready experiment of :data:`EXPERIMENTS` at the quick (default), full or paper-scale budget, with overrides.
@@ -697,15 +791,29 @@ def experiment(
     >>> len(spec.runs())
     21
 
+    ``fig12`` compares task scales: its ``budget`` (and ``eval_every``) is 4v6's (:data:`REFERENCE_SCENARIO`,
+    also when 4v6 is not among the scenarios), and every other scenario gets
+    ``budget * n_uavs(scenario) // n_uavs("4v6")`` agent-steps (:func:`scaled_budgets`: 2v3 half of it, 6v9 1.5
+    times, the same number of environment steps), evaluated as many times:
+
+    >>> spec = experiment("fig12", scale="paper")
+    >>> [spec.budget_of(s) for s in spec.scenarios]
+    [(2500000, 50000), (5000000, 100000), (7500000, 150000)]
+
     :param name: ``table3``, ``table5``, ``table6``, ``fig10`` or ``fig12``
     :param quick: :data:`QUICK` (True) or :data:`FULL` (False) defaults
-    :param budget: agent-steps per run (default: the budget's)
+    :param budget: agent-steps per run (default: the budget's); for ``fig12``, per 4v6 run
     :param seeds: a count ``n`` (seeds ``0..n-1``) or the seeds themselves
-    :param eval_every: agent-steps between evaluations (default: ``budget // eval_points``)
+    :param eval_every: agent-steps between evaluations (default: ``budget // eval_points``); for ``fig12``, of the
+        4v6 runs
     :param eval_episodes: episodes per evaluation
     :param methods: a subset of the experiment's methods (or any methods) instead of its own
     :param scale: a budget of :data:`BUDGETS` by name (``"quick"``, ``"full"``, ``"paper"``), which takes the
         place of ``quick``; the paper-scale one also sets ``final_eval_episodes`` (unless given)
+    :param scenario_budgets: :attr:`ExperimentSpec.scenario_budgets`, per scenario a budget instead of
+        ``budget``; ``None`` (default): ``fig12``'s scaling by task size, none for the other experiments; given
+        (``{}`` included: one budget for every scenario), it replaces the scaling, and a scenario it leaves
+        out gets ``budget``
     :param fields: any other :class:`ExperimentSpec` field (``n_envs``, ``scenarios``, ``cooperative``,
         ``env_overrides``, ...), replacing the experiment's own
     :return: the :class:`ExperimentSpec`
@@ -741,4 +849,9 @@ def experiment(
     if defaults.final_eval_episodes is not None:
         values["final_eval_episodes"] = defaults.final_eval_episodes
     values.update(fields)
-    return ExperimentSpec(**values)
+    if scenario_budgets is not None:
+        return ExperimentSpec(**values, scenario_budgets=scenario_budgets)
+    spec = ExperimentSpec(**values)  # validated before the scaling reads its scenarios and env_overrides
+    if not template.scale_budgets:
+        return spec
+    return spec.replace(scenario_budgets=scaled_budgets(spec.budget, spec.scenarios, spec.env_overrides))

@@ -38,6 +38,24 @@ def compute_line(out_dir: Path, runs: Mapping[str, RunSpec], unfinished: set[str
     )
 
 
+def budget_text(spec: ExperimentSpec) -> str:
+    """``- budget ...``: the training budget and evaluation interval, per scenario when the scenarios' differ.
+
+    ``- budget 1,000,000 agent-steps per training run, evaluated every 40,000 agent-steps``, or with
+    :attr:`~sb3_mprs.experiments.spec.ExperimentSpec.scenario_budgets` (``fig12``) ``- budget per training run by
+    scenario: 2v3 500,000 agent-steps (evaluated every 20,000), 4v6 ...; each evaluation``; the episodes follow.
+    """
+    budgets = {scenario: spec.budget_of(scenario) for scenario in spec.scenarios}
+    if len(set(budgets.values())) == 1:
+        budget, every = next(iter(budgets.values()))
+        return f"- budget {budget:,} agent-steps per training run, evaluated every {every:,} agent-steps"
+    each = ", ".join(
+        f"{scenario} {budget:,} agent-steps (evaluated every {every:,})"
+        for scenario, (budget, every) in budgets.items()
+    )
+    return f"- budget per training run by scenario: {each}; each evaluation"
+
+
 def header_lines(spec: ExperimentSpec, out_dir: Path, command: str | None) -> list[str]:
     import sb3_mprs
 
@@ -50,8 +68,7 @@ def header_lines(spec: ExperimentSpec, out_dir: Path, command: str | None) -> li
         + (f"; cooperative UAVs {list(spec.cooperative)}" if spec.cooperative else "")
     )
     lines.append(
-        f"- budget {spec.budget:,} agent-steps per training run, evaluated every {spec.eval_every:,} "
-        f"agent-steps on {spec.eval_episodes} fixed episodes (seeds {spec.eval_seed}..."
+        budget_text(spec) + f" on {spec.eval_episodes} fixed episodes (seeds {spec.eval_seed}..."
         f"{spec.eval_seed + spec.eval_episodes - 1}, deterministic actions)"
         + (
             f"; the final evaluation on {spec.final_eval_episodes} episodes (seeds {spec.eval_seed}...)"

@@ -1,0 +1,216 @@
+"""Per-scenario budgets (issue 15): ``ExperimentSpec.scenario_budgets``, fig12's scaling by task size, the CLI."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sb3_mprs import cli
+from sb3_mprs.cli import main
+from sb3_mprs.experiments.report.header import header_lines
+from sb3_mprs.experiments.spec import LATER_FIELDS, ExperimentSpec, experiment, scaled_budgets
+
+SMALL = {"name": "scales", "methods": ("none",), "scenarios": ("2v3", "4v6", "6v9"), "seeds": (0,)}
+
+
+def small(**changes) -> ExperimentSpec:
+    return ExperimentSpec(**{**SMALL, "budget": 600, "eval_every": 100, "eval_episodes": 2, **changes})
+
+
+def budgets_of_runs(spec: ExperimentSpec) -> dict[str, set[tuple[int, int]]]:
+    out: dict[str, set[tuple[int, int]]] = {}
+    for run in spec.runs():
+        out.setdefault(run.scenario, set()).add((run.budget, run.eval_every))
+    return out
+
+
+# ------------------------------------------------------------------------------ the field
+def test_runs_get_their_scenario_budget_and_a_proportional_eval_every():
+    spec = small(scenario_budgets={"2v3": 300, "6v9": 900})
+    assert budgets_of_runs(spec) == {"2v3": {(300, 50)}, "4v6": {(600, 100)}, "6v9": {(900, 150)}}
+    assert [spec.budget_of(s) for s in spec.scenarios] == [(300, 50), (600, 100), (900, 150)]
+    # as many evaluation points everywhere; 0 stays 0; a tiny budget still evaluates every >= 1 agent-step
+    assert {b // e for s in spec.scenarios for b, e in [spec.budget_of(s)]} == {6}
+    assert small(eval_every=0, scenario_budgets={"2v3": 300}).budget_of("2v3") == (300, 0)
+    assert small(eval_every=7, scenario_budgets={"2v3": 1}).budget_of("2v3") == (1, 1)
+    assert small(eval_every=100, scenario_budgets={"2v3": 1000}).budget_of("2v3") == (1000, 167)  # rounded
+    with pytest.raises(ValueError, match=r"ExperimentSpec.budget_of scenario must be one of"):
+        spec.budget_of("field")
+
+
+def test_without_scenario_budgets_every_run_has_the_spec_budget_and_the_same_dict():
+    plain = small()
+    assert budgets_of_runs(plain) == {s: {(600, 100)} for s in SMALL["scenarios"]}
+    assert "scenario_budgets" in LATER_FIELDS and "scenario_budgets" not in plain.to_dict()
+    assert small(scenario_budgets={}).to_dict() == plain.to_dict() and small(scenario_budgets={}) == plain
+    spelled = small(scenario_budgets={"4v6": 600})  # the spec's own budget: the same runs, but another spec
+    assert [r.run_id for r in spelled.runs()] == [r.run_id for r in plain.runs()]
+    assert spelled.to_dict()["scenario_budgets"] == {"4v6": 600}
+    tuned = small(scenario_budgets={"6v9": 900})
+    assert tuned.to_dict()["scenario_budgets"] == {"6v9": 900}
+    for again in (small(scenario_budgets={"6v9": np.int64(900)}), small(scenario_budgets=[("6v9", 900)])):
+        assert again == tuned and hash(again) == hash(tuned)
+    changed = {r.scenario for r, p in zip(tuned.runs(), plain.runs(), strict=True) if r.run_id != p.run_id}
+    assert changed == {"6v9"}  # only the runs of the scenario with its own budget are new
+
+
+@pytest.mark.parametrize(
+    ("value", "error", "message"),
+    [
+        (
+            {"field": 100},
+            ValueError,
+            "ExperimentSpec.scenario_budgets sets 'field', which is not one of the "
+            "experiment's scenarios (2v3, 4v6, 6v9)",
+        ),
+        ({"2v3": 0}, ValueError, r"ExperimentSpec.scenario_budgets['2v3'] must be an int in [1, inf), got 0"),
+        (
+            {"2v3": 2.5e6},
+            TypeError,
+            r"ExperimentSpec.scenario_budgets['2v3'] must be an int in [1, inf), got 2500000.0",
+        ),
+        ({"2v3": True}, TypeError, r"ExperimentSpec.scenario_budgets['2v3'] must be an int in [1, inf), got True"),
+        ({"2v3": "1000"}, TypeError, r"ExperimentSpec.scenario_budgets['2v3'] must be an int"),
+        ("2v3=1000", TypeError, "ExperimentSpec.scenario_budgets must be a mapping"),
+    ],
+)
+def test_bad_scenario_budgets_are_refused_with_the_field_the_value_and_the_rule(value, error, message):
+    with pytest.raises(error) as info:
+        small(scenario_budgets=value)
+    assert message in str(info.value)
+
+
+# ------------------------------------------------------------------------------ fig12: scaled by task size
+@pytest.mark.parametrize(
+    ("scale", "budget", "every"),
+    [("quick", 1_000_000, 40_000), ("full", 3_000_000, 60_000), ("paper", 5_000_000, 100_000)],
+)
+def test_fig12_scales_the_budget_of_4v6_by_the_number_of_uavs(scale, budget, every):
+    spec = experiment("fig12", scale=scale)
+    assert (spec.budget, spec.eval_every) == (budget, every)  # 4v6's, the reference
+    assert dict(spec.scenario_budgets) == {"2v3": budget // 2, "6v9": budget * 3 // 2}
+    assert budgets_of_runs(spec) == {
+        "2v3": {(budget // 2, every // 2)},
+        "4v6": {(budget, every)},
+        "6v9": {(budget * 3 // 2, every * 3 // 2)},
+    }
+    # the same environment steps (agent-steps / UAVs) and the same evaluation points at every scale
+    n_uavs = {run.scenario: run.search_config().n_uavs for run in spec.runs()}
+    assert {run.budget // n_uavs[run.scenario] for run in spec.runs()} == {budget // 4}
+    assert {run.budget // run.eval_every for run in spec.runs()} == {budget // every}
+
+
+def test_fig12_paper_scale_is_the_issue_15_schedule():
+    spec = experiment("fig12", scale="paper")
+    assert [spec.budget_of(s) for s in spec.scenarios] == [
+        (2_500_000, 50_000),
+        (5_000_000, 100_000),
+        (7_500_000, 150_000),
+    ]
+    assert {r.final_eval_episodes for r in spec.runs()} == {200}
+
+
+def test_fig12_4v6_runs_are_still_shared_and_only_the_other_scales_are_new():
+    scaled, unscaled, fig10 = experiment("fig12"), experiment("fig12", scenario_budgets={}), experiment("fig10")
+    assert {r.run_id for r in fig10.runs()} <= {r.run_id for r in scaled.runs()}
+    new = {r.scenario for r, u in zip(scaled.runs(), unscaled.runs(), strict=True) if r.run_id != u.run_id}
+    assert new == {"2v3", "6v9"}
+
+
+def test_fig12_scaling_follows_the_budget_given_and_the_scenarios_chosen():
+    spec = experiment("fig12", budget=400_000, eval_every=10_000)
+    assert [spec.budget_of(s) for s in spec.scenarios] == [(200_000, 5_000), (400_000, 10_000), (600_000, 15_000)]
+    # the budget stays 4v6's when 4v6 is not run
+    assert dict(experiment("fig12", scenarios=("2v3",)).scenario_budgets) == {"2v3": 500_000}
+    only_4v6 = experiment("fig12", scenarios=("4v6",))
+    assert not only_4v6.scenario_budgets and "scenario_budgets" not in only_4v6.to_dict()
+    # a world with as many UAVs at every scale: nothing to scale
+    same = experiment("fig12", env_overrides={"n_uavs": 4})
+    assert not same.scenario_budgets and {r.budget for r in same.runs()} == {1_000_000}
+
+
+def test_explicit_scenario_budgets_replace_the_scaling():
+    spec = experiment("fig12", scenario_budgets={"6v9": 9_000_000})
+    assert [spec.budget_of(s) for s in spec.scenarios] == [
+        (1_000_000, 40_000),
+        (1_000_000, 40_000),
+        (9_000_000, 360_000),
+    ]
+    off = experiment("fig12", scenario_budgets={})  # one budget for every scenario
+    assert not off.scenario_budgets and {(r.budget, r.eval_every) for r in off.runs()} == {(1_000_000, 40_000)}
+    # the other experiments do not scale, but take scenario budgets when asked
+    assert experiment("table3", scenarios=("2v3", "4v6")).scenario_budgets == {}
+    tuned = experiment("table5", methods=("none",), seeds=1, scenarios=("2v3", "4v6"), scenario_budgets={"2v3": 10})
+    assert budgets_of_runs(tuned) == {"2v3": {(10, 1)}, "4v6": {(1_000_000, 40_000)}}
+    with pytest.raises(ValueError, match=r"sets '6v9', which is not one of the experiment's scenarios \(4v6\)"):
+        experiment("table3", scenario_budgets={"6v9": 100})
+
+
+def test_scaled_budgets_by_hand():
+    assert scaled_budgets(1000, ("2v3", "4v6", "6v9", "field")) == {"2v3": 500, "6v9": 1500, "field": 250}
+    assert scaled_budgets(3, ("field",)) == {"field": 1}  # never below one agent-step
+    assert scaled_budgets(1000, ("2v3",), reference="2v3") == {}
+    assert scaled_budgets(1000, ("4v6",), reference="2v3") == {"4v6": 2000}
+
+
+# ------------------------------------------------------------------------------ the report header
+def test_header_prints_each_scenario_budget_when_they_differ(tmp_path):
+    scaled = "\n".join(header_lines(experiment("fig12"), tmp_path, None))
+    assert (
+        "- budget per training run by scenario: 2v3 500,000 agent-steps (evaluated every 20,000), 4v6 1,000,000 "
+        "agent-steps (evaluated every 40,000), 6v9 1,500,000 agent-steps (evaluated every 60,000); each "
+        "evaluation on 20 fixed episodes (seeds 10000...10019, deterministic actions)\n"
+    ) in scaled
+    one = "\n".join(header_lines(experiment("fig12", scenario_budgets={}), tmp_path, None))
+    assert (
+        "- budget 1,000,000 agent-steps per training run, evaluated every 40,000 agent-steps on 20 fixed episodes "
+        "(seeds 10000...10019, deterministic actions)\n"
+    ) in one
+    # a single scenario with its own budget: that budget, on the one-budget line
+    own = "\n".join(header_lines(small(scenarios=("4v6",), scenario_budgets={"4v6": 1200}), tmp_path, None))
+    assert "- budget 1,200 agent-steps per training run, evaluated every 200 agent-steps on 2 fixed" in own
+
+
+# ------------------------------------------------------------------------------ the command line
+def test_cli_scenario_budget_reaches_the_runs():
+    args, code = cli._parse(["reproduce", "fig12", "--scenario-budget", "2v3=300_000", "6v9=3000000"])
+    assert code is None and args.scenario_budget == ("2v3=300_000", "6v9=3000000")
+    spec = args.experiment_spec()
+    assert dict(spec.scenario_budgets) == {"2v3": 300_000, "6v9": 3_000_000}
+    assert budgets_of_runs(spec) == {
+        "2v3": {(300_000, 12_000)},
+        "4v6": {(1_000_000, 40_000)},
+        "6v9": {(3_000_000, 120_000)},
+    }
+    # the default scales fig12 from --budget; --no-scale-budgets gives every scenario --budget
+    scaled = cli.Reproduce("fig12", paper=True).experiment_spec()
+    assert scaled == experiment("fig12", scale="paper")
+    args, code = cli._parse(["reproduce", "fig12", "--budget", "200000", "--no-scale-budgets"])
+    assert code is None and {(r.budget, r.eval_every) for r in args.experiment_spec().runs()} == {(200_000, 8_000)}
+    assert cli.Reproduce("fig12", budget=200_000).experiment_spec().budget_of("6v9") == (300_000, 12_000)
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (
+            ["fig12", "--scenario-budget", "9v9=5"],
+            "--scenario-budget '9v9=5': '9v9' is not a scenario of these runs; they hold 2v3, 4v6, 6v9",
+        ),
+        (["table3", "--scenario-budget", "2v3=5"], "'2v3' is not a scenario of these runs; they hold 4v6"),
+        (
+            ["fig12", "--scenario-budget", "2v3=2.5e6"],
+            "--scenario-budget '2v3=2.5e6': the budget must be an int number "
+            "of agent-steps in [1, inf) (e.g. 2v3=2500000), got '2.5e6'",
+        ),
+        (["fig12", "--scenario-budget", "2v3"], "--scenario-budget takes SCENARIO=AGENT_STEPS pairs"),
+        (["fig12", "--scenario-budget", "2v3=0"], "--scenario-budget 2v3 must be an int in [1, inf), got 0"),
+        (["fig12", "--scenario-budget", "2v3=5", "2v3=6"], "--scenario-budget gives '2v3' twice"),
+    ],
+)
+def test_cli_bad_scenario_budget_is_a_usage_error(argv, expected, capsys, tmp_path):
+    where = ["--out-dir", str(tmp_path / "out"), "--report-dir", str(tmp_path / "report"), "--report-only"]
+    assert main(["reproduce", *argv, *where]) == 2
+    text = " ".join(capsys.readouterr().err.split())
+    assert expected in text, text
+    assert not (tmp_path / "out").exists()
