@@ -215,23 +215,33 @@ class ExperimentTable(_TableDirective):
 
 
 class BudgetTable(_TableDirective):
-    """``.. budget-table::``: the quick and the full budget (``QUICK``, ``FULL``)."""
+    """``.. budget-table::``: the budgets by name (``BUDGETS``: ``QUICK``, ``FULL``, ``PAPER``)."""
 
     def run(self) -> list[nodes.Node]:
-        from sb3_mprs.experiments.spec import FULL, QUICK
+        from sb3_mprs.experiments.spec import BUDGETS
 
+        flags = {"quick": "(default)", "full": "``--full``", "paper": "``--paper``"}
         rows = []
-        for flag, name, b in (("(default)", "QUICK", QUICK), ("``--full``", "FULL", FULL)):
+        for key, b in BUDGETS.items():
+            final = "the last periodic one" if b.final_eval_episodes is None else f"{b.final_eval_episodes} episodes"
             rows.append(
                 [
-                    f":py:data:`~sb3_mprs.experiments.spec.{name}` {flag}",
+                    f":py:data:`~sb3_mprs.experiments.spec.{key.upper()}` {flags.get(key, '')}".rstrip(),
                     f"{b.budget:,}",
                     f"{b.seeds} (``0..{b.seeds - 1}``)",
                     f"{b.eval_points} (every {b.budget // b.eval_points:,} agent-steps)",
                     str(b.eval_episodes),
+                    final,
                 ]
             )
-        header = ["budget", "agent-steps per training run", "seeds", "evaluation points", "episodes per evaluation"]
+        header = [
+            "budget",
+            "agent-steps per training run",
+            "seeds",
+            "evaluation points",
+            "episodes per evaluation",
+            "final evaluation",
+        ]
         return self._parse(_list_table(header, rows), "sb3_mprs.experiments.spec")
 
 
