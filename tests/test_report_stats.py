@@ -110,6 +110,28 @@ def test_median_ci_counts_not_reached_as_later_than_everything():
         stats.median_ci([1.0, 2.0], confidence=1.0)
 
 
+def test_late_slope_fits_the_last_fifth_of_training():
+    ts = np.arange(0, 5_000_001, 100_000, dtype=float)
+    # a line: its slope, whatever the window
+    assert stats.late_slope(ts, 0.5 + 2e-8 * ts) == pytest.approx(2e-8)
+    assert stats.late_slope(ts, 0.5 + 2e-8 * ts, fraction=1.0) == pytest.approx(2e-8)
+    # rising for 4M, then flat from 4M on: the last fifth (4M..5M, 11 points, the boundary included) is flat
+    plateau = np.minimum(ts, 4_000_000) * 1e-7
+    assert stats.late_slope(ts, plateau) == pytest.approx(0.0, abs=1e-15)
+    assert stats.late_slope(ts, plateau, fraction=0.4) > 0  # a wider window sees the rise
+    # the least-squares slope, by hand: points (300, 0.5), (400, 0.5), (500, 0.7): mean t 400, slope 0.2 / 200
+    assert stats.late_slope([0, 100, 200, 300, 400, 500], [0.0, 0.1, 0.2, 0.5, 0.5, 0.7], 0.4) == pytest.approx(1e-3)
+    # fewer than two points in the window: the last two
+    assert stats.late_slope([0, 100, 200], [0.1, 0.3, 0.7]) == pytest.approx(4e-3)
+    assert stats.late_slope([0, 100], [0.2, 0.1]) == pytest.approx(-1e-3)
+    with pytest.raises(ValueError, match="at least two"):
+        stats.late_slope([0], [0.5])
+    with pytest.raises(ValueError, match="fraction"):
+        stats.late_slope([0, 100], [0.1, 0.2], fraction=0.0)
+    with pytest.raises(ValueError, match="late_slope"):
+        stats.late_slope([0, 100], [0.1, float("nan")])
+
+
 def convergence_rows():
     """MAPPO: finals 0.8 (a final row) and 0.4, so the 90% level is 0.54; MPRS-MAPPO reaches it faster."""
     return (
@@ -133,6 +155,9 @@ def test_convergence_of_made_up_curves():
     assert mprs.steps_stats == (150_000.0, 100_000.0, 200_000.0, 2)
     assert none.steps_stats is not None and none.steps_stats[0] == math.inf  # one of two never reached it
     assert mprs.auc_stats[0] == pytest.approx(0.4) and mprs.auc_stats[3] == 2
+    # slopes over the last two points (three-point curves): m0 flat, m1 +0.4 in 100k; n0, n1 +0.2 in 100k
+    assert mprs.slopes == pytest.approx((0.0, 4e-6)) and none.slopes == pytest.approx((2e-6, 2e-6))
+    assert mprs.slope_stats is not None and mprs.slope_stats[0] == pytest.approx(2e-6)
     assert list(stats.convergence(convergence_rows(), methods=["mprs", "qmix"])) == ["mprs"]
     # a lower share of MAPPO's final: 0.4 * 0.6 = 0.24, which m1 reaches at 100k (0.3) and n1 at 200k (0.4)
     lower = stats.convergence(convergence_rows(), fraction=0.4)

@@ -71,12 +71,19 @@ def test_format_steps():
 def test_convergence_table_of_made_up_curves():
     text = tables.convergence_table(report_rows(), ["mprs", "none", "greedy"])
     lines = text.splitlines()
-    assert lines[0] == "| Method | Seeds reaching 54.0% | Agent-steps to reach it | Detection AUC (%) | seeds |"
+    assert lines[0] == (
+        "| Method | Seeds reaching 54.0% | Agent-steps to reach it | Detection AUC (%) | Late slope (points per 1M) "
+        "| seeds |"
+    )
     assert len(lines) == 4  # header, rule, MPRS-MAPPO, MAPPO: the heuristic has no curve
-    # steps: median of 100k, 200k; its resampled medians are 100k, 150k or 200k. AUC: 0.45 and 0.35
-    assert lines[2] == "| MPRS-MAPPO | 2/2 | 150k [100k, 200k] | 40.0 [35.0, 45.0] | 2 |"
-    # one seed never reaches it: the median of (200k, not reached) is not reached; AUC 0.35 and 0.20
-    assert lines[3] == "| MAPPO | 1/2 | not reached [200k, not reached] | 27.5 [20.0, 35.0] | 2 |"
+    # steps: median of 100k, 200k; its resampled medians are 100k, 150k or 200k. AUC: 0.45 and 0.35. Late slope
+    # (three points, so the last two): flat (0.6, 0.6) and +0.4 in 100k, i.e. 0 and 400 points per 1M
+    assert lines[2] == "| MPRS-MAPPO | 2/2 | 150k [100k, 200k] | 40.0 [35.0, 45.0] | 200.0 [0.0, 400.0] | 2 |"
+    # one seed never reaches it: the median of (200k, not reached) is not reached; AUC 0.35 and 0.20; both
+    # seeds end +0.2 in 100k (the final row, 0.8, is no curve point)
+    assert lines[3] == (
+        "| MAPPO | 1/2 | not reached [200k, not reached] | 27.5 [20.0, 35.0] | 200.0 [200.0, 200.0] | 2 |"
+    )
 
 
 def test_convergence_table_says_when_no_seed_ever_reaches_it():
@@ -137,6 +144,6 @@ def test_training_statistics_without_mappo_or_trained_runs():
     rows = [r for r in report_rows() if r["method"] != "none"]
     lines = builders.training_statistics(rows, ["mprs", "greedy"], "4v6")
     assert any(line.startswith("No MAPPO runs in this report, so no level to reach") for line in lines)
-    assert "| MPRS-MAPPO | — | — | 40.0 [35.0, 45.0] | 2 |" in "\n".join(lines)
+    assert "| MPRS-MAPPO | — | — | 40.0 [35.0, 45.0] | 200.0 [0.0, 400.0] | 2 |" in "\n".join(lines)
     heuristics = [r for r in report_rows() if r["method"] == "greedy"]
     assert builders.training_statistics(heuristics, ["greedy"], "4v6") == []

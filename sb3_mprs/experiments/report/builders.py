@@ -16,7 +16,13 @@ from typing import Any
 from sb3_mprs.experiments.methods import CEILINGS, display_name
 from sb3_mprs.experiments.report.figures import plot_curves, plot_fusion_weights, plot_trajectories
 from sb3_mprs.experiments.report.paper import PAPER
-from sb3_mprs.experiments.report.stats import BOOTSTRAP_SEED, RESAMPLES, final_rows, rliable_unavailable
+from sb3_mprs.experiments.report.stats import (
+    BOOTSTRAP_SEED,
+    LATE_FRACTION,
+    RESAMPLES,
+    final_rows,
+    rliable_unavailable,
+)
 from sb3_mprs.experiments.report.tables import (
     ablation_table,
     convergence_table,
@@ -127,7 +133,10 @@ def training_statistics(
         'the median is "not reached" when half the seeds or more never reach it; median over seeds [95% '
         f"percentile bootstrap CI of the median, {RESAMPLES} resamples, seed {BOOTSTRAP_SEED}]. Detection AUC: "
         "the area under the run's detection-rate curve (trapezoid rule over its evaluation points) divided by "
-        "their span, i.e. its mean detection rate over training; mean over seeds [95% bootstrap CI].",
+        "their span, i.e. its mean detection rate over training; mean over seeds [95% bootstrap CI]. Late slope: "
+        f"the least-squares slope of the run's detection-rate curve over the last {LATE_FRACTION:.0%} of its "
+        "training (its evaluation points there), in percentage points per 1M agent-steps; mean over seeds [95% "
+        "bootstrap CI]: a CI above 0 says the runs were still improving when the budget ended.",
         "",
         f"## rliable: interquartile mean and probability of improvement ({scenario})",
         "",

@@ -10,7 +10,8 @@ Two further families, for the trained methods:
 - **convergence speed** (pure numpy): per run, the agent-steps of the first evaluation point whose
   detection rate reaches a threshold (:func:`steps_to_reach`; the reports use 90% of MAPPO's final
   detection rate) and the normalised area under its detection-rate curve (:func:`normalised_auc`), summarised
-  over seeds by :func:`convergence`;
+  over seeds by :func:`convergence`, with the slope of the curve over the last fifth of training
+  (:func:`late_slope`: is it still rising at the end of the budget?);
 - **rliable's statistics** (Agarwal et al. 2021, the optional package ``rliable``, extra ``stats``): the
   interquartile mean over seeds with a stratified bootstrap CI (:func:`iqm_stats`) and the probability of
   improvement of one method over another (:func:`improvement_probability`).
@@ -196,6 +197,38 @@ def normalised_auc(timesteps: Values, values: Values) -> float:
     return float(np.trapezoid(x, ts) / (ts[-1] - ts[0]))
 
 
+LATE_FRACTION = 0.2
+"""The end of training that :func:`late_slope` fits: the evaluation points in the last fifth of the curve's span."""
+
+
+def late_slope(timesteps: Values, values: Values, fraction: float = LATE_FRACTION) -> float:
+    """Least-squares slope of the curve over its last ``fraction`` of training, per agent-step.
+
+    The points fitted are those at or after ``t_end - fraction * (t_end - t_start)`` (at least the last two):
+    a clearly positive slope at the end of the budget says the run was still learning when it stopped.
+
+    >>> round(late_slope([0, 100, 200, 300, 400, 500], [0.0, 0.1, 0.2, 0.5, 0.5, 0.7], fraction=0.4), 6)
+    0.001
+
+    :param timesteps: the curve's evaluation points (strictly increasing, at least two)
+    :param values: its values there
+    :param fraction: the share of the span to fit, in ``(0, 1]``
+    :return: the slope, in units of ``values`` per agent-step
+    :raises ValueError: fewer than two points, or a ``fraction`` outside ``(0, 1]``
+    """
+    check_real("fraction", fraction, 0.0, 1.0, low_open=True)
+    ts, x = _curve(timesteps, values, "late_slope")
+    if ts.size < 2:
+        raise ValueError(f"late_slope needs at least two evaluation points, got timesteps {ts.tolist()}")
+    start = ts[-1] - fraction * (ts[-1] - ts[0])
+    keep = ts >= start - 1e-9 * max(1.0, abs(float(start)))  # an evaluation point on the boundary counts
+    if keep.sum() < 2:
+        keep[-2:] = True
+    t, y = ts[keep], x[keep]
+    dt = t - t.mean()
+    return float(np.dot(dt, y - y.mean()) / np.dot(dt, dt))
+
+
 def median_ci(
     values: Sequence[float | None], confidence: float = 0.95, seed: int = BOOTSTRAP_SEED, n_resamples: int = RESAMPLES
 ) -> tuple[float, float, float, int]:
@@ -240,6 +273,9 @@ class Convergence:
     :param aucs: per run, the normalised area under its curve (:func:`normalised_auc`)
     :param steps_stats: ``(median, low, high, n)`` of ``steps`` (:func:`median_ci`; ``inf`` = not reached)
     :param auc_stats: ``(mean, low, high, n)`` of ``aucs`` (:func:`seed_stats`)
+    :param slopes: per run, the slope of its curve over the last fifth of training, per agent-step
+        (:func:`late_slope`)
+    :param slope_stats: ``(mean, low, high, n)`` of ``slopes`` (:func:`seed_stats`)
     """
 
     method: str
@@ -248,6 +284,8 @@ class Convergence:
     aucs: tuple[float, ...]
     steps_stats: tuple[float, float, float, int] | None
     auc_stats: tuple[float, float, float, int]
+    slopes: tuple[float, ...] = ()
+    slope_stats: tuple[float, float, float, int] | None = None
 
     @property
     def reached(self) -> int:
@@ -267,7 +305,8 @@ def convergence(
     The level is ``fraction`` times the reference's final value: the mean over the reference method's
     runs of their final ``metric`` (:func:`final_rows`).  Each run's curve (:func:`run_curve`, final
     evaluations skipped) gives the first evaluation point at or above the level (:func:`steps_to_reach`;
-    a run that never gets there is kept as not reached) and its normalised area (:func:`normalised_auc`).
+    a run that never gets there is kept as not reached), its normalised area (:func:`normalised_auc`) and its
+    slope over the last fifth of training (:func:`late_slope`).
     Runs with fewer than two evaluation points (heuristics) are left out, and so is a method without any.
 
     :param rows: evaluation rows of one scenario
@@ -295,6 +334,7 @@ def convergence(
             continue
         steps = tuple(None if threshold is None else steps_to_reach(ts, x, threshold) for ts, x in curves)
         aucs = tuple(normalised_auc(ts, x) for ts, x in curves)
+        slopes = tuple(late_slope(ts, x) for ts, x in curves)
         out[method] = Convergence(
             method,
             threshold,
@@ -302,6 +342,8 @@ def convergence(
             aucs,
             None if threshold is None else median_ci(list(steps)),
             seed_stats(aucs),
+            slopes,
+            seed_stats(slopes),
         )
     return out
 

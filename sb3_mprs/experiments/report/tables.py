@@ -270,7 +270,8 @@ def convergence_table(
     table: str = "",
 ) -> str:
     """Convergence speed of the trained methods: seeds that reach ``fraction`` of the reference's final detection
-    rate, the agent-steps to get there (median [95% CI] over seeds) and the detection rate's normalised AUC.
+    rate, the agent-steps to get there (median [95% CI] over seeds), the detection rate's normalised AUC and its
+    slope over the last fifth of training (percentage points per 1M agent-steps: still rising at the end?).
 
     See :func:`~sb3_mprs.experiments.report.stats.convergence`.  A run that never reaches the level counts as
     "not reached" (later than any run that did), so a median over seeds of which half or more never got there is
@@ -299,13 +300,17 @@ def convergence_table(
                 if single
                 else f"{format_steps(median)} [{format_steps(low)}, {format_steps(high)}]"
             )
-        body.append([display_name(method, table), reached, steps, format_stats(c.auc_stats, 100.0), str(len(c.aucs))])
+        slope = "—" if c.slope_stats is None else format_stats(c.slope_stats, 100.0 * 1e6)
+        body.append(
+            [display_name(method, table), reached, steps, format_stats(c.auc_stats, 100.0), slope, str(len(c.aucs))]
+        )
     threshold = next((c.threshold for c in stats.values()), None)
     header = [
         "Method",
         "Seeds reaching the level" if threshold is None else f"Seeds reaching {100 * threshold:.1f}%",
         "Agent-steps to reach it",
         "Detection AUC (%)",
+        "Late slope (points per 1M)",
         "seeds",
     ]
     return md_table(header, body)
