@@ -118,6 +118,60 @@ def test_frame_budget_rejects(kwargs: dict, error: type[Exception], match: str) 
     assert bb.frame_budget(np.int64(100), 2, 60, 10).agent_steps == 100  # numpy ints are ints
 
 
+# --------------------------------------------------------------------------- the replay buffer's memory
+def test_replay_frame_bytes() -> None:
+    # 4v6: 4 UAVs x 257 local numbers + the 1,397-number state, float32, now and next
+    assert bb.budget.replay_frame_bytes(4, 257, 1397) == 8 * (4 * 257 + 1397) == 19_400
+    assert bb.budget.replay_frame_bytes(2, 10, 0) == 160  # no state
+    with pytest.raises(ValueError, match="n_agents"):
+        bb.budget.replay_frame_bytes(0, 10, 5)
+    with pytest.raises(TypeError, match="observation_size"):
+        bb.budget.replay_frame_bytes(2, 10.0, 5)
+
+
+def test_check_replay_memory_refuses_a_buffer_that_would_not_fit() -> None:
+    gib = 2**30
+    # 1M frames of 4v6 are 18.1 GiB: refused on 24 GiB (18 GiB allowed), fine on 128 GiB
+    with pytest.raises(ValueError, match=r"off_policy_memory_size=1000000 frames .* 18\.1 GiB") as err:
+        bb.budget.check_replay_memory(1_000_000, 19_400, 24 * gib)
+    fits = int(0.75 * 24 * gib // 19_400)
+    assert f"off_policy_memory_size <= {fits}" in str(err.value) and "of this machine's 24.0 GiB" in str(err.value)
+    bb.budget.check_replay_memory(fits, 19_400, 24 * gib)  # the suggested size passes
+    bb.budget.check_replay_memory(1_000_000, 19_400, 128 * gib)
+    bb.budget.check_replay_memory(10**9, 19_400, None)  # memory unknown: not checked
+    with pytest.raises(ValueError, match="off_policy_memory_size"):
+        bb.budget.check_replay_memory(1_000_000, 19_400, 24 * gib, share=0.5)
+    bb.budget.check_replay_memory(1_000_000, 19_400, 24 * gib, share=1.0)
+    with pytest.raises(ValueError, match="share"):
+        bb.budget.check_replay_memory(10, 10, gib, share=0.0)
+    with pytest.raises(ValueError, match="off_policy_memory_size"):
+        bb.budget.check_replay_memory(0, 10, gib)
+
+
+def test_physical_memory_bytes() -> None:
+    total = bb.budget.physical_memory_bytes()
+    assert total is None or total > 2**26  # more than 64 MiB wherever the OS says
+
+
+@requires_benchmarl
+def test_experiment_config_refuses_a_buffer_too_large_for_the_machine(monkeypatch: pytest.MonkeyPatch) -> None:
+    from sb3_mprs.baselines.benchmarl_bridge import backend
+
+    config = make_config("4v6")
+    monkeypatch.setattr(bb.budget, "physical_memory_bytes", lambda: 24 * 2**30)
+    # 5M agent-steps: 1.25M frames, BenchMARL's default buffer of 10^6 frames: 18.1 GiB of 4v6 frames
+    with pytest.raises(ValueError, match=r"off_policy_memory_size=1000000 .*--benchmarl off_policy_memory_size="):
+        backend.experiment_config(config, 5_000_000, on_policy=False, save_dir=None)
+    exp, _ = backend.experiment_config(
+        config, 5_000_000, on_policy=False, save_dir=None, overrides={"off_policy_memory_size": 250_000}
+    )
+    assert exp.off_policy_memory_size == 250_000
+    backend.experiment_config(config, 5_000_000, on_policy=True, save_dir=None)  # on-policy: no replay buffer
+    monkeypatch.setattr(bb.budget, "physical_memory_bytes", lambda: 128 * 2**30)
+    exp, _ = backend.experiment_config(config, 5_000_000, on_policy=False, save_dir=None)
+    assert exp.off_policy_memory_size == 1_000_000
+
+
 # --------------------------------------------------------------------------- arguments
 @pytest.mark.parametrize(
     ("kwargs", "error", "match"),

@@ -14,8 +14,9 @@ rollout the same way). The count actually collected is
 from __future__ import annotations
 
 import dataclasses
+import os
 
-from sb3_mprs._validation import check_int
+from sb3_mprs._validation import check_int, check_real
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,3 +81,67 @@ def frame_budget(agent_steps: int, n_agents: int, max_frames_per_batch: int = 60
     return FrameBudget(
         requested_agent_steps=steps, n_agents=agents, frames_per_batch=per_batch, n_iters=n_iters, n_envs=envs
     )
+
+
+# --------------------------------------------------------------------------- the replay buffer's memory
+REPLAY_MEMORY_SHARE = 0.75
+"""The largest share of this machine's physical memory that an off-policy run's full replay buffer may take
+(:func:`check_replay_memory`): past it the run would be killed for memory when its buffer fills, late in the
+run, after hours of training."""
+
+
+def replay_frame_bytes(n_agents: int, observation_size: int, state_size: int) -> int:
+    """Bytes of one frame in BenchMARL's replay buffer: float32 observations and state, and their successors.
+
+    ``8 * (n_agents * observation_size + state_size)`` (4 bytes, twice: now and next), which dominates; the
+    actions, rewards and flags add a few bytes per agent. 4v6 (257 local, 1,397 state): 19,400 bytes.
+
+    :param n_agents: agents per frame (UAVs)
+    :param observation_size: length of one agent's observation
+    :param state_size: length of the global state
+    :return: bytes per frame
+    """
+    for name, value in (("n_agents", n_agents), ("observation_size", observation_size), ("state_size", state_size)):
+        check_int(name, value, 0 if name == "state_size" else 1)
+    return 8 * (int(n_agents) * int(observation_size) + int(state_size))
+
+
+def physical_memory_bytes() -> int | None:
+    """This machine's physical memory in bytes (``sysconf``), or ``None`` where the OS does not say."""
+    try:
+        pages, page_size = os.sysconf("SC_PHYS_PAGES"), os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):  # no sysconf (Windows), or no such name
+        return None
+    return int(pages * page_size) if pages > 0 and page_size > 0 else None
+
+
+def check_replay_memory(
+    memory_size: int, frame_bytes: int, total_bytes: int | None, share: float = REPLAY_MEMORY_SHARE
+) -> None:
+    """Refuse a replay buffer that would not fit in memory when full, before any training.
+
+    TorchRL's buffer storage is allocated at its full size but filled as frames arrive, so a buffer larger than
+    the machine's memory is killed (or swaps) only when it fills, hours into the run; this check says so at
+    the start, with the largest ``off_policy_memory_size`` that fits.
+
+    :param memory_size: the buffer's frames (BenchMARL's ``off_policy_memory_size``, after the bridge's cap at
+        the budget)
+    :param frame_bytes: bytes per frame (:func:`replay_frame_bytes`)
+    :param total_bytes: physical memory in bytes (:func:`physical_memory_bytes`); ``None``: not checked
+    :param share: the largest share of it the buffer may take, in ``(0, 1]``
+    :raises ValueError: the full buffer would take more than ``share * total_bytes``
+    """
+    check_int("off_policy_memory_size", memory_size, 1)
+    check_int("frame_bytes", frame_bytes, 1)
+    check_real("share", share, 0.0, 1.0, low_open=True)
+    if total_bytes is None:
+        return
+    need, limit = int(memory_size) * int(frame_bytes), share * total_bytes
+    if need > limit:
+        fits = int(limit // frame_bytes)
+        raise ValueError(
+            f"off_policy_memory_size={memory_size} frames would make a replay buffer of {need / 2**30:.1f} GiB "
+            f"({frame_bytes} bytes per frame), more than {share:.0%} of this machine's {total_bytes / 2**30:.1f} GiB: "
+            f"the run would run out of memory when the buffer fills; set off_policy_memory_size <= {fits} "
+            f"(CLI: --benchmarl off_policy_memory_size={fits}; Python: experiment_overrides / benchmarl_overrides)"
+        )
