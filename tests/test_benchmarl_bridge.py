@@ -148,9 +148,19 @@ def test_check_replay_memory_refuses_a_buffer_that_would_not_fit() -> None:
         bb.budget.check_replay_memory(0, 10, gib)
 
 
-def test_physical_memory_bytes() -> None:
+def test_physical_memory_bytes(monkeypatch: pytest.MonkeyPatch) -> None:
     total = bb.budget.physical_memory_bytes()
     assert total is None or total > 2**26  # more than 64 MiB wherever the OS says
+    monkeypatch.setattr(bb.budget.os, "sysconf", lambda name: {"SC_PHYS_PAGES": 1000, "SC_PAGE_SIZE": 4096}[name])
+    assert bb.budget.physical_memory_bytes() == 4_096_000
+    monkeypatch.setattr(bb.budget.os, "sysconf", lambda name: -1)  # the OS does not know
+    assert bb.budget.physical_memory_bytes() is None
+
+    def unknown(name: str) -> int:
+        raise ValueError(f"unrecognized configuration name {name!r}")
+
+    monkeypatch.setattr(bb.budget.os, "sysconf", unknown)
+    assert bb.budget.physical_memory_bytes() is None
 
 
 @requires_benchmarl
@@ -167,6 +177,11 @@ def test_experiment_config_refuses_a_buffer_too_large_for_the_machine(monkeypatc
     )
     assert exp.off_policy_memory_size == 250_000
     backend.experiment_config(config, 5_000_000, on_policy=True, save_dir=None)  # on-policy: no replay buffer
+    # a buffer on disk (a memory-mapped file) is not held against the RAM
+    exp, _ = backend.experiment_config(
+        config, 5_000_000, on_policy=False, save_dir=None, overrides={"buffer_device": "disk"}
+    )
+    assert exp.off_policy_memory_size == 1_000_000
     monkeypatch.setattr(bb.budget, "physical_memory_bytes", lambda: 128 * 2**30)
     exp, _ = backend.experiment_config(config, 5_000_000, on_policy=False, save_dir=None)
     assert exp.off_policy_memory_size == 1_000_000

@@ -115,9 +115,13 @@ def test_late_slope_fits_the_last_fifth_of_training():
     # a line: its slope, whatever the window
     assert stats.late_slope(ts, 0.5 + 2e-8 * ts) == pytest.approx(2e-8)
     assert stats.late_slope(ts, 0.5 + 2e-8 * ts, fraction=1.0) == pytest.approx(2e-8)
-    # rising for 4M, then flat from 4M on: the last fifth (4M..5M, 11 points, the boundary included) is flat
+    # rising for 4M, then flat from 4M on: the last fifth (4M..5M, 11 points) is flat
     plateau = np.minimum(ts, 4_000_000) * 1e-7
     assert stats.late_slope(ts, plateau) == pytest.approx(0.0, abs=1e-15)
+    # the boundary point (4M) is in the window: lowering it alone tilts the fit
+    dip = plateau.copy()
+    dip[40] -= 0.1
+    assert ts[40] == 4_000_000 and stats.late_slope(ts, dip) > 0
     assert stats.late_slope(ts, plateau, fraction=0.4) > 0  # a wider window sees the rise
     # the least-squares slope, by hand: points (300, 0.5), (400, 0.5), (500, 0.7): mean t 400, slope 0.2 / 200
     assert stats.late_slope([0, 100, 200, 300, 400, 500], [0.0, 0.1, 0.2, 0.5, 0.5, 0.7], 0.4) == pytest.approx(1e-3)

@@ -72,8 +72,8 @@ def test_convergence_table_of_made_up_curves():
     text = tables.convergence_table(report_rows(), ["mprs", "none", "greedy"])
     lines = text.splitlines()
     assert lines[0] == (
-        "| Method | Seeds reaching 54.0% | Agent-steps to reach it | Detection AUC (%) | Late slope (points per 1M) "
-        "| seeds |"
+        "| Method | Seeds reaching 54.0% | Agent-steps to reach it | Detection AUC (%) "
+        "| Late slope (pp per 1M agent-steps) | seeds |"
     )
     assert len(lines) == 4  # header, rule, MPRS-MAPPO, MAPPO: the heuristic has no curve
     # steps: median of 100k, 200k; its resampled medians are 100k, 150k or 200k. AUC: 0.45 and 0.35. Late slope

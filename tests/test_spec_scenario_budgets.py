@@ -34,6 +34,8 @@ def test_runs_get_their_scenario_budget_and_a_proportional_eval_every():
     assert small(eval_every=0, scenario_budgets={"2v3": 300}).budget_of("2v3") == (300, 0)
     assert small(eval_every=7, scenario_budgets={"2v3": 1}).budget_of("2v3") == (1, 1)
     assert small(eval_every=100, scenario_budgets={"2v3": 1000}).budget_of("2v3") == (1000, 167)  # rounded
+    # an exact half rounds up (Python's round() would give the even 2 for 2.5): 5 * 300 / 600 = 2.5 -> 3
+    assert small(eval_every=5, scenario_budgets={"2v3": 300}).budget_of("2v3") == (300, 3)
     with pytest.raises(ValueError, match=r"ExperimentSpec.budget_of scenario must be one of"):
         spec.budget_of("field")
 

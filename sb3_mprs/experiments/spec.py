@@ -602,8 +602,9 @@ class ExperimentSpec:
         """The training budget and the evaluation interval of ``scenario``'s runs, in agent-steps.
 
         ``(budget, eval_every)``, or for a scenario of :attr:`scenario_budgets` its budget ``b`` and
-        ``max(1, round(eval_every * b / budget))`` (0 stays 0: evaluated only at the start and the end), so
-        every scenario has the same number of evaluation points.
+        ``eval_every * b / budget`` rounded to the nearest int, halves up, and at least 1 (0 stays 0: evaluated
+        only at the start and the end), so every scenario has about as many evaluation points (exactly as many
+        when the interval divides the budgets, as at the ready budgets).
 
         :param scenario: one of the experiment's scenarios
         :return: ``(budget, eval_every)`` of its runs
@@ -614,7 +615,7 @@ class ExperimentSpec:
         budget = int(self.scenario_budgets[scenario])
         if self.eval_every == 0:
             return budget, 0
-        return budget, max(1, round(self.eval_every * budget / self.budget))
+        return budget, max(1, (2 * self.eval_every * budget + self.budget) // (2 * self.budget))  # exact, half up
 
     def runs(self) -> list[RunSpec]:
         """The runs, in the order method, scenario, seed, cooperative count."""

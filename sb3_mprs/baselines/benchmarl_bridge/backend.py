@@ -21,7 +21,7 @@ with ``save_dir``, holding the networks and target networks, not the optimisers 
 buffer (resuming from it restarts Adam; :func:`load` reloads the actor); the budget
 (:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.frame_budget`); the off-policy replay buffer no
 larger than the budget; minibatches no larger than a batch. The buffer matters: a frame holds
-observation, state and their successors, about 9.7 / 19.5 / 29.5 KB for 2v3 / 4v6 / 6v9, so
+observation, state and their successors, about 9.6 / 19.4 / 29.4 KB for 2v3 / 4v6 / 6v9, so
 BenchMARL's default of 10^6 frames would be 10-30 GB, and even a 2M agent-step 4v6 run (500k
 frames) fills ~10 GB; set ``off_policy_memory_size`` for long runs (a buffer that would take more than
 :data:`~sb3_mprs.baselines.benchmarl_bridge.budget.REPLAY_MEMORY_SHARE` of the machine's memory when full is
@@ -254,7 +254,8 @@ def experiment_config(
     :param save_dir: where BenchMARL keeps CSV logs and the final checkpoint; ``None``: neither
     :param overrides: ``ExperimentConfig`` fields, set before the budget
     :return: ``(experiment config, budget)``
-    :raises ValueError: an off-policy replay buffer that would not fit in this machine's memory when full
+    :raises ValueError: an off-policy replay buffer in RAM (``buffer_device="cpu"``, the bridge's default) that
+        would not fit in this machine's memory when full
         (:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.check_replay_memory`)
     """
     exp = ExperimentConfig.get_from_yaml()
@@ -281,10 +282,11 @@ def experiment_config(
         exp.off_policy_train_batch_size = min(exp.off_policy_train_batch_size, budget.frames_per_batch)
         exp.off_policy_memory_size = min(exp.off_policy_memory_size, budget.frames)
         exp.off_policy_init_random_frames = min(exp.off_policy_init_random_frames, budget.frames)
-        env = UAVSearchEnv(config)
-        local = LocalObservationEnv(env).observation_space(env.possible_agents[0]).shape[0]
-        frame_bytes = _budget.replay_frame_bytes(config.n_uavs, local, env.state_space.shape[0])
-        _budget.check_replay_memory(exp.off_policy_memory_size, frame_bytes, _budget.physical_memory_bytes())
+        if exp.buffer_device == "cpu":  # a buffer in RAM ("disk" memory-maps a file, a GPU has its own memory)
+            env = UAVSearchEnv(config)
+            local = LocalObservationEnv(env).observation_space(env.possible_agents[0]).shape[0]
+            frame_bytes = _budget.replay_frame_bytes(config.n_uavs, local, env.state_space.shape[0])
+            _budget.check_replay_memory(exp.off_policy_memory_size, frame_bytes, _budget.physical_memory_bytes())
     return exp, budget
 
 

@@ -85,9 +85,10 @@ def frame_budget(agent_steps: int, n_agents: int, max_frames_per_batch: int = 60
 
 # --------------------------------------------------------------------------- the replay buffer's memory
 REPLAY_MEMORY_SHARE = 0.75
-"""The largest share of this machine's physical memory that an off-policy run's full replay buffer may take
+"""The largest share of this machine's physical memory that one off-policy run's full replay buffer may take
 (:func:`check_replay_memory`): past it the run would be killed for memory when its buffer fills, late in the
-run, after hours of training."""
+run, after hours of training. The check is per run: runs in parallel (``--workers``) share the memory, and a
+container's limit may be below the machine's memory, so size ``off_policy_memory_size`` for all of them."""
 
 
 def replay_frame_bytes(n_agents: int, observation_size: int, state_size: int) -> int:
@@ -142,6 +143,7 @@ def check_replay_memory(
         raise ValueError(
             f"off_policy_memory_size={memory_size} frames would make a replay buffer of {need / 2**30:.1f} GiB "
             f"({frame_bytes} bytes per frame), more than {share:.0%} of this machine's {total_bytes / 2**30:.1f} GiB: "
-            f"the run would run out of memory when the buffer fills; set off_policy_memory_size <= {fits} "
-            f"(CLI: --benchmarl off_policy_memory_size={fits}; Python: experiment_overrides / benchmarl_overrides)"
+            f"the run would run out of memory when the buffer fills; set off_policy_memory_size <= {fits} per run "
+            f"(CLI: --benchmarl off_policy_memory_size={fits}; Python: experiment_overrides / benchmarl_overrides), "
+            f"or keep the buffer on disk (buffer_device=disk)"
         )

@@ -135,7 +135,8 @@ def training_statistics(
         "the area under the run's detection-rate curve (trapezoid rule over its evaluation points) divided by "
         "their span, i.e. its mean detection rate over training; mean over seeds [95% bootstrap CI]. Late slope: "
         f"the least-squares slope of the run's detection-rate curve over the last {LATE_FRACTION:.0%} of its "
-        "training (its evaluation points there), in percentage points per 1M agent-steps; mean over seeds [95% "
+        "training (its evaluation points there, at least the last two), in percentage points (pp) per 1M "
+        "agent-steps; mean over seeds [95% "
         "bootstrap CI]: a CI above 0 says the runs were still improving when the budget ended.",
         "",
         f"## rliable: interquartile mean and probability of improvement ({scenario})",

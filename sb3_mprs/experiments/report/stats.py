@@ -10,8 +10,8 @@ Two further families, for the trained methods:
 - **convergence speed** (pure numpy): per run, the agent-steps of the first evaluation point whose
   detection rate reaches a threshold (:func:`steps_to_reach`; the reports use 90% of MAPPO's final
   detection rate) and the normalised area under its detection-rate curve (:func:`normalised_auc`), summarised
-  over seeds by :func:`convergence`, with the slope of the curve over the last fifth of training
-  (:func:`late_slope`: is it still rising at the end of the budget?);
+  over seeds by :func:`convergence`, with the slope of the curve over the end of training (:data:`LATE_FRACTION`
+  of it, :func:`late_slope`: is it still rising at the end of the budget?);
 - **rliable's statistics** (Agarwal et al. 2021, the optional package ``rliable``, extra ``stats``): the
   interquartile mean over seeds with a stratified bootstrap CI (:func:`iqm_stats`) and the probability of
   improvement of one method over another (:func:`improvement_probability`).
@@ -273,7 +273,7 @@ class Convergence:
     :param aucs: per run, the normalised area under its curve (:func:`normalised_auc`)
     :param steps_stats: ``(median, low, high, n)`` of ``steps`` (:func:`median_ci`; ``inf`` = not reached)
     :param auc_stats: ``(mean, low, high, n)`` of ``aucs`` (:func:`seed_stats`)
-    :param slopes: per run, the slope of its curve over the last fifth of training, per agent-step
+    :param slopes: per run, the slope of its curve over the end of training (:data:`LATE_FRACTION`), per agent-step
         (:func:`late_slope`)
     :param slope_stats: ``(mean, low, high, n)`` of ``slopes`` (:func:`seed_stats`)
     """
@@ -306,7 +306,7 @@ def convergence(
     runs of their final ``metric`` (:func:`final_rows`).  Each run's curve (:func:`run_curve`, final
     evaluations skipped) gives the first evaluation point at or above the level (:func:`steps_to_reach`;
     a run that never gets there is kept as not reached), its normalised area (:func:`normalised_auc`) and its
-    slope over the last fifth of training (:func:`late_slope`).
+    slope over the end of training (:func:`late_slope`, :data:`LATE_FRACTION` of it).
     Runs with fewer than two evaluation points (heuristics) are left out, and so is a method without any.
 
     :param rows: evaluation rows of one scenario

@@ -271,7 +271,8 @@ def convergence_table(
 ) -> str:
     """Convergence speed of the trained methods: seeds that reach ``fraction`` of the reference's final detection
     rate, the agent-steps to get there (median [95% CI] over seeds), the detection rate's normalised AUC and its
-    slope over the last fifth of training (percentage points per 1M agent-steps: still rising at the end?).
+    slope over the end of training (:data:`~sb3_mprs.experiments.report.stats.LATE_FRACTION` of it; percentage
+    points per 1M agent-steps: still rising at the end?).
 
     See :func:`~sb3_mprs.experiments.report.stats.convergence`.  A run that never reaches the level counts as
     "not reached" (later than any run that did), so a median over seeds of which half or more never got there is
@@ -310,7 +311,7 @@ def convergence_table(
         "Seeds reaching the level" if threshold is None else f"Seeds reaching {100 * threshold:.1f}%",
         "Agent-steps to reach it",
         "Detection AUC (%)",
-        "Late slope (points per 1M)",
+        "Late slope (pp per 1M agent-steps)",
         "seeds",
     ]
     return md_table(header, body)
