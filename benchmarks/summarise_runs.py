@@ -51,6 +51,11 @@ def group_key(spec: dict[str, Any]) -> tuple[str, ...]:
     for field in ("env_overrides", "algo_overrides", "shaping_overrides", "benchmarl_overrides"):
         for key, value in sorted((spec.get(field) or {}).items()):
             overrides.append(f"{key}={value}")
+    # a run's algorithm config fields (flat, for its own BenchMARL method) and MLP fields, named as on the CLI
+    for key, value in sorted((spec.get("benchmarl_algorithm_overrides") or {}).items()):
+        overrides.append(f"{spec['method']}.{key}={value}")
+    for key, value in sorted((spec.get("benchmarl_model_overrides") or {}).items()):
+        overrides.append(f"model.{key}={value}")
     return (spec["method"], spec["scenario"], str(spec["budget"]), " ".join(overrides) or "-")
 
 
