@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
 from sb3_mprs import cli
 from sb3_mprs.cli import main
+from sb3_mprs.experiments.report import builders, figures
+from sb3_mprs.experiments.report.figures import on_x_axis
 from sb3_mprs.experiments.report.header import header_lines
 from sb3_mprs.experiments.spec import LATER_FIELDS, ExperimentSpec, experiment, scaled_budgets
 
@@ -216,3 +220,66 @@ def test_cli_bad_scenario_budget_is_a_usage_error(argv, expected, capsys, tmp_pa
     text = " ".join(capsys.readouterr().err.split())
     assert expected in text, text
     assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------------------ fig12's x axis: environment steps
+def scale_rows() -> list[dict]:
+    """Two runs' curves at fig12's scaled budgets: 2v3 for 300 agent-steps, 6v9 for 900 (100 env steps each)."""
+    rows = []
+    for scenario, n_uavs, budget in (("2v3", 2, 300), ("6v9", 6, 900)):
+        for t in (0, budget // 3, 2 * budget // 3, budget):
+            rows.append(
+                {"run_id": f"mprs-{scenario}-s0-x", "method": "mprs", "kind": "learned", "scenario": scenario,
+                 "seed": 0, "budget": budget, "cooperative": None, "n_uavs": n_uavs, "timesteps": t,
+                 "detection_rate": 0.5, "global_return": 1.0, "return_std": 0.1, "final": False}
+            )  # fmt: skip
+    return rows
+
+
+def test_on_x_axis_divides_agent_steps_by_the_uavs_and_leaves_the_rows_alone():
+    rows = scale_rows()
+    env = on_x_axis(rows, "env-steps")
+    assert {r["scenario"]: r["timesteps"] for r in env if r["timesteps"] == max(e["timesteps"] for e in env)} == {
+        "2v3": 150.0,
+        "6v9": 150.0,
+    }
+    assert [r["timesteps"] for r in env if r["scenario"] == "6v9"] == [0.0, 50.0, 100.0, 150.0]
+    assert [r["timesteps"] for r in on_x_axis(rows)] == [r["timesteps"] for r in rows]
+    assert rows == scale_rows()  # not changed in place
+
+
+@pytest.mark.parametrize(
+    ("rows", "x_axis", "message"),
+    [
+        (scale_rows(), "env_steps", "x_axis must be one of ('agent-steps', 'env-steps'), got 'env_steps'"),
+        ([{"run_id": "old", "timesteps": 10}], "env-steps", "needs each row's n_uavs (>= 1); rows of ['old']"),
+        ([{"run_id": "zero", "timesteps": 10, "n_uavs": 0}], "env-steps", "rows of ['zero'] lack it"),
+    ],
+)
+def test_on_x_axis_bad_input(rows, x_axis, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        on_x_axis(rows, x_axis)
+
+
+def test_fig12_curves_are_drawn_against_environment_steps(monkeypatch, tmp_path):
+    drawn: dict[str, list[float]] = {}
+    real = figures._plot_group
+
+    def spy(ax, rows, metric, label, *args, **kwargs):
+        if metric == "detection_rate":
+            drawn[label] = [r["timesteps"] for r in rows]
+        return real(ax, rows, metric, label, *args, **kwargs)
+
+    monkeypatch.setattr(figures, "_plot_group", spy)
+    spec = experiment("fig12", budget=600, eval_every=200, seeds=(0,), scenarios=("2v3", "6v9"))
+    assert {s: spec.budget_of(s)[0] for s in spec.scenarios} == {"2v3": 300, "6v9": 900}
+    ctx = builders.Context(spec, scale_rows(), tmp_path, tmp_path)
+    section = builders.fig12(ctx)
+    assert drawn == {"2v3": [0.0, 50.0, 100.0, 150.0], "6v9": [0.0, 50.0, 100.0, 150.0]}
+    caption, file = section.figures[0]
+    assert "against environment steps" in caption and "scaled by the number of UAVs" in caption
+    assert (tmp_path / file).stat().st_size > 10_000
+    unscaled = builders.fig12(
+        builders.Context(experiment("fig12", scenario_budgets={}), scale_rows(), tmp_path, tmp_path)
+    )
+    assert "the budgets are equal in agent-steps" in unscaled.figures[0][0]

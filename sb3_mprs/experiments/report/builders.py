@@ -268,14 +268,18 @@ def fig10(ctx: Context) -> Section:
 def fig12(ctx: Context) -> Section:
     """Fig. 12: MPRS-MAPPO at each task scale, in numbers and curves."""
     out = Section(["## Fig. 12: task scales (final evaluation)", "", scale_table(ctx.rows), ""])
+    scaled = len({ctx.spec.budget_of(s)[0] for s in ctx.spec.scenarios}) > 1
+    why = "the budgets are scaled by the number of UAVs" if scaled else "the budgets are equal in agent-steps"
     out.figures.append(
         _curves(
             ctx,
             ctx.rows,
             "curves",
             "MPRS-MAPPO by task scale",
-            "Fig. 12: return, detection rate and return std by scale",
+            "Fig. 12: return, detection rate and return std by scale, against environment steps (agent-steps "
+            f"over the number of UAVs; {why})",
             group_by="scenario",
+            x_axis="env-steps",
         )
     )
     return out

@@ -26,6 +26,9 @@ FIGSIZE = (11.0, 3.6)
 """Size (inches) of a three-panel curve figure."""
 DPI = 120
 """Resolution of the PNGs."""
+X_AXES = ("agent-steps", "env-steps")
+"""The x axes of :func:`plot_curves`: agent-steps (the budget's unit), or environment steps (agent-steps over
+the run's number of UAVs: the unit in which fig12's scaled budgets are equal)."""
 
 
 def new_figure(n_panels: int, figsize: tuple[float, float] = FIGSIZE) -> tuple[Any, list[Any]]:
@@ -77,6 +80,26 @@ def _plot_group(
         ax.fill_between(ts, low * scale, high * scale, color=color, alpha=0.2, linewidth=0)
 
 
+def on_x_axis(rows: Sequence[Mapping[str, Any]], x_axis: str = "agent-steps") -> list[dict[str, Any]]:
+    """The rows with ``timesteps`` in the unit of ``x_axis`` (:data:`X_AXES`).
+
+    >>> on_x_axis([{"timesteps": 600, "n_uavs": 6}], "env-steps")[0]["timesteps"]
+    100.0
+
+    :param rows: result rows (``"env-steps"`` needs their ``n_uavs`` column)
+    :param x_axis: ``"agent-steps"`` (the rows as they are) or ``"env-steps"`` (``timesteps / n_uavs``)
+    :return: new rows; the given ones are not changed
+    """
+    if x_axis not in X_AXES:
+        raise ValueError(f"x_axis must be one of {X_AXES}, got {x_axis!r}")
+    if x_axis == "agent-steps":
+        return [dict(r) for r in rows]
+    missing = [r.get("run_id", "?") for r in rows if not r.get("n_uavs")]
+    if missing:
+        raise ValueError(f"x_axis='env-steps' needs each row's n_uavs (>= 1); rows of {sorted(set(missing))} lack it")
+    return [{**r, "timesteps": r["timesteps"] / r["n_uavs"]} for r in rows]
+
+
 def plot_curves(
     rows: Sequence[Mapping[str, Any]],
     path: str | os.PathLike,
@@ -84,6 +107,7 @@ def plot_curves(
     title: str = "",
     table: str = "",
     window: int = STD_WINDOW,
+    x_axis: str = "agent-steps",
 ) -> Path:
     """Return, detection-rate and rolling-return-std curves (mean and 95% CI over seeds), one line per group.
 
@@ -93,10 +117,13 @@ def plot_curves(
     :param title: figure title
     :param table: display-name context (``"table5"`` names ``none`` "Baseline")
     :param window: the rolling window of ``return_std`` (for the axis label)
+    :param x_axis: ``"agent-steps"`` or ``"env-steps"`` (:func:`on_x_axis`; Fig. 12, whose scales train for
+        the same environment steps)
     :return: the path written
     """
     from matplotlib import colormaps
 
+    rows = on_x_axis(rows, x_axis)
     groups = group(rows, lambda r: r[group_by])
     learned = [r["timesteps"] for r in rows if trained(r)]
     x_range = (0.0, float(max(learned) if learned else max((r["timesteps"] for r in rows), default=1) or 1))
@@ -114,7 +141,7 @@ def plot_curves(
                 continue
             _plot_group(ax, groups[name], metric, label, colors(i % 10), x_range, scale)
     for ax, (_, ylabel, _) in zip(axes, panels, strict=True):
-        ax.set_xlabel("agent-steps")
+        ax.set_xlabel("agent-steps" if x_axis == "agent-steps" else "environment steps (agent-steps / UAVs)")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
