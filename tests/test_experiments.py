@@ -202,7 +202,7 @@ def test_experiment_spec_validation():
 def test_ready_experiments_expand_and_share_runs():
     assert set(EXPERIMENTS) == {"table3", "table5", "table6", "fig10", "fig12"}
     t3, t5, t6, f10, f12 = (experiment(n) for n in ("table3", "table5", "table6", "fig10", "fig12"))
-    assert [len(s.runs()) for s in (t3, t5, t6, f10, f12)] == [7 * 5, 7 * 5, 4 * 5, 5, 3 * 5]
+    assert [len(s.runs()) for s in (t3, t5, t6, f10, f12)] == [7 * 5, 9 * 5, 4 * 5, 5, 3 * 5]
     assert t3.budget == t5.budget == 1_000_000 and t3.eval_every == 40_000
     ids = {name: {r.run_id for r in s.runs()} for name, s in (("t3", t3), ("t5", t5), ("f10", f10), ("f12", f12))}
     # the same MPRS-MAPPO runs serve Tables 3, 5 and 6 and Figs. 10 and 12: computed once

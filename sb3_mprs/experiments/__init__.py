@@ -4,7 +4,7 @@
 
     from sb3_mprs.experiments import experiment, run_experiment, write_report
 
-    spec = experiment("table5", seeds=3)                 # quick budget, the 7 Table 4 methods x 3 seeds on 4v6
+    spec = experiment("table5", seeds=3)                 # quick budget: 7 ablations, greedy, oracle x 3 seeds
     result = run_experiment(spec, "outputs/experiments", workers=2)
     write_report(spec, "outputs/experiments")            # docs/results/table5.md + figures
 

@@ -752,9 +752,9 @@ EXPERIMENTS: dict[str, _Template] = {
         "the oracle ceiling on 4v6",
     ),
     "table5": _Template(
-        ("mprs", "no_warmup", "fixed", "edge", "pmax", "pcov", "none"),
+        ("mprs", "no_warmup", "fixed", "edge", "pmax", "pcov", "none", "greedy", "oracle"),
         ("4v6",),
-        "Table 5 / Fig. 15: the ablations of Table 4 on 4v6",
+        "Table 5 / Fig. 15: the ablations of Table 4 on 4v6, beside the greedy planner and the oracle ceiling",
     ),
     "table6": _Template(
         ("mprs",),
@@ -788,9 +788,9 @@ def experiment(
 ) -> ExperimentSpec:
     """A ready experiment of :data:`EXPERIMENTS` at the quick (default), full or paper-scale budget, with overrides.
 
-    >>> spec = experiment("table5", budget=200_000, seeds=3)      # 7 methods x 3 seeds
+    >>> spec = experiment("table5", budget=200_000, seeds=3)      # 9 methods (Table 4, greedy, oracle) x 3 seeds
     >>> len(spec.runs())
-    21
+    27
 
     ``fig12`` compares task scales: its ``budget`` (and ``eval_every``) is 4v6's (:data:`REFERENCE_SCENARIO`,
     also when 4v6 is not among the scenarios), and every other scenario gets
