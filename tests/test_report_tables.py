@@ -147,3 +147,18 @@ def test_training_statistics_without_mappo_or_trained_runs():
     assert "| MPRS-MAPPO | — | — | 40.0 [35.0, 45.0] | 200.0 [0.0, 400.0] | 2 |" in "\n".join(lines)
     heuristics = [r for r in report_rows() if r["method"] == "greedy"]
     assert builders.training_statistics(heuristics, ["greedy"], "4v6") == []
+
+
+def test_table5_has_no_welch_p_for_a_fixed_policy(tmp_path):
+    spec = experiment("table5", budget=200_000, seeds=2, eval_every=100_000, methods=("mprs", "none", "greedy"))
+    text = write_report(spec, tmp_path / "out", tmp_path / "rep", rows=report_rows(), trajectories=False).read_text()
+    table = section(text, "## Table 5: ablations (4v6)")
+    greedy = next(line for line in table.splitlines() if line.startswith("| Greedy belief |"))
+    assert greedy.split(" | ")[5] == "—"  # the p column: greedy's two seeds are one sample
+    mprs = next(line for line in table.splitlines() if line.startswith("| MPRS-MAPPO |"))
+    assert mprs.split(" | ")[5] != "—"  # a trained variant is tested
+    assert "not corrected for the 1 comparisons" in table
+    assert "none for Greedy belief (a fixed policy: its seeds fly it on the same episodes, one sample)" in table
+    plain = experiment("table5", budget=200_000, seeds=2, eval_every=100_000, methods=("mprs", "none"))
+    text = write_report(plain, tmp_path / "o2", tmp_path / "r2", rows=report_rows(), trajectories=False).read_text()
+    assert "fixed policy" not in text

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sb3_mprs.experiments import methods as methods_registry
 from sb3_mprs.experiments.methods import CEILINGS, display_name
 from sb3_mprs.experiments.report.figures import plot_curves, plot_fusion_weights, plot_trajectories
 from sb3_mprs.experiments.report.paper import PAPER
@@ -207,6 +208,14 @@ def table5(ctx: Context) -> Section:
     spec, out = ctx.spec, Section()
     for scenario in spec.scenarios:
         sub = [r for r in ctx.rows if r["scenario"] == scenario]
+        fixed = [m for m in spec.methods if not methods_registry.get(m).kind.trained]
+        n_compared = sum(1 for m in spec.methods if m != "none" and m not in fixed)
+        why_not = (
+            f"; none for {', '.join(display_name(m, 'table5') for m in fixed)} (a fixed policy: its seeds fly it "
+            "on the same episodes, one sample)"
+            if fixed
+            else ""
+        )
         out.lines += [
             f"## Table 5: ablations ({scenario})",
             "",
@@ -214,10 +223,11 @@ def table5(ctx: Context) -> Section:
             "",
             "p: two-sided Welch t-test of the per-seed final returns against the baseline (MAPPO), "
             f"`scipy.stats.ttest_ind(equal_var=False)`, not corrected for the "
-            f"{max(len(spec.methods) - 1, 1)} comparisons; with {len(spec.seeds)} seeds per method only "
-            "differences of about two standard errors or more reach p < 0.05.",
+            f"{max(n_compared, 1)} comparisons; with {len(spec.seeds)} seeds per method only "
+            f"differences of about two standard errors or more reach p < 0.05{why_not}.",
             "",
         ]
+        out.lines += ceiling_note(spec.methods, "table5")
         out.lines += training_statistics(sub, spec.methods, scenario, "table5")
         out.figures.append(
             _curves(

@@ -109,7 +109,12 @@ def method_table(rows: Sequence[Mapping[str, Any]], methods: Sequence[str], scen
 def ablation_table(
     rows: Sequence[Mapping[str, Any]], methods: Sequence[str], scenario: str = "4v6", baseline: str = "none"
 ) -> str:
-    """Table 5: global return, its change vs the baseline, return std and its change; the paper's beside."""
+    """Table 5: global return, its change vs the baseline, return std and its change; the paper's beside.
+
+    The ``p`` column (Welch's test of the per-seed final returns against the baseline) is left empty (``—``)
+    for a method that is not trained (greedy, the oracle): its seeds fly the same fixed policy on the same
+    evaluation episodes, so they are one sample, not a spread over seeds to test.
+    """
     finals = group([r for r in final_rows(rows) if r["scenario"] == scenario], lambda r: r["method"])
     paper = PAPER["table5"]
 
@@ -127,7 +132,7 @@ def ablation_table(
         d_std = "—" if method == baseline or std is None or not base_std else f"{100 * (std / base_std - 1):+.2f}"
         p_value = (
             None
-            if method == baseline
+            if method == baseline or not registry.get(method).kind.trained
             else welch_p(
                 [r["global_return"] for r in f if r.get("global_return") is not None],
                 [r["global_return"] for r in finals.get(baseline, []) if r.get("global_return") is not None],
