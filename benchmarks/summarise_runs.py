@@ -11,6 +11,14 @@ and the return, with a 95% stratified bootstrap CI (:func:`sb3_mprs.experiments.
 run's final evaluation is its row with the largest ``timesteps`` (the later one on a tie: the final evaluation on more
 episodes).
 
+Below the table, the same-world pairs (:func:`world_pairs`): in each world (scenario, budget and ``env_overrides``)
+that holds the reference method and another trained method, both without other overrides, the other against the
+reference: the differences of the means, Welch's p on detection and on return, and (with rliable) the probability
+that a seed of the method beats one of the reference
+(:func:`sb3_mprs.experiments.report.stats.improvement_probability`).
+A probe in another world (``--env local_obs=paper``) is so compared with the reference *in that world*, which the
+table's p column (against the reference without overrides) does not do.
+
     python benchmarks/summarise_runs.py results/calibrated [--reference none] [--out table.md]
 """
 
@@ -28,7 +36,7 @@ from scipy import stats
 
 from sb3_mprs.evaluation import bootstrap_ci
 from sb3_mprs.experiments import methods
-from sb3_mprs.experiments.report.stats import iqm_stats, rliable_unavailable
+from sb3_mprs.experiments.report.stats import improvement_probability, iqm_stats, rliable_unavailable
 
 
 def finished_runs(out_dir: Path) -> list[dict[str, Any]]:
@@ -44,6 +52,28 @@ def finished_runs(out_dir: Path) -> list[dict[str, Any]]:
         final = rows[max(range(len(rows)), key=lambda i: (int(rows[i]["timesteps"]), i))]  # later row on a tie
         records.append({"spec": spec, "final": final})
     return records
+
+
+OTHER_OVERRIDES = (
+    "algo_overrides",
+    "shaping_overrides",
+    "benchmarl_overrides",
+    "benchmarl_algorithm_overrides",
+    "benchmarl_model_overrides",
+)
+"""Spec fields that change how a method trains, not the world it is measured in (``env_overrides``)."""
+
+
+def world_key(spec: dict[str, Any]) -> tuple[str, ...] | None:
+    """``(scenario, budget, env overrides)`` of a run without other overrides (:data:`OTHER_OVERRIDES`), else ``None``.
+
+    :param spec: a run's ``spec.json``
+    :return: the run's world, or ``None`` for a run that also changes how its method trains
+    """
+    if any(spec.get(field) for field in OTHER_OVERRIDES):
+        return None
+    env = " ".join(f"{k}={v}" for k, v in sorted((spec.get("env_overrides") or {}).items())) or "-"
+    return (spec["scenario"], str(spec["budget"]), env)
 
 
 def group_key(spec: dict[str, Any]) -> tuple[str, ...]:
@@ -110,6 +140,51 @@ def table(records: list[dict[str, Any]], reference: str, iqm: bool | None = None
     return "\n".join(lines)
 
 
+def world_pairs(records: list[dict[str, Any]], reference: str, iqm: bool | None = None) -> str:
+    """The same-world pairs as a markdown table (see the module docstring); ``""`` when there are none.
+
+    ``iqm``: add rliable's probability of improvement (default: when rliable can be imported).
+    """
+    iqm = rliable_unavailable() is None if iqm is None else iqm
+    worlds: dict[tuple[str, ...], dict[str, list[dict[str, Any]]]] = {}
+    for record in records:
+        world = world_key(record["spec"])
+        method = record["spec"]["method"]
+        if world is not None and _trained(method):
+            worlds.setdefault(world, {}).setdefault(method, []).append(record)
+    columns = ["scenario", "budget", "world (env overrides)", "method", "seeds", f"seeds of {reference}"]
+    columns += ["Δ detection (pp)", "p (detection)", "Δ global return", "p (return)"]
+    columns += [f"P(method > {reference}) detection", f"P(method > {reference}) return"] if iqm else []
+    lines = []
+    for world in sorted(worlds):
+        ref = worlds[world].get(reference)
+        if not ref:
+            continue
+        ref_det = np.array([float(r["final"]["detection_rate"]) for r in ref])
+        ref_ret = np.array([float(r["final"]["global_return"]) for r in ref])
+        for method in sorted(m for m in worlds[world] if m != reference):
+            runs = worlds[world][method]
+            det = np.array([float(r["final"]["detection_rate"]) for r in runs])
+            ret = np.array([float(r["final"]["global_return"]) for r in runs])
+            cells = [world[0], f"{int(world[1]):,}", world[2], method, str(det.size), str(ref_det.size)]
+            cells += [f"{(det.mean() - ref_det.mean()) * 100:+.1f}", _welch(det, ref_det)]
+            cells += [f"{ret.mean() - ref_ret.mean():+.1f}", _welch(ret, ref_ret)]
+            if iqm:
+                for x, y in ((det, ref_det), (ret, ref_ret)):
+                    prob, low, high = improvement_probability(x, y)
+                    cells.append(f"{prob:.2f} [{low:.2f}, {high:.2f}]")
+            lines.append("| " + " | ".join(cells) + " |")
+    if not lines:
+        return ""
+    return "\n".join(["| " + " | ".join(columns) + " |", "|" + "|".join("---" for _ in columns) + "|", *lines])
+
+
+def _welch(x: np.ndarray, y: np.ndarray) -> str:
+    if x.size < 2 or y.size < 2 or (np.ptp(x) == 0.0 and np.ptp(y) == 0.0):
+        return "—"
+    return f"{stats.ttest_ind(x, y, equal_var=False).pvalue:.2f}"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("out_dir", type=Path, help="an --out-dir of sb3-mprs reproduce/train")
@@ -125,6 +200,20 @@ def main(argv: list[str] | None = None) -> int:
         if missing is None
         else f"IQM: {missing}: no IQM columns."
     )
+    pairs = world_pairs(finished_runs(args.out_dir), args.reference, iqm=missing is None)
+    if pairs:
+        pairs_note = (
+            f"Same-world pairs: each trained method against `{args.reference}` in the same world (scenario, budget, "
+            f"env overrides; runs without other overrides): differences of the means over seeds, two-sided Welch "
+            f"t-tests of the per-seed final values"
+            + (
+                ", and rliable's probability that a seed of the method beats one of the reference [95% bootstrap CI, "
+                "seed 0]."
+                if missing is None
+                else "."
+            )
+        )
+        text = f"{text}\n\n{pairs_note}\n\n{pairs}"
     print(text)
     print(iqm_note)
     if args.out is not None:

@@ -85,3 +85,57 @@ def test_summarise_runs_without_rliable(summarise, tmp_path, monkeypatch, capsys
     assert "IQM detection" not in printed.splitlines()[0]
     assert f"IQM: {stats.RLIABLE_MISSING}: no IQM columns." in printed
     assert stats.RLIABLE_MISSING in (tmp_path / "probes.md").read_text()
+
+
+def write_final(out: Path, run_id: str, method: str, seed: int, det: float, env: dict | None = None, **spec) -> None:
+    write_run(out, run_id, method, seed, [{"timesteps": 200_000, "detection_rate": det, "global_return": 100 * det}])
+    path = out / "runs" / run_id / "spec.json"
+    path.write_text(json.dumps({**json.loads(path.read_text()), "env_overrides": env or {}, **spec}))
+
+
+def test_world_pairs_compare_each_probe_with_the_reference_in_its_own_world(summarise, tmp_path):
+    out = tmp_path / "probe"
+    paper = {"local_obs": "paper"}
+    for seed, (a, b, c, d) in enumerate([(0.60, 0.62, 0.40, 0.45), (0.70, 0.66, 0.42, 0.47), (0.65, 0.64, 0.44, 0.49)]):
+        write_final(out, f"none-s{seed}", "none", seed, a)
+        write_final(out, f"mprs-s{seed}", "mprs", seed, b)
+        write_final(out, f"none-p{seed}", "none", seed, c, paper)
+        write_final(out, f"mprs-p{seed}", "mprs", seed, d, paper)
+        # other overrides are not a world of their own: never paired
+        write_final(out, f"mprs-x{seed}", "mprs", seed, 0.99, paper, shaping_overrides={"scale": 2.0})
+    write_run(out, "greedy-s0", "greedy", 0, [{"timesteps": 0, "detection_rate": 0.9, "global_return": 90.0}])
+    rows = [
+        line.split(" | ")
+        for line in summarise.world_pairs(summarise.finished_runs(out), "none", iqm=False).splitlines()
+    ]
+    assert rows[0][3:] == [
+        "method",
+        "seeds",
+        "seeds of none",
+        "Δ detection (pp)",
+        "p (detection)",
+        "Δ global return",
+        "p (return) |",
+    ]
+    assert [r[2] for r in rows[2:]] == [
+        "-",
+        "local_obs=paper",
+    ]  # one pair per world; greedy and the scale probe left out
+    # default world: mprs 0.64 vs none 0.65 -> -1.0 pp; paper world: 0.47 vs 0.42 -> +5.0 pp, return +5.0
+    assert rows[2][6] == "-1.0" and rows[3][6] == "+5.0" and rows[3][8] == "+5.0"
+    # paper world: both groups have the same spread (0.02 apart), shifted by 0.05: Welch t = 0.05 / sqrt(2 * 0.0004 / 3)
+    t = 0.05 / (2 * 0.02**2 / 3) ** 0.5
+    p = 2 * summarise.stats.t.sf(t, 4)  # equal variances: Welch's df is 2 (n - 1)
+    assert rows[3][7] == f"{p:.2f}"
+
+
+def test_world_pairs_add_the_probability_of_improvement(summarise, tmp_path):
+    pytest.importorskip("rliable")
+    out = tmp_path / "probe"
+    for seed in range(3):
+        write_final(out, f"none-p{seed}", "none", seed, 0.40 + 0.01 * seed, {"local_obs": "paper"})
+        write_final(out, f"mprs-p{seed}", "mprs", seed, 0.50 + 0.01 * seed, {"local_obs": "paper"})
+    row = summarise.world_pairs(summarise.finished_runs(out), "none", iqm=True).splitlines()[2].split(" | ")
+    # every seed of mprs beats every seed of none: P = 1 and every resample keeps it there
+    assert row[-2:] == ["1.00 [1.00, 1.00]", "1.00 [1.00, 1.00] |"]
+    assert summarise.world_pairs(summarise.finished_runs(out), "ippo") == ""  # no reference, no pairs
