@@ -9,7 +9,7 @@ import pytest
 
 from sb3_mprs import cli
 from sb3_mprs.cli import main
-from sb3_mprs.experiments.report import builders, figures
+from sb3_mprs.experiments.report import builders, figures, stats
 from sb3_mprs.experiments.report.figures import on_x_axis
 from sb3_mprs.experiments.report.header import header_lines
 from sb3_mprs.experiments.spec import LATER_FIELDS, ExperimentSpec, experiment, scaled_budgets
@@ -283,3 +283,52 @@ def test_fig12_curves_are_drawn_against_environment_steps(monkeypatch, tmp_path)
         builders.Context(experiment("fig12", scenario_budgets={}), scale_rows(), tmp_path, tmp_path)
     )
     assert "the budgets are equal in agent-steps" in unscaled.figures[0][0]
+
+
+def pair_rows() -> list[dict]:
+    """MPRS-MAPPO and MAPPO at 2v3, two seeds each; final detection 0.60/0.64 vs 0.50/0.52, return 10 x detection."""
+    rows = []
+    for method, finals in (("mprs", (0.60, 0.64)), ("none", (0.50, 0.52))):
+        for seed, final in enumerate(finals):
+            for t, det in ((0, 0.1), (150, 0.4), (300, final)):
+                rows.append(
+                    {"run_id": f"{method}-2v3-s{seed}-x", "method": method, "kind": "learned", "scenario": "2v3",
+                     "seed": seed, "budget": 300, "cooperative": None, "n_uavs": 2, "timesteps": t,
+                     "detection_rate": det, "global_return": 10 * det, "return_std": 0.1, "episode_length": 200.0,
+                     "final": False}
+                )  # fmt: skip
+    return rows
+
+
+def test_fig12_with_mappo_compares_the_two_at_each_scale_and_keeps_mprs_curves(monkeypatch, tmp_path):
+    drawn: dict[str, list[str]] = {}
+    real = figures._plot_group
+
+    def spy(ax, rows, metric, label, *args, **kwargs):
+        if metric == "detection_rate":
+            drawn[label] = sorted({r["method"] for r in rows})
+        return real(ax, rows, metric, label, *args, **kwargs)
+
+    monkeypatch.setattr(figures, "_plot_group", spy)
+    spec = experiment("fig12", methods=("mprs", "none"), budget=600, eval_every=150, seeds=(0, 1), scenarios=("2v3",))
+    section = builders.fig12(builders.Context(spec, pair_rows(), tmp_path, tmp_path))
+    text = "\n".join(section.lines).splitlines()
+    table = [line.split(" | ") for line in text if line.startswith("| 2v3 |")]
+    assert [row[1] for row in table] == ["MPRS-MAPPO", "MAPPO"]
+    # detection 62.0 vs 51.0: +11.0 pp; return 6.2 vs 5.1: +21.57%; MAPPO's own row has no difference
+    assert table[0][-4] == "+11.0" and table[0][-2] == "+21.57"
+    assert table[1][-4:] == ["—", "—", "—", "— |"]
+    p = stats.welch_p([0.60, 0.64], [0.50, 0.52])
+    assert table[0][-3] == f"{p:.2f}" and table[0][-1] == f"{p:.2f} |"  # return is 10 x detection: the same test
+    assert (
+        "## Convergence speed (2v3)" in text
+        and "## rliable: interquartile mean and probability of improvement (2v3)" in text
+    )
+    assert drawn == {"2v3": ["mprs"]}  # the paper's Fig. 12: MPRS-MAPPO's curves only
+    # MPRS-MAPPO alone: no method column, no comparison
+    alone = builders.fig12(
+        builders.Context(experiment("fig12", seeds=(0, 1), scenarios=("2v3",)), pair_rows(), tmp_path, tmp_path)
+    )
+    header = alone.lines[2].splitlines()[0]
+    assert header.startswith("| Scale | Global return |") and "ΔDetection" not in header
+    assert "## Convergence speed (2v3)" not in alone.lines

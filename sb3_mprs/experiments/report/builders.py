@@ -276,18 +276,30 @@ def fig10(ctx: Context) -> Section:
 
 
 def fig12(ctx: Context) -> Section:
-    """Fig. 12: MPRS-MAPPO at each task scale, in numbers and curves."""
-    out = Section(["## Fig. 12: task scales (final evaluation)", "", scale_table(ctx.rows), ""])
+    """Fig. 12: MPRS-MAPPO at each task scale, in numbers and curves.
+
+    With MAPPO in the spec (``--methods mprs none``), the table sets the two side by side at each scale, and
+    each scale gets the convergence-speed and rliable tables of Table 3 (the shaping question asked at every
+    scale); the curves stay MPRS-MAPPO's, as in the paper.
+    """
+    methods = ctx.spec.methods
+    out = Section(["## Fig. 12: task scales (final evaluation)", "", scale_table(ctx.rows, methods), ""])
+    if len(trained_methods(ctx.rows, methods)) > 1 and "none" in methods:
+        for scenario in ctx.spec.scenarios:
+            sub = [r for r in ctx.rows if r["scenario"] == scenario]
+            out.lines += training_statistics(sub, methods, scenario)
+    curve_method = "mprs" if "mprs" in methods else methods[0]
     scaled = len({ctx.spec.budget_of(s)[0] for s in ctx.spec.scenarios}) > 1
     why = "the budgets are scaled by the number of UAVs" if scaled else "the budgets are equal in agent-steps"
+    name = display_name(curve_method)
     out.figures.append(
         _curves(
             ctx,
-            ctx.rows,
+            [r for r in ctx.rows if r["method"] == curve_method],
             "curves",
-            "MPRS-MAPPO by task scale",
-            "Fig. 12: return, detection rate and return std by scale, against environment steps (agent-steps "
-            f"over the number of UAVs; {why})",
+            f"{name} by task scale",
+            f"Fig. 12: {name}'s return, detection rate and return std by scale, against environment steps "
+            f"(agent-steps over the number of UAVs; {why})",
             group_by="scenario",
             x_axis="env-steps",
         )

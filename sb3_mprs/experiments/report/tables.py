@@ -208,23 +208,59 @@ def cooperation_table(rows: Sequence[Mapping[str, Any]]) -> str:
     return md_table(header, body)
 
 
-def scale_table(rows: Sequence[Mapping[str, Any]], method: str = "mprs") -> str:
-    """Fig. 12 in numbers: the final point per scale (the paper gives only the curves)."""
-    finals = group([r for r in final_rows(rows) if r["method"] == method], lambda r: r["scenario"])
+def scale_table(rows: Sequence[Mapping[str, Any]], methods: Sequence[str] = ("mprs",), baseline: str = "none") -> str:
+    """Fig. 12 in numbers: the final point per scale and method (the paper gives only MPRS-MAPPO's curves).
+
+    With ``baseline`` among several ``methods``, each other method's row also gives its difference from the
+    baseline at the same scale (detection in percentage points, return in %) and Welch's p of the per-seed
+    final values (``—`` where a side has fewer than two seeds).
+
+    :param rows: the report's rows
+    :param methods: the methods, in table order; a method without final rows is left out
+    :param baseline: the reference method (MAPPO, ``"none"``)
+    :return: a markdown table
+    """
+    finals = group([r for r in final_rows(rows) if r["method"] in methods], lambda r: (r["scenario"], r["method"]))
+    scales = sorted({s for s, _ in finals}, key=lambda s: next(f[0]["n_uavs"] for k, f in finals.items() if k[0] == s))
+    several = len({m for _, m in finals}) > 1
+    compare = several and baseline in {m for _, m in finals}
+    header = ["Scale"] + (["Method"] if several else [])
+    header += ["Global return", "Detection rate (%)", "Episode length", "Return std", "seeds"]
+    if compare:
+        base = display_name(baseline)
+        header += [f"ΔDetection vs {base} (pp)", "p", f"ΔReturn vs {base} (%)", "p"]
     body = []
-    for scenario in sorted(finals, key=lambda s: finals[s][0]["n_uavs"]):
-        f = finals[scenario]
-        body.append(
-            [
-                scenario,
+    for scenario in scales:
+        ref = finals.get((scenario, baseline), [])
+        for method in methods:
+            f = finals.get((scenario, method))
+            if not f:
+                continue
+            line = [scenario] + ([display_name(method)] if several else [])
+            line += [
                 cell(f, "global_return"),
                 cell(f, "detection_rate", 100.0),
                 cell(f, "episode_length"),
                 cell(f, "return_std"),
                 str(len(f)),
             ]
+            if compare:
+                line += _versus(f, ref) if method != baseline and ref else ["—"] * 4
+            body.append(line)
+    return md_table(header, body)
+
+
+def _versus(finals: Sequence[Mapping[str, Any]], ref: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Δ detection (pp), its Welch p, Δ return (%), its Welch p: ``finals`` against ``ref``."""
+    out = []
+    for metric in ("detection_rate", "global_return"):
+        x, y = [float(r[metric]) for r in finals], [float(r[metric]) for r in ref]
+        diff = (
+            100.0 * (np.mean(x) - np.mean(y)) if metric == "detection_rate" else 100.0 * (np.mean(x) / np.mean(y) - 1)
         )
-    return md_table(["Scale", "Global return", "Detection rate (%)", "Episode length", "Return std", "seeds"], body)
+        p = welch_p(x, y)
+        out += [f"{diff:+.1f}" if metric == "detection_rate" else f"{diff:+.2f}", "—" if p is None else f"{p:.2f}"]
+    return out
 
 
 def weights_table(rows: Sequence[Mapping[str, Any]], method: str = "mprs") -> str:
