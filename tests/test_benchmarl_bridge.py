@@ -17,6 +17,7 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -200,6 +201,8 @@ def test_experiment_config_refuses_a_buffer_too_large_for_the_machine(monkeypatc
         ({"num_threads": True}, TypeError, r"num_threads must be None or an int .*got True \(bool\)"),
         ({"eval_every": 1.5}, TypeError, r"eval_every must be an int in \[0, inf\), got 1.5 \(float\)"),
         ({"experiment_overrides": {"max_n_frames": 10}}, ValueError, r"may not set \['max_n_frames'\]"),
+        ({"reward_scale": 0.0}, ValueError, r"reward_scale must be a finite number in \(0, inf\), got 0.0"),
+        ({"reward_scale": True}, TypeError, r"reward_scale must be a finite number in \(0, inf\), got True \(bool\)"),
         ({"scenario_or_config": "9v9"}, ValueError, "unknown scenario '9v9'"),
     ],
 )
@@ -290,8 +293,9 @@ def test_env_seeds_distinct_and_reproducible() -> None:
 
 
 # --------------------------------------------------------------------------- env view
-def test_local_observation_env_api() -> None:
-    env = bb.LocalObservationEnv(parallel_env("2v3", **WORLD))
+@pytest.mark.parametrize("reward_scale", [1.0, 0.25])
+def test_local_observation_env_api(reward_scale: float) -> None:
+    env = bb.LocalObservationEnv(parallel_env("2v3", **WORLD), reward_scale=reward_scale)
     parallel_api_test(env, num_cycles=100)
 
 
@@ -310,6 +314,59 @@ def test_local_observation_env_matches_dict_env() -> None:
         obs_local, r_local, *_ = local.step(actions)
         assert r_full == r_local
     assert local.agents == []
+
+
+@pytest.mark.parametrize("reward_scale", [0.25, 3, 1e-3])
+def test_reward_scale_multiplies_the_rewards_only(reward_scale: float) -> None:
+    """Same seed, same actions: every reward is the world's times the scale; observations, state, dones, infos
+    are the world's."""
+    plain = bb.LocalObservationEnv(parallel_env("2v3", **WORLD))
+    scaled = bb.LocalObservationEnv(parallel_env("2v3", **WORLD), reward_scale=reward_scale)
+    assert scaled.reward_scale == float(reward_scale) and isinstance(scaled.reward_scale, float)
+    obs_plain, _ = plain.reset(seed=4)
+    obs_scaled, _ = scaled.reset(seed=4)
+    rng = np.random.default_rng(1)
+    nonzero = 0
+    while plain.agents:
+        for a in plain.possible_agents:
+            np.testing.assert_array_equal(obs_scaled[a], obs_plain[a])
+        np.testing.assert_array_equal(scaled.state(), plain.state())
+        actions = {a: int(rng.integers(5)) for a in plain.agents}
+        obs_plain, r_plain, term_plain, trunc_plain, info_plain = plain.step(actions)
+        obs_scaled, r_scaled, term_scaled, trunc_scaled, info_scaled = scaled.step(actions)
+        assert r_scaled.keys() == r_plain.keys()
+        for a in r_plain:
+            assert r_scaled[a] == pytest.approx(r_plain[a] * reward_scale, rel=1e-12, abs=0.0)
+        nonzero += sum(r != 0.0 for r in r_plain.values())
+        assert (term_scaled, trunc_scaled, info_scaled) == (term_plain, trunc_plain, info_plain)  # infos unscaled
+    assert nonzero > 0 and scaled.agents == []  # the episode had rewards to scale, and ended in both
+
+
+@pytest.mark.parametrize(
+    ("value", "error", "match"),
+    [
+        (0, ValueError, r"reward_scale must be a finite number in \(0, inf\), got 0$"),
+        (-1.5, ValueError, r"reward_scale must be a finite number in \(0, inf\), got -1.5"),
+        (math.inf, ValueError, r"reward_scale must be a finite number in \(0, inf\), got inf"),
+        (math.nan, ValueError, r"reward_scale must be a finite number in \(0, inf\), got nan"),
+        (True, TypeError, r"reward_scale must be a finite number in \(0, inf\), got True \(bool\)"),
+        ("2", TypeError, r"reward_scale must be a finite number in \(0, inf\), got '2' \(str\)"),
+        (None, TypeError, r"reward_scale must be a finite number in \(0, inf\), got None \(NoneType\)"),
+    ],
+)
+def test_reward_scale_rejects(value: object, error: type[Exception], match: str) -> None:
+    with pytest.raises(error, match=match):
+        bb.LocalObservationEnv(parallel_env("2v3", **WORLD), reward_scale=value)  # type: ignore[arg-type]
+    with pytest.raises(error, match=match):  # the same check, before anything imports BenchMARL
+        bb.train_benchmarl("qmix", "2v3", 100, reward_scale=value)  # type: ignore[arg-type]
+    with pytest.raises(error, match=match.replace("reward_scale", "RunSpec.benchmarl_reward_scale")):
+        bb.check_reward_scale(value, "RunSpec.benchmarl_reward_scale")
+
+
+def test_check_reward_scale_accepts_real_numbers() -> None:
+    for value in (1, 1.0, np.float32(0.5), np.int64(2), 1e-6):
+        checked = bb.check_reward_scale(value)
+        assert type(checked) is float and checked == float(value)
 
 
 @requires_benchmarl
@@ -334,6 +391,53 @@ def test_task_env_copies_get_distinct_seeds() -> None:
     again = task.get_env_fun(num_envs=3, continuous_actions=False, seed=0, device="cpu")
     assert bool((again().reset()["state"] == states[0]).all())  # reproducible
     assert task.max_steps(None) == 50 and task.has_state() and not task.supports_continuous_actions()
+
+
+def _task_rewards(task: Any, n_copies: int, n_steps: int) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+    """Step each of ``n_copies`` env copies of ``task`` with the same fixed actions: their rewards and observations."""
+    make = task.get_env_fun(num_envs=n_copies, continuous_actions=False, seed=0, device="cpu")
+    actions = torch.from_numpy(np.random.default_rng(2).integers(5, size=(n_steps, 2)))
+    rewards, observations = [], []
+    for _ in range(n_copies):
+        env = make()
+        td = env.reset()
+        for t in range(n_steps):
+            td.set(("agents", "action"), actions[t])
+            td = env.step(td)
+            rewards.append(td["next", "agents", "reward"].clone())
+            observations.append(td["next", "agents", "observation"].clone())
+            if bool(td["next", "done"].any()):  # the episode ended (every target found, or max_steps)
+                break
+            td = td["next"]
+        env.close()
+    return rewards, observations
+
+
+@requires_benchmarl
+def test_task_env_copies_carry_the_reward_scale() -> None:
+    """Every env copy BenchMARL builds from the task trains on the scaled rewards, and sees the same world."""
+    from sb3_mprs.baselines.benchmarl_bridge import backend
+
+    scaled_task = bb.task_for("2v3", reward_scale=0.25, **WORLD)
+    assert scaled_task.config["reward_scale"] == 0.25 and scaled_task.reward_scale == 0.25
+    assert pickle.loads(pickle.dumps(scaled_task)).reward_scale == 0.25  # as in BenchMARL's config.pkl
+    plain_r, plain_obs = _task_rewards(bb.task_for("2v3", **WORLD), 2, 25)
+    scaled_r, scaled_obs = _task_rewards(scaled_task, 2, 25)
+    assert any(bool((r != 0).any()) for r in plain_r)
+    for p, q in zip(plain_r, scaled_r, strict=True):
+        assert bool((q == p * 0.25).all())  # a power of two: exact in float32
+    for p, q in zip(plain_obs, scaled_obs, strict=True):
+        assert bool((p == q).all())
+    # a task saved before the scale existed (no "reward_scale" in its config.pkl) builds unscaled copies
+    old = backend.UAVSearchTask(name=scaled_task.name, config={"search": scaled_task.config["search"]})
+    assert old.reward_scale == 1.0
+    old_r, _ = _task_rewards(old, 2, 25)
+    for p, q in zip(plain_r, old_r, strict=True):
+        assert bool((p == q).all())
+    env = bb.make_torchrl_env(make_config("2v3", **WORLD), seed=0, reward_scale=2.0)
+    assert env._env.reward_scale == 2.0  # the PettingZoo env TorchRL wraps
+    with pytest.raises(ValueError, match=r"reward_scale must be a finite number in \(0, inf\), got -1"):
+        bb.task_for("2v3", reward_scale=-1)
 
 
 # --------------------------------------------------------------------------- training
@@ -552,6 +656,46 @@ def test_periodic_evaluation_schedule_and_no_effect_on_training(tmp_path: Path) 
     seen.clear()
     bb.train_benchmarl("qmix", "2v3", on_eval=on_eval, eval_every=0, **kwargs)
     assert [step for step, _ in seen] == [0, 2000]
+
+
+if bb.benchmarl_available():  # at module level: BenchMARL pickles its callbacks into config.pkl
+    from benchmarl.experiment.callback import Callback as _Callback
+
+    class FirstBatchRewards(_Callback):
+        """A BenchMARL callback keeping the rewards of the first collected batch: what the learner trains on."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.rewards: torch.Tensor | None = None
+
+        def on_batch_collected(self, batch: Any) -> None:
+            if self.rewards is None:
+                self.rewards = batch["next", "agents", "reward"].clone()
+
+
+@requires_benchmarl
+def test_reward_scale_reaches_training_not_evaluation() -> None:
+    """A run with ``reward_scale`` trains on the scaled rewards; ``on_eval`` scores in the world's units."""
+    kwargs = {"agent_steps": 400, "seed": 2, **WORLD, **TINY}
+    runs = {}
+    for scale in (1.0, 0.25):  # a power of two: the scaled float32 rewards are exact
+        seen: list[tuple[int, list]] = []
+        first = FirstBatchRewards()
+
+        def on_eval(policy: bb.BenchMARLPolicy, agent_steps: int, seen: list = seen) -> None:
+            seen.append((agent_steps, evaluate(policy, "2v3", n_episodes=2, seed=0, **WORLD).episodes))
+
+        policy = bb.train_benchmarl("qmix", "2v3", on_eval=on_eval, reward_scale=scale, callbacks=[first], **kwargs)
+        runs[scale] = (policy, seen, first.rewards)
+    (_, plain_eval, plain_rewards), (scaled, scaled_eval, scaled_rewards) = runs[1.0], runs[0.25]
+    # the same first batch (same seed, no update yet), its rewards times the scale
+    assert plain_rewards is not None and scaled_rewards is not None and bool((plain_rewards != 0).any())
+    assert bool((scaled_rewards == plain_rewards * 0.25).all())
+    # before any update both actors are the same: evaluated alike, so the evaluation is not scaled
+    assert plain_eval[0][0] == scaled_eval[0][0] == 0
+    assert plain_eval[0][1] == scaled_eval[0][1]
+    # and the trained actor is scored in the same units by evaluate, as at the last on_eval
+    assert scaled_eval[-1][1] == evaluate(scaled, "2v3", n_episodes=2, seed=0, **WORLD).episodes
 
 
 def test_periodic_evaluation_arguments() -> None:

@@ -19,7 +19,7 @@ TorchRL and TensorDict, and importing this package does not import it:
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.availability`: whether the extra imports, and the install hint;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.env`: the local-observation view of the env BenchMARL wraps;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.budget`: agent-steps to frames;
-- :mod:`~sb3_mprs.baselines.benchmarl_bridge.options`: the algorithms and the override checks;
+- :mod:`~sb3_mprs.baselines.benchmarl_bridge.options`: the algorithms, the override checks and the reward-scale check;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.policy`: the trained actor behind SB3's ``predict``;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.api`: the entry points (argument checks, then the backend);
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.backend`: the BenchMARL task, the evaluation callback,
@@ -36,6 +36,7 @@ from sb3_mprs.baselines.benchmarl_bridge.options import (
     check_algorithm_overrides,
     check_experiment_overrides,
     check_model_overrides,
+    check_reward_scale,
 )
 from sb3_mprs.baselines.benchmarl_bridge.policy import BenchMARLPolicy
 
@@ -51,6 +52,7 @@ __all__ = [
     "check_algorithm_overrides",
     "check_experiment_overrides",
     "check_model_overrides",
+    "check_reward_scale",
     "env_seeds",
     "frame_budget",
     "load_benchmarl",

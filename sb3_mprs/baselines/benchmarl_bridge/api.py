@@ -19,6 +19,7 @@ from sb3_mprs.baselines.benchmarl_bridge.options import (
     check_algorithm_overrides,
     check_experiment_overrides,
     check_model_overrides,
+    check_reward_scale,
 )
 from sb3_mprs.baselines.benchmarl_bridge.policy import BenchMARLPolicy
 from sb3_mprs.envs.config import SearchConfig, make_config
@@ -41,11 +42,13 @@ def train_benchmarl(
     on_eval: Callable[[BenchMARLPolicy, int], None] | None = None,
     eval_every: int = 0,
     callbacks: Sequence[Any] = (),
+    reward_scale: float = 1.0,
     **overrides: Any,
 ) -> BenchMARLPolicy:
     """Train one of BenchMARL's algorithms on the search world and return its actor.
 
-    Runs BenchMARL's ``Experiment`` on :func:`task_for` ``(scenario_or_config, **overrides)``, on CPU
+    Runs BenchMARL's ``Experiment`` on :func:`task_for` ``(scenario_or_config, reward_scale=reward_scale,
+    **overrides)``, on CPU
     (:func:`~sb3_mprs.baselines.benchmarl_bridge.backend.train` says what the bridge sets).
     BenchMARL seeds torch, numpy and ``random`` globally (``seed_everything``).
 
@@ -76,6 +79,11 @@ def train_benchmarl(
         learning curve of a BenchMARL run
     :param eval_every: agent-steps between ``on_eval`` calls (>= 0; 0: at the start and the end only)
     :param callbacks: more BenchMARL ``Callback`` objects for the ``Experiment``
+    :param reward_scale: factor on every UAV's reward in the env copies BenchMARL trains on (a finite number
+        > 0; 1: the world's rewards), e.g. to bring discrete MASAC's Q-targets down to a smaller range. Training
+        rewards only: BenchMARL's CSV logs of the collected rewards are scaled, but the returned policy (and
+        the one handed to ``on_eval``) is an actor, which :func:`~sb3_mprs.evaluation.evaluate` scores on the
+        world itself, in its own units
     :param overrides: :class:`SearchConfig` fields to override
     :return: the trained :class:`~sb3_mprs.baselines.benchmarl_bridge.policy.BenchMARLPolicy`
     :raises TypeError: an argument of the wrong type
@@ -92,6 +100,7 @@ def train_benchmarl(
     check_experiment_overrides(experiment_overrides)
     check_algorithm_overrides(algorithm, algorithm_overrides)
     check_model_overrides(model_overrides)
+    scale = check_reward_scale(reward_scale)
     config = make_config(scenario_or_config, **overrides)
     require_benchmarl()
     from sb3_mprs.baselines.benchmarl_bridge import backend
@@ -109,6 +118,7 @@ def train_benchmarl(
         on_eval=on_eval,
         eval_every=int(eval_every),
         callbacks=callbacks,
+        reward_scale=scale,
     )
 
 
@@ -132,32 +142,46 @@ def load_benchmarl(save_dir: str | Path) -> BenchMARLPolicy:
     return backend.load(Path(save_dir))
 
 
-def task_for(scenario_or_config: str | SearchConfig = "4v6", **overrides: Any) -> UAVSearchTask:
+def task_for(
+    scenario_or_config: str | SearchConfig = "4v6", *, reward_scale: float = 1.0, **overrides: Any
+) -> UAVSearchTask:
     """The BenchMARL task for a scenario or configuration.
 
     :param scenario_or_config: a scenario name or a :class:`SearchConfig`
+    :param reward_scale: factor on the training rewards of every env copy the task builds (see
+        :func:`train_benchmarl`)
     :param overrides: :class:`SearchConfig` fields to override
     :return: a :class:`~sb3_mprs.baselines.benchmarl_bridge.backend.UAVSearchTask` named
         ``UAV_SEARCH_<n_uavs>V<n_targets>``
-    :raises ImportError: the ``benchmarl`` extra is not installed
+    :raises TypeError: ``reward_scale`` is not a real number
+    :raises ValueError: ``reward_scale`` is not finite or not above 0
+    :raises ImportError: the ``benchmarl`` extra is not installed (after the argument checks)
     """
+    scale = check_reward_scale(reward_scale)
     config = make_config(scenario_or_config, **overrides)
     require_benchmarl()
     from sb3_mprs.baselines.benchmarl_bridge import backend
 
-    return backend.make_task(config)
+    return backend.make_task(config, reward_scale=scale)
 
 
-def make_torchrl_env(config: SearchConfig, seed: int | None = None, device: str = "cpu") -> Any:
+def make_torchrl_env(
+    config: SearchConfig, seed: int | None = None, device: str = "cpu", reward_scale: float = 1.0
+) -> Any:
     """The search world as a TorchRL env (see :func:`~sb3_mprs.baselines.benchmarl_bridge.backend.build_torchrl_env`).
 
     :param config: the world
     :param seed: seed of the first reset (later resets continue the env's generator)
     :param device: TorchRL device
+    :param reward_scale: factor on every UAV's reward
+        (:class:`~sb3_mprs.baselines.benchmarl_bridge.LocalObservationEnv`)
     :return: a ``torchrl.envs.PettingZooWrapper`` with one group ``"agents"`` and a ``"state"`` entry
-    :raises ImportError: the ``benchmarl`` extra is not installed
+    :raises TypeError: ``reward_scale`` is not a real number
+    :raises ValueError: ``reward_scale`` is not finite or not above 0
+    :raises ImportError: the ``benchmarl`` extra is not installed (after the argument checks)
     """
+    scale = check_reward_scale(reward_scale)
     require_benchmarl()
     from sb3_mprs.baselines.benchmarl_bridge import backend
 
-    return backend.build_torchrl_env(config, seed=seed, device=device)
+    return backend.build_torchrl_env(config, seed=seed, device=device, reward_scale=scale)

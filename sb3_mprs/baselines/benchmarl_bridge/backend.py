@@ -28,6 +28,12 @@ frames) fills ~10 GB; set ``off_policy_memory_size`` for long runs (a buffer tha
 refused before training, :func:`~sb3_mprs.baselines.benchmarl_bridge.budget.check_replay_memory`). Change
 anything else through
 ``experiment_overrides`` / ``algorithm_overrides`` / ``model_overrides``.
+
+``reward_scale`` is not a BenchMARL config field but the task's: :func:`make_task` puts it in the task's
+config and every env copy :class:`UAVSearchTask` builds trains on the rewards times it. BenchMARL's logs of
+the collected rewards (``collection/...reward...`` in the CSV) are then in scaled units. The policy handed
+to ``on_eval`` (:class:`PeriodicEvaluation`) and the one returned are only actors: scored with
+:func:`~sb3_mprs.evaluation.evaluate`, as the experiments do, they play a world of their own, unscaled.
 """
 
 from __future__ import annotations
@@ -50,7 +56,12 @@ from sb3_mprs.baselines.benchmarl_bridge import budget as _budget
 from sb3_mprs.baselines.benchmarl_bridge.availability import missing_extra_message
 from sb3_mprs.baselines.benchmarl_bridge.budget import FrameBudget, frame_budget
 from sb3_mprs.baselines.benchmarl_bridge.env import GROUP, LocalObservationEnv, env_seeds
-from sb3_mprs.baselines.benchmarl_bridge.options import ALGORITHM_CONFIGS, apply_overrides, resolve_model_overrides
+from sb3_mprs.baselines.benchmarl_bridge.options import (
+    ALGORITHM_CONFIGS,
+    apply_overrides,
+    check_reward_scale,
+    resolve_model_overrides,
+)
 from sb3_mprs.baselines.benchmarl_bridge.policy import BenchMARLPolicy
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.envs.uav_search import UAVSearchEnv
@@ -69,16 +80,19 @@ except Exception as err:  # an ImportError, or e.g. a torchvision built for anot
 
 
 # --------------------------------------------------------------------------- the env and the task
-def build_torchrl_env(config: SearchConfig, seed: int | None = None, device: Any = "cpu") -> PettingZooWrapper:
+def build_torchrl_env(
+    config: SearchConfig, seed: int | None = None, device: Any = "cpu", reward_scale: float = 1.0
+) -> PettingZooWrapper:
     """The search world as a TorchRL env: ``PettingZooWrapper`` over :class:`LocalObservationEnv`.
 
     :param config: the world
     :param seed: seed of the first reset (later resets continue the env's generator)
     :param device: TorchRL device
+    :param reward_scale: factor on every UAV's reward (:class:`LocalObservationEnv`)
     :return: a ``PettingZooWrapper`` with one group ``"agents"`` and a ``"state"`` entry
     """
     return PettingZooWrapper(
-        env=LocalObservationEnv(UAVSearchEnv(config)),
+        env=LocalObservationEnv(UAVSearchEnv(config), reward_scale=reward_scale),
         categorical_actions=True,
         return_state=True,
         group_map=MarlGroupMapType.ALL_IN_ONE_GROUP,
@@ -88,23 +102,31 @@ def build_torchrl_env(config: SearchConfig, seed: int | None = None, device: Any
 
 
 class UAVSearchTask(PettingZooClass):
-    """BenchMARL task for :class:`~sb3_mprs.envs.UAVSearchEnv`; ``config = {"search": SearchConfig}``.
+    """BenchMARL task for :class:`~sb3_mprs.envs.UAVSearchEnv`: ``{"search": SearchConfig, "reward_scale": float}``.
 
     Discrete actions, a global state, no rendering; episodes are truncated at
-    ``SearchConfig.max_steps`` by the env itself. Build one with :func:`make_task`.
+    ``SearchConfig.max_steps`` by the env itself. Every env copy trains on the rewards times
+    ``reward_scale`` (:attr:`reward_scale`; a config without it, as in the ``config.pkl`` of a run saved
+    before the scale existed, means 1). Build one with :func:`make_task`.
     """
+
+    @property
+    def reward_scale(self) -> float:
+        """The factor on the training rewards of every env copy: ``config["reward_scale"]``, 1 when it is absent."""
+        return float(self.config.get("reward_scale", 1.0))
 
     def get_env_fun(
         self, num_envs: int, continuous_actions: bool, seed: int | None, device: Any
     ) -> Callable[[], PettingZooWrapper]:
         search: SearchConfig = self.config["search"]
+        scale = self.reward_scale
         base = 0 if seed is None else seed
         counter = iter(range(1 << 62))
 
         def make() -> PettingZooWrapper:
             # every copy BenchMARL builds from this function gets its own seed
             k = next(counter)
-            return build_torchrl_env(search, seed=env_seeds(base, k + 1)[k], device=device)
+            return build_torchrl_env(search, seed=env_seeds(base, k + 1)[k], device=device, reward_scale=scale)
 
         return make
 
@@ -128,13 +150,19 @@ class UAVSearchTask(PettingZooClass):
         return "sb3_mprs"
 
 
-def make_task(config: SearchConfig) -> UAVSearchTask:
+def make_task(config: SearchConfig, reward_scale: float = 1.0) -> UAVSearchTask:
     """The :class:`UAVSearchTask` of a world, named ``UAV_SEARCH_<n_uavs>V<n_targets>``.
 
     :param config: the world
-    :return: the task
+    :param reward_scale: factor on the training rewards of every env copy (a finite number > 0)
+    :return: the task, with ``config = {"search": config, "reward_scale": reward_scale}``
+    :raises TypeError: ``reward_scale`` is not a real number
+    :raises ValueError: ``reward_scale`` is not finite or not above 0
     """
-    return UAVSearchTask(name=f"UAV_SEARCH_{config.n_uavs}V{config.n_targets}", config={"search": config})
+    scale = check_reward_scale(reward_scale)
+    return UAVSearchTask(
+        name=f"UAV_SEARCH_{config.n_uavs}V{config.n_targets}", config={"search": config, "reward_scale": scale}
+    )
 
 
 # --------------------------------------------------------------------------- acting
@@ -304,6 +332,7 @@ def train(
     on_eval: Callable[[BenchMARLPolicy, int], None] | None = None,
     eval_every: int = 0,
     callbacks: Sequence[Callback] = (),
+    reward_scale: float = 1.0,
 ) -> BenchMARLPolicy:
     """Run BenchMARL's ``Experiment``: the body of ``train_benchmarl``, whose arguments it takes, checked.
 
@@ -338,7 +367,7 @@ def train(
     start = time.perf_counter()
     try:
         experiment = Experiment(
-            task=make_task(config),
+            task=make_task(config, reward_scale),
             algorithm_config=algorithm_config,
             model_config=model_config,
             seed=seed,

@@ -12,8 +12,13 @@ needed.
   state feeds QMIX's mixer and the MASAC / MAPPO critics (BenchMARL uses the state whenever the
   task has one).
 - Episodes are truncated at ``SearchConfig.max_steps`` by the env itself.
-- Rewards are the env's per-UAV base rewards (no shaping). QMIX trains on one team reward, which
-  BenchMARL forms as the *mean* over agents (``QmixConfig.process_batch``): the global return / n_uavs.
+- Rewards are the env's per-UAV base rewards (no shaping), times ``reward_scale`` (default 1: as the
+  env gives them). QMIX trains on one team reward, which BenchMARL forms as the *mean* over agents
+  (``QmixConfig.process_batch``): the global return / n_uavs.
+- The scale is for training only: it changes what BenchMARL learns from (and logs as collected
+  rewards), not the world. The infos (``global_return``, detections, ...) pass through unscaled, and
+  the trained actor is scored by :func:`~sb3_mprs.evaluation.evaluate` on a
+  :class:`~sb3_mprs.envs.UAVSearchEnv` of its own, so the reported returns are in the world's units.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from sb3_mprs._validation import check_int
+from sb3_mprs.baselines.benchmarl_bridge.options import check_reward_scale
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.envs.uav_search import UAVSearchEnv
 
@@ -38,14 +44,21 @@ class LocalObservationEnv(ParallelEnv):
     TorchRL would turn the ``Dict`` observation into a nested spec that BenchMARL's MLP concatenates,
     which would hand the global state to the actors; here the actor sees ``obs["local"]`` and the
     global state is reached through :meth:`state` / :attr:`state_space` (for QMIX's mixer and the
-    centralised critics). Everything else (agents, actions, rewards, infos) passes through.
+    centralised critics). Every UAV's reward is multiplied by ``reward_scale``; everything else (agents,
+    actions, terminations, truncations, infos) passes through.
 
     :param env: the search world
+    :param reward_scale: factor on every UAV's reward, for training (a finite number > 0; 1: the env's
+        rewards). The scale reaches only what the learner sees: the infos, and
+        :func:`~sb3_mprs.evaluation.evaluate` on the world itself, stay in the world's units
+    :raises TypeError: ``reward_scale`` is not a real number
+    :raises ValueError: ``reward_scale`` is not finite or not above 0
     """
 
     metadata = UAVSearchEnv.metadata
 
-    def __init__(self, env: UAVSearchEnv) -> None:
+    def __init__(self, env: UAVSearchEnv, reward_scale: float = 1.0) -> None:
+        self.reward_scale = check_reward_scale(reward_scale)
         self.env = env
         self.possible_agents = list(env.possible_agents)
         self.state_space = env.state_space
@@ -74,7 +87,8 @@ class LocalObservationEnv(ParallelEnv):
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         obs, rewards, terms, truncs, infos = self.env.step({a: int(np.asarray(u).item()) for a, u in actions.items()})
-        return {a: o["local"] for a, o in obs.items()}, rewards, terms, truncs, infos
+        scaled = {a: r * self.reward_scale for a, r in rewards.items()}
+        return {a: o["local"] for a, o in obs.items()}, scaled, terms, truncs, infos
 
     def state(self) -> np.ndarray:
         return self.env.state()

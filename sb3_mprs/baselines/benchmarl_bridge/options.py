@@ -10,6 +10,9 @@ BenchMARL's ``ExperimentConfig``, the algorithm's config (``QmixConfig``, ``Masa
 ``MlpConfig``'s class fields (:data:`MODEL_CLASS_FIELDS`: ``layer_class``, ``activation_class``,
 ``norm_class``) also take the name of a ``torch.nn`` module, e.g. ``"ReLU"``
 (:func:`resolve_model_overrides`), so that a JSON override (a spec, the command line) can set them.
+
+:func:`check_reward_scale` is the one check of the training-reward scale, wherever it is given (the env
+view, ``train_benchmarl``, the specs).
 """
 
 from __future__ import annotations
@@ -17,8 +20,9 @@ from __future__ import annotations
 import dataclasses
 import numbers
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, cast
 
+from sb3_mprs._validation import check_real
 from sb3_mprs.baselines.benchmarl_bridge.availability import benchmarl_available
 
 BENCHMARL_ALGORITHMS = ("qmix", "masac", "mappo")
@@ -32,6 +36,22 @@ BUDGET_FIELDS = ("max_n_frames", "max_n_iters")
 
 MODEL_CLASS_FIELDS = ("layer_class", "activation_class", "norm_class")
 """``MlpConfig`` fields that hold a ``torch.nn`` module class; an override may name one (``"ReLU"``)."""
+
+
+def check_reward_scale(value: Any, name: str = "reward_scale") -> float:
+    """``value`` checked as the factor on every UAV's training reward: a finite real number above 0.
+
+    >>> check_reward_scale(1)
+    1.0
+
+    :param value: the scale
+    :param name: how the message names it (``"RunSpec.benchmarl_reward_scale"``)
+    :return: ``float(value)`` (an int such as ``1`` is the same scale as ``1.0``)
+    :raises TypeError: not a real number (``bool`` included)
+    :raises ValueError: NaN, infinite, or not above 0 (a scale of 0 would erase the rewards, a negative one turn
+        them into costs)
+    """
+    return cast(float, check_real(name, value, 0, low_open=True))  # not None: allow_none is off
 
 
 def check_experiment_overrides(overrides: Mapping[str, Any] | None) -> dict[str, Any]:
