@@ -30,6 +30,8 @@ fields, ``--algo`` :class:`~sb3_mprs.MPRSPPO` arguments, ``--shaping``
 ``ExperimentConfig`` fields, ``--benchmarl-algo`` the algorithm's config (``QmixConfig``,
 ``MasacConfig``; ``[ALGO.]KEY=VALUE``, e.g. ``masac.alpha_init=0.1``) and ``--benchmarl-model``
 ``MlpConfig`` fields; values are JSON (``--env grid_size=6 motion=uniform``, ``--benchmarl lr=0.0003``).
+``--benchmarl-reward-scale FLOAT`` multiplies the training rewards of the ``qmix``/``masac`` runs (their
+evaluations stay in the world's units).
 ``reproduce --scenario-budget SCENARIO=AGENT_STEPS ...`` gives scenarios their own budgets (``fig12`` scales
 2v3's and 6v9's from 4v6's ``--budget`` by their number of UAVs unless ``--no-scale-budgets``).
 """
@@ -53,7 +55,7 @@ import tyro
 from tyro.conf import Positional
 
 from sb3_mprs._validation import check_bool, check_int, check_real
-from sb3_mprs.baselines.benchmarl_bridge import check_algorithm_overrides, check_model_overrides
+from sb3_mprs.baselines.benchmarl_bridge import check_algorithm_overrides, check_model_overrides, check_reward_scale
 from sb3_mprs.baselines.benchmarl_bridge import check_experiment_overrides as check_benchmarl_overrides
 from sb3_mprs.experiments import methods
 from sb3_mprs.experiments.spec import (
@@ -321,6 +323,8 @@ class Train:
     """BenchMARL algorithm config fields for qmix/masac (QmixConfig, MasacConfig), KEY=VALUE (masac: alpha_init, discrete_target_entropy_weight, coupled_discrete_values, ...)"""  # noqa: E501
     benchmarl_model: tuple[str, ...] = ()
     """BenchMARL MlpConfig fields for qmix/masac, KEY=VALUE (num_cells=[64,64], activation_class=ReLU, ...)"""
+    benchmarl_reward_scale: float = 1.0
+    """factor on every UAV's training reward for qmix/masac (> 0; e.g. 0.1 for smaller Q-targets); the evaluations are unscaled, in the world's units"""  # noqa: E501
     final_eval_episodes: int | None = None
     """episodes of one more evaluation of the trained model after training (more than --eval-episodes); None: the last evaluation is the final one"""  # noqa: E501
     overwrite: bool = False
@@ -353,10 +357,12 @@ class Train:
         takes = methods.get(self.method).kind.overrides
         if (self.algo or self.shaping) and "algo_overrides" not in takes:
             raise ValueError(f"--algo and --shaping apply to the SB3 methods, not to {self.method!r}")
+        scale = check_reward_scale(self.benchmarl_reward_scale, "--benchmarl-reward-scale")
         for option, given in (
             ("--benchmarl", self.benchmarl),
             ("--benchmarl-algo", self.benchmarl_algo),
             ("--benchmarl-model", self.benchmarl_model),
+            ("--benchmarl-reward-scale", scale != 1.0),
         ):
             if given and "benchmarl_overrides" not in takes:
                 raise ValueError(
@@ -382,6 +388,7 @@ class Train:
                 parse_overrides(self.benchmarl_model, "--benchmarl-model"), "--benchmarl-model"
             ),
             final_eval_episodes=self.final_eval_episodes,
+            benchmarl_reward_scale=scale,
         )
 
 
@@ -504,6 +511,8 @@ class Reproduce:
     """BenchMARL algorithm config fields, ALGO.KEY=VALUE (masac.alpha_init=0.1, masac.discrete_target_entropy_weight=0.5, qmix.mixing_embed_dim=64; ALGO. may be left out when the runs hold one BenchMARL method): new runs of that algorithm, other ids"""  # noqa: E501
     benchmarl_model: tuple[str, ...] = ()
     """BenchMARL MlpConfig fields for the qmix/masac runs, KEY=VALUE (num_cells=[64,64], activation_class=ReLU): new runs, other ids"""  # noqa: E501
+    benchmarl_reward_scale: float = 1.0
+    """factor on every UAV's training reward for the qmix/masac runs only (> 0; e.g. 0.1 for smaller Q-targets); their evaluations are unscaled, so the report is in the world's units; not 1: new runs, other ids"""  # noqa: E501
     checkpoint_every: int | None = None
     """agent-steps between checkpoints of a learned run (a killed run resumes from the last); None: budget / 20"""
     wait: bool = True
@@ -533,10 +542,12 @@ class Reproduce:
         """The :class:`~sb3_mprs.experiments.ExperimentSpec`."""
         chosen = EXPERIMENTS[self.target].methods if self.methods is None else self.methods
         algorithms = tuple(m for m in chosen if m in BENCHMARL_METHODS)
+        scale = check_reward_scale(self.benchmarl_reward_scale, "--benchmarl-reward-scale")
         for option, given in (
             ("--benchmarl", self.benchmarl),
             ("--benchmarl-algo", self.benchmarl_algo),
             ("--benchmarl-model", self.benchmarl_model),
+            ("--benchmarl-reward-scale", scale != 1.0),
         ):
             if given and not algorithms:
                 raise ValueError(
@@ -574,6 +585,7 @@ class Reproduce:
             benchmarl_model_overrides=check_model_overrides(
                 parse_overrides(self.benchmarl_model, "--benchmarl-model"), "--benchmarl-model"
             ),
+            benchmarl_reward_scale=scale,
             **extra,
         )
 

@@ -101,6 +101,23 @@ def test_help_exits_0(argv, capsys):
             ["--benchmarl-model['activation_class'] must name a torch.nn module class", "got 'Relu'"],
         ),
         (
+            ["train", "--method", "mprs", "--benchmarl-reward-scale", "0.1"],
+            ["--benchmarl-reward-scale applies to the BenchMARL methods (qmix, masac), not to 'mprs'"],
+        ),
+        (
+            ["reproduce", "table5", "--benchmarl-reward-scale", "0.1"],
+            ["--benchmarl-reward-scale applies to the qmix/masac runs, and table5 runs none of them"],
+        ),
+        (
+            ["train", "--method", "masac", "--benchmarl-reward-scale", "0"],
+            ["--benchmarl-reward-scale must be a finite number in (0, inf), got 0.0"],
+        ),
+        (
+            ["reproduce", "table3", "--benchmarl-reward-scale", "nan"],
+            ["--benchmarl-reward-scale must be a finite number in (0, inf), got nan"],
+        ),
+        (["train", "--method", "qmix", "--benchmarl-reward-scale", "small"], ["--benchmarl-reward-scale", "small"]),
+        (
             ["train", "--final-eval-episodes", "20"],
             ["RunSpec.final_eval_episodes must be None or an int in [21, inf) (more than eval_episodes=20", "got 20"],
         ),
@@ -164,6 +181,28 @@ def test_benchmarl_algorithm_and_model_overrides_reach_their_runs():
     assert dict(only.benchmarl_algorithm_overrides) == {"masac": {"alpha_init": 0.1}}
     train = cli.Train(method="masac", benchmarl_algo=("coupled_discrete_values=false", "masac.alpha_init=0.5"))
     assert train.run_spec().benchmarl_algorithm_overrides == {"coupled_discrete_values": False, "alpha_init": 0.5}
+
+
+def test_benchmarl_reward_scale_reaches_only_the_benchmarl_runs():
+    """--benchmarl-reward-scale is parsed into the specs: new qmix/masac runs, every other id unchanged."""
+    default = {r.method: r for r in cli.Reproduce("table3").experiment_spec().runs() if r.seed == 0}
+    args, code = cli._parse(["reproduce", "table3", "--benchmarl-reward-scale", "0.1"])
+    assert code is None and args.benchmarl_reward_scale == 0.1
+    spec = args.experiment_spec()
+    assert spec.benchmarl_reward_scale == 0.1
+    tuned = {r.method: r for r in spec.runs() if r.seed == 0}
+    for method in ("mprs", "none", "scanline", "greedy", "oracle"):
+        assert tuned[method].run_id == default[method].run_id and tuned[method].benchmarl_reward_scale == 1.0
+    for method in ("qmix", "masac"):
+        assert tuned[method].benchmarl_reward_scale == 0.1 and tuned[method].run_id != default[method].run_id
+    # 1 is the default: the same runs as without the option
+    args, _ = cli._parse(["reproduce", "table3", "--benchmarl-reward-scale", "1"])
+    assert [r.run_id for r in args.experiment_spec().runs()] == [
+        r.run_id for r in cli.Reproduce("table3").experiment_spec().runs()
+    ]
+    args, code = cli._parse(["train", "--method", "masac", "--benchmarl-reward-scale", "0.02"])
+    assert code is None and args.run_spec().benchmarl_reward_scale == 0.02
+    assert cli.Train(method="masac").run_spec() == cli.Train(method="masac", benchmarl_reward_scale=1).run_spec()
 
 
 def test_final_eval_episodes_reaches_every_run():

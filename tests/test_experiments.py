@@ -190,6 +190,57 @@ def test_experiment_spec_benchmarl_algorithm_overrides_are_per_algorithm():
         tiny(final_eval_episodes=1)
 
 
+def test_benchmarl_reward_scale_is_a_benchmarl_run_field():
+    """The default keeps every id; a scale makes new BenchMARL runs only; ``1`` and ``1.0`` are one spec."""
+    from sb3_mprs.experiments.report.header import header_lines
+
+    masac = {"method": "masac", "algo_overrides": {}}
+    plain = tiny_run(**masac)
+    assert plain.benchmarl_reward_scale == 1.0 and "benchmarl_reward_scale" not in plain.to_dict()
+    assert tiny_run(**masac, benchmarl_reward_scale=1).run_id == tiny_run(**masac, benchmarl_reward_scale=1.0).run_id
+    assert tiny_run(**masac, benchmarl_reward_scale=1).run_id == plain.run_id
+    scaled = tiny_run(**masac, benchmarl_reward_scale=2)
+    assert type(scaled.benchmarl_reward_scale) is float and scaled.to_dict()["benchmarl_reward_scale"] == 2.0
+    assert scaled.run_id == tiny_run(**masac, benchmarl_reward_scale=2.0).run_id != plain.run_id
+    assert (
+        tiny_run(**masac, benchmarl_reward_scale=np.float64(0.1)).run_id
+        == tiny_run(**masac, benchmarl_reward_scale=0.1).run_id
+    )
+    record = json.loads(json.dumps(scaled.record()))  # spec.json
+    assert RunSpec.from_dict(record) == scaled and RunSpec.from_dict(record).run_id == scaled.run_id
+    # the other kinds take no scale (at 1 it is no setting at all)
+    for other in ({"method": "none"}, {"method": "scanline", "algo_overrides": {}}):
+        with pytest.raises(
+            ValueError,
+            match=rf"RunSpec.benchmarl_reward_scale applies to BenchMARL methods only, got it for '{other['method']}'",
+        ):
+            tiny_run(**other, benchmarl_reward_scale=0.1)
+        tiny_run(**other, benchmarl_reward_scale=1.0)
+    with pytest.raises(
+        ValueError, match=r"RunSpec.benchmarl_reward_scale must be a finite number in \(0, inf\), got -2"
+    ):
+        tiny_run(**masac, benchmarl_reward_scale=-2)
+    with pytest.raises(TypeError, match=r"RunSpec.benchmarl_reward_scale must be a finite number .*got '0.1' \(str\)"):
+        tiny_run(**masac, benchmarl_reward_scale="0.1")
+    # an experiment hands it to its BenchMARL runs only, and lists it among its overrides
+    before = {r.method: r.run_id for r in tiny(methods=("masac", "qmix", "none", "scanline"), seeds=1).runs()}
+    spec = tiny(methods=("masac", "qmix", "none", "scanline"), seeds=1, benchmarl_reward_scale=0.1)
+    runs = {r.method: r for r in spec.runs()}
+    assert runs["masac"].benchmarl_reward_scale == runs["qmix"].benchmarl_reward_scale == 0.1
+    assert runs["none"].benchmarl_reward_scale == runs["scanline"].benchmarl_reward_scale == 1.0
+    assert {m for m in before if runs[m].run_id != before[m]} == {"masac", "qmix"}
+    assert spec.to_dict()["benchmarl_reward_scale"] == 0.1 and "benchmarl_reward_scale" not in tiny().to_dict()
+    assert dict(spec.labelled_overrides())["BenchMARL task"] == {"reward_scale": 0.1}
+    assert dict(tiny().labelled_overrides())["BenchMARL task"] == {}
+    assert tiny(benchmarl_reward_scale=1).to_dict() == tiny().to_dict()
+    header = "\n".join(header_lines(spec, Path("nowhere"), None))
+    assert "BenchMARL task {'reward_scale': 0.1}" in header
+    with pytest.raises(
+        ValueError, match=r"ExperimentSpec.benchmarl_reward_scale must be a finite number in \(0, inf\)"
+    ):
+        tiny(benchmarl_reward_scale=0)
+
+
 def test_experiment_spec_validation():
     with pytest.raises(ValueError, match=r"ExperimentSpec.methods: unknown method 'foo'"):
         experiment("table3", methods=("mprs", "foo"))
@@ -481,10 +532,11 @@ def test_benchmarl_runs_use_the_bridge(monkeypatch, tmp_path):
         model_overrides,
         on_eval,
         eval_every,
+        reward_scale,
     ):
         # the bridge calls on_eval before training, then on its schedule (here: every batch of 1000)
         calls.append((algorithm, agent_steps, seed, eval_every))
-        assert algorithm_overrides is None and model_overrides is None
+        assert algorithm_overrides is None and model_overrides is None and reward_scale == 1.0
         policy = RandomPolicy(config, seed=seed)
         for step in (0, 1000, 2000, 3000):
             on_eval(policy, step)
@@ -509,7 +561,9 @@ def test_benchmarl_runs_get_their_algorithm_and_model_overrides_and_a_final_eval
     calls = {}
 
     def fake_train(algorithm, config, agent_steps, seed, save_dir, **kwargs):
-        calls[algorithm] = {k: kwargs[k] for k in ("experiment_overrides", "algorithm_overrides", "model_overrides")}
+        calls[algorithm] = {
+            k: kwargs[k] for k in ("experiment_overrides", "algorithm_overrides", "model_overrides", "reward_scale")
+        }
         policy = RandomPolicy(config, seed=seed)
         for step in (0, 1000, 2000):
             kwargs["on_eval"](policy, step)
@@ -524,6 +578,7 @@ def test_benchmarl_runs_get_their_algorithm_and_model_overrides_and_a_final_eval
         benchmarl_algorithm_overrides={"masac": {"alpha_init": 0.1, "discrete_target_entropy_weight": 0.5}},
         benchmarl_model_overrides={"num_cells": [32]},
         final_eval_episodes=3,
+        benchmarl_reward_scale=0.1,
     )
     result = run_experiment(spec, tmp_path, workers=0, progress=False)
     assert calls == {
@@ -531,11 +586,13 @@ def test_benchmarl_runs_get_their_algorithm_and_model_overrides_and_a_final_eval
             "experiment_overrides": {"lr": 1e-4},
             "algorithm_overrides": {"alpha_init": 0.1, "discrete_target_entropy_weight": 0.5},
             "model_overrides": {"num_cells": [32]},
+            "reward_scale": 0.1,
         },
         "qmix": {
             "experiment_overrides": {"lr": 1e-4},
             "algorithm_overrides": None,
             "model_overrides": {"num_cells": [32]},
+            "reward_scale": 0.1,
         },
     }
     for method in ("masac", "qmix"):

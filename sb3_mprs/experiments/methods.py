@@ -7,7 +7,8 @@ tests a kind's name:
 - :data:`LEARNED`: trained by :class:`~sb3_mprs.MPRSPPO` (SB3), its policy is ``runs/<id>/model.zip``, it takes
   ``algo_overrides`` and ``shaping_overrides``;
 - :data:`BENCHMARL`: trained by BenchMARL (optional extra), its policy is ``runs/<id>/benchmarl/``, it takes
-  ``benchmarl_overrides``, ``benchmarl_algorithm_overrides`` and ``benchmarl_model_overrides``;
+  ``benchmarl_overrides``, ``benchmarl_algorithm_overrides``, ``benchmarl_model_overrides`` and
+  ``benchmarl_reward_scale``;
 - :data:`HEURISTIC`: not trained (evaluated once), its policy is rebuilt from the spec.  One of them,
   ``"oracle"``, is a privileged ceiling (it sees the targets; :data:`CEILINGS`).
 
@@ -49,8 +50,9 @@ class Kind:
     :param name: the value of the rows' ``kind`` column (``"learned"``, ``"benchmarl"``, ``"heuristic"``)
     :param label: how messages name the family (``"learned"``, ``"BenchMARL"``, ``"heuristic"``)
     :param trained: runs are trained (they have a budget, a learning curve and a saved model)
-    :param overrides: the :class:`~sb3_mprs.experiments.RunSpec` override fields its runs take
-        (``env_overrides`` is for every kind and not listed)
+    :param overrides: the :class:`~sb3_mprs.experiments.RunSpec` fields of one kind that its runs take: the
+        overrides and settings such as ``benchmarl_reward_scale`` (``env_overrides`` is for every kind and not
+        listed); a run of another kind must leave them at their defaults
     :param cooperative: a trained model of this kind can fly part of a team (Table 6)
     """
 
@@ -210,7 +212,11 @@ class _BenchMARL(Kind):
     def run(
         self, spec: RunSpec, directory: Path, tensorboard: bool, progress: bool, checkpoint_every: int | None = None
     ) -> tuple[Rows, Any]:
-        """Train with BenchMARL, evaluated on the run's schedule during training as the SB3 runs are."""
+        """Train with BenchMARL, evaluated on the run's schedule during training as the SB3 runs are.
+
+        The evaluations (:func:`evaluate_once`) play the world itself, not the env copies BenchMARL trains on:
+        with a ``benchmarl_reward_scale`` the rows are still in the world's units.
+        """
         from sb3_mprs.baselines import benchmarl_bridge
 
         rows: Rows = []
@@ -229,6 +235,7 @@ class _BenchMARL(Kind):
             model_overrides=dict(spec.benchmarl_model_overrides) or None,
             on_eval=on_eval,
             eval_every=spec.eval_every,
+            reward_scale=spec.benchmarl_reward_scale,
         )
         return rows, policy
 
@@ -260,7 +267,12 @@ BENCHMARL: Kind = _BenchMARL(
     "benchmarl",
     "BenchMARL",
     trained=True,
-    overrides=("benchmarl_overrides", "benchmarl_algorithm_overrides", "benchmarl_model_overrides"),
+    overrides=(
+        "benchmarl_overrides",
+        "benchmarl_algorithm_overrides",
+        "benchmarl_model_overrides",
+        "benchmarl_reward_scale",
+    ),
 )
 """BenchMARL algorithms (optional extra ``sb3_mprs[benchmarl]``; skipped when it is not installed)."""
 HEURISTIC: Kind = _Heuristic("heuristic", "heuristic", trained=False)

@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from sb3_mprs._validation import check_choice, check_int
-from sb3_mprs.baselines.benchmarl_bridge.options import ALGORITHM_CONFIGS
+from sb3_mprs.baselines.benchmarl_bridge.options import ALGORITHM_CONFIGS, check_reward_scale
 from sb3_mprs.envs.config import SCENARIOS, SearchConfig, make_config
 from sb3_mprs.experiments import methods as registry
 from sb3_mprs.shaping.config import PRESETS, ShapingConfig
@@ -96,12 +96,13 @@ def method_kind(method: str) -> str:
 
 
 _SEED_MAX = 2**31 - 1
-_RUN_OVERRIDES = (  # env_overrides: every kind
+_RUN_OVERRIDES = (  # env_overrides: every kind; a kind that does not take one refuses it unless at its default
     "algo_overrides",
     "shaping_overrides",
     "benchmarl_overrides",
     "benchmarl_algorithm_overrides",
     "benchmarl_model_overrides",
+    "benchmarl_reward_scale",
 )
 _PER_ALGORITHM = ("benchmarl_algorithm_overrides",)
 """ExperimentSpec fields keyed by BenchMARL method (``{"masac": {...}}``); the RunSpec gets its method's entry."""
@@ -174,7 +175,13 @@ class Overrides(Mapping[str, Any]):
 
 
 LATER_FIELDS = frozenset(
-    {"benchmarl_algorithm_overrides", "benchmarl_model_overrides", "final_eval_episodes", "scenario_budgets"}
+    {
+        "benchmarl_algorithm_overrides",
+        "benchmarl_model_overrides",
+        "final_eval_episodes",
+        "scenario_budgets",
+        "benchmarl_reward_scale",
+    }
 )
 """Spec fields (of :class:`RunSpec` or :class:`ExperimentSpec`) added after runs were stored under ids hashed without
 them: ``to_dict`` leaves each one out while it has its default, so every spec that does not set them keeps its run
@@ -277,6 +284,11 @@ class RunSpec:
         evaluations' episodes come first), more than ``eval_episodes``; it is the run's last row, at the
         same ``timesteps`` as the last periodic one. A heuristic's or a cooperation run's single
         evaluation plays this many episodes instead of ``eval_episodes``
+    :param benchmarl_reward_scale: factor on every UAV's training reward (a finite number > 0; 1: the world's
+        rewards), BenchMARL methods only
+        (:func:`~sb3_mprs.baselines.benchmarl_bridge.train_benchmarl`'s ``reward_scale``). The evaluations play
+        the world itself, so the rows are in its units whatever the scale. Stored as a ``float``: ``1`` and
+        ``1.0`` are the same spec
 
     The fields after ``benchmarl_overrides`` came after the first runs were stored: :meth:`to_dict` (and
     so :attr:`run_id`) leaves each of them out while it has its default, so a spec that does not set
@@ -300,6 +312,7 @@ class RunSpec:
     benchmarl_algorithm_overrides: Mapping[str, Any] = Overrides()
     benchmarl_model_overrides: Mapping[str, Any] = Overrides()
     final_eval_episodes: int | None = None
+    benchmarl_reward_scale: float = 1.0
 
     def __post_init__(self) -> None:
         check_choice("RunSpec.method", self.method, METHODS)
@@ -322,8 +335,11 @@ class RunSpec:
             ("benchmarl_model_overrides", None),
         ):
             object.__setattr__(self, name, Overrides.build("RunSpec", name, getattr(self, name), allowed))
+        name = "benchmarl_reward_scale"
+        object.__setattr__(self, name, check_reward_scale(getattr(self, name), f"RunSpec.{name}"))
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
         for name in _RUN_OVERRIDES:
-            if getattr(self, name) and name not in kind.overrides:
+            if getattr(self, name) != defaults[name] and name not in kind.overrides:
                 takers = " and ".join(k.label for k in registry.KINDS if name in k.overrides)
                 raise ValueError(
                     f"RunSpec.{name} applies to {takers} methods only, got it for {self.method!r} ({kind.label})"
@@ -481,7 +497,8 @@ class ExperimentSpec:
     """A grid of runs: every method x scenario x seed (x cooperative count, for Table 6).
 
     The overrides are applied to the runs they concern: ``algo_overrides`` / ``shaping_overrides``
-    to learned methods, ``benchmarl_overrides`` to BenchMARL methods, ``env_overrides`` to all.
+    to learned methods, ``benchmarl_overrides`` (and the other ``benchmarl_*`` fields) to BenchMARL methods,
+    ``env_overrides`` to all.
 
     :param name: experiment name (its results go to ``out_dir/<name>/``)
     :param methods: methods, from :data:`METHODS`
@@ -510,6 +527,8 @@ class ExperimentSpec:
         are evaluated every ``eval_every`` scaled in proportion, so every scenario has as many evaluation
         points (:meth:`budget_of`); each key must be one of the experiment's scenarios. ``fig12`` sets it by
         task size (:func:`scaled_budgets`)
+    :param benchmarl_reward_scale: factor on every UAV's training reward for the BenchMARL runs
+        (:attr:`RunSpec.benchmarl_reward_scale`); their evaluations, and every other run, are unscaled
     """
 
     name: str
@@ -532,6 +551,7 @@ class ExperimentSpec:
     benchmarl_model_overrides: Mapping[str, Any] = Overrides()
     final_eval_episodes: int | None = None
     scenario_budgets: Mapping[str, int] = Overrides()
+    benchmarl_reward_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or not all(c.isalnum() or c in "-_" for c in self.name):
@@ -577,6 +597,8 @@ class ExperimentSpec:
                     f"({', '.join(self.methods)}); drop it, or add {method!r} to the methods"
                 )
         object.__setattr__(self, name, per_algorithm)
+        name = "benchmarl_reward_scale"
+        object.__setattr__(self, name, check_reward_scale(getattr(self, name), f"ExperimentSpec.{name}"))
         check_final_eval_episodes("ExperimentSpec", self.final_eval_episodes, self.eval_episodes)
         check_int("ExperimentSpec.budget", self.budget, 1)
         check_int("ExperimentSpec.eval_every", self.eval_every, 0)
@@ -657,8 +679,9 @@ class ExperimentSpec:
 
         ``[("SearchConfig", env_overrides), ("MPRSPPO", algo_overrides), ("ShapingConfig", shaping_overrides),
         ("BenchMARL ExperimentConfig", benchmarl_overrides), ("BenchMARL QmixConfig", ...),
-        ("BenchMARL MasacConfig", ...), ("BenchMARL MlpConfig", benchmarl_model_overrides)]``, one entry per
-        BenchMARL method of the registry.
+        ("BenchMARL MasacConfig", ...), ("BenchMARL MlpConfig", benchmarl_model_overrides),
+        ("BenchMARL task", {"reward_scale": benchmarl_reward_scale})]``, one entry per BenchMARL method of the
+        registry; the task's entry is empty while the scale is 1.
         """
         out: list[tuple[str, Mapping[str, Any]]] = [
             ("SearchConfig", self.env_overrides),
@@ -669,6 +692,8 @@ class ExperimentSpec:
         for method in BENCHMARL_METHODS:
             out.append((f"BenchMARL {ALGORITHM_CONFIGS[method]}", self.benchmarl_algorithm_overrides.get(method, {})))
         out.append(("BenchMARL MlpConfig", self.benchmarl_model_overrides))
+        scale = self.benchmarl_reward_scale
+        out.append(("BenchMARL task", {} if scale == 1.0 else {"reward_scale": scale}))
         return out
 
     def to_dict(self) -> dict[str, Any]:
