@@ -56,6 +56,9 @@ def group_key(spec: dict[str, Any]) -> tuple[str, ...]:
         overrides.append(f"{spec['method']}.{key}={value}")
     for key, value in sorted((spec.get("benchmarl_model_overrides") or {}).items()):
         overrides.append(f"model.{key}={value}")
+    scale = spec.get("benchmarl_reward_scale", 1.0)  # absent from the spec.json of a run at the default
+    if scale != 1.0:
+        overrides.append(f"reward_scale={scale}")
     return (spec["method"], spec["scenario"], str(spec["budget"]), " ".join(overrides) or "-")
 
 

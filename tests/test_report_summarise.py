@@ -85,3 +85,18 @@ def test_summarise_runs_without_rliable(summarise, tmp_path, monkeypatch, capsys
     assert "IQM detection" not in printed.splitlines()[0]
     assert f"IQM: {stats.RLIABLE_MISSING}: no IQM columns." in printed
     assert stats.RLIABLE_MISSING in (tmp_path / "probes.md").read_text()
+
+
+def test_summarise_runs_groups_by_every_benchmarl_setting(summarise):
+    """A BenchMARL run's algorithm, model and reward-scale settings each make a group of their own."""
+    base = {"method": "masac", "scenario": "4v6", "budget": 1_000_000}
+    assert summarise.group_key(base) == ("masac", "4v6", "1000000", "-")
+    tuned = {
+        **base,
+        "benchmarl_overrides": {"lr": 0.0003},
+        "benchmarl_algorithm_overrides": {"alpha_init": 0.05},
+        "benchmarl_model_overrides": {"num_cells": [64]},
+        "benchmarl_reward_scale": 0.1,
+    }
+    assert summarise.group_key(tuned)[3] == "lr=0.0003 masac.alpha_init=0.05 model.num_cells=[64] reward_scale=0.1"
+    assert summarise.group_key({**base, "benchmarl_reward_scale": 1.0}) == summarise.group_key(base)
