@@ -756,6 +756,28 @@ def test_load_benchmarl_reloads_the_trained_actor(tmp_path: Path) -> None:
 
 
 @requires_benchmarl
+def test_load_benchmarl_reloads_a_run_saved_before_the_reward_scale(tmp_path: Path) -> None:
+    """A ``config.pkl`` whose task config has no ``reward_scale`` (written before it existed) still reloads."""
+    trained = bb.train_benchmarl(
+        "qmix", "2v3", agent_steps=400, seed=1, save_dir=tmp_path, reward_scale=0.5, **WORLD, **TINY
+    )
+    assert trained.save_dir is not None
+    path = trained.save_dir / "config.pkl"
+    with open(path, "rb") as f:
+        saved = [pickle.load(f) for _ in range(8)]  # task, task config, algorithm, model, seed, ...
+    assert saved[1]["reward_scale"] == 0.5 and saved[0].config["reward_scale"] == 0.5
+    for config in (saved[0].config, saved[1]):
+        del config["reward_scale"]  # as before the scale existed: {"search": SearchConfig}
+    with open(path, "wb") as f:
+        for item in saved:
+            pickle.dump(item, f)
+    loaded = bb.load_benchmarl(trained.save_dir)
+    assert loaded.algorithm == "qmix" and loaded.config == trained.config
+    for (name, p), (_, q) in zip(trained.module.named_parameters(), loaded.module.named_parameters(), strict=True):
+        assert bool((p == q).all()), name
+
+
+@requires_benchmarl
 def test_task_and_callback_are_module_level_classes() -> None:
     """BenchMARL pickles the task and the callbacks: they are ordinary classes at their real module path."""
     from sb3_mprs.baselines.benchmarl_bridge import backend
