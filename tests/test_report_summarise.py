@@ -65,6 +65,21 @@ def probe_dir(tmp_path: Path) -> Path:
     return out
 
 
+def test_summarise_runs_groups_by_every_benchmarl_setting(summarise):
+    """A BenchMARL run's algorithm, model and reward-scale settings each make a group of their own."""
+    base = {"method": "masac", "scenario": "4v6", "budget": 1_000_000}
+    assert summarise.group_key(base) == ("masac", "4v6", "1000000", "-")
+    tuned = {
+        **base,
+        "benchmarl_overrides": {"lr": 0.0003},
+        "benchmarl_algorithm_overrides": {"alpha_init": 0.05},
+        "benchmarl_model_overrides": {"num_cells": [64]},
+        "benchmarl_reward_scale": 0.1,
+    }
+    assert summarise.group_key(tuned)[3] == "lr=0.0003 masac.alpha_init=0.05 model.num_cells=[64] reward_scale=0.1"
+    assert summarise.group_key({**base, "benchmarl_reward_scale": 1.0}) == summarise.group_key(base)
+
+
 def test_summarise_runs_takes_the_final_row_and_adds_the_iqm(summarise, tmp_path):
     pytest.importorskip("rliable")
     text = summarise.table(summarise.finished_runs(probe_dir(tmp_path)), "none")
@@ -85,18 +100,3 @@ def test_summarise_runs_without_rliable(summarise, tmp_path, monkeypatch, capsys
     assert "IQM detection" not in printed.splitlines()[0]
     assert f"IQM: {stats.RLIABLE_MISSING}: no IQM columns." in printed
     assert stats.RLIABLE_MISSING in (tmp_path / "probes.md").read_text()
-
-
-def test_summarise_runs_groups_by_every_benchmarl_setting(summarise):
-    """A BenchMARL run's algorithm, model and reward-scale settings each make a group of their own."""
-    base = {"method": "masac", "scenario": "4v6", "budget": 1_000_000}
-    assert summarise.group_key(base) == ("masac", "4v6", "1000000", "-")
-    tuned = {
-        **base,
-        "benchmarl_overrides": {"lr": 0.0003},
-        "benchmarl_algorithm_overrides": {"alpha_init": 0.05},
-        "benchmarl_model_overrides": {"num_cells": [64]},
-        "benchmarl_reward_scale": 0.1,
-    }
-    assert summarise.group_key(tuned)[3] == "lr=0.0003 masac.alpha_init=0.05 model.num_cells=[64] reward_scale=0.1"
-    assert summarise.group_key({**base, "benchmarl_reward_scale": 1.0}) == summarise.group_key(base)
