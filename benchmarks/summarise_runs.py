@@ -65,12 +65,12 @@ OTHER_OVERRIDES = (
 
 
 def world_key(spec: dict[str, Any]) -> tuple[str, ...] | None:
-    """``(scenario, budget, env overrides)`` of a run without other overrides (:data:`OTHER_OVERRIDES`), else ``None``.
+    """``(scenario, budget, env overrides)`` of a run without other overrides (:data:`OTHER_OVERRIDES`, a reward scale).
 
     :param spec: a run's ``spec.json``
     :return: the run's world, or ``None`` for a run that also changes how its method trains
     """
-    if any(spec.get(field) for field in OTHER_OVERRIDES):
+    if any(spec.get(field) for field in OTHER_OVERRIDES) or spec.get("benchmarl_reward_scale", 1.0) != 1.0:
         return None
     env = " ".join(f"{k}={v}" for k, v in sorted((spec.get("env_overrides") or {}).items())) or "-"
     return (spec["scenario"], str(spec["budget"]), env)

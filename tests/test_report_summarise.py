@@ -118,6 +118,7 @@ def test_world_pairs_compare_each_probe_with_the_reference_in_its_own_world(summ
         write_final(out, f"mprs-p{seed}", "mprs", seed, d, paper)
         # other overrides are not a world of their own: never paired
         write_final(out, f"mprs-x{seed}", "mprs", seed, 0.99, paper, shaping_overrides={"scale": 2.0})
+        write_final(out, f"qmix-x{seed}", "qmix", seed, 0.99, paper, benchmarl_reward_scale=0.1)
     write_run(out, "greedy-s0", "greedy", 0, [{"timesteps": 0, "detection_rate": 0.9, "global_return": 90.0}])
     rows = [
         line.split(" | ")
