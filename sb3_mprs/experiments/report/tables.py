@@ -251,16 +251,20 @@ def scale_table(rows: Sequence[Mapping[str, Any]], methods: Sequence[str] = ("mp
 
 
 def _versus(finals: Sequence[Mapping[str, Any]], ref: Sequence[Mapping[str, Any]]) -> list[str]:
-    """Δ detection (pp), its Welch p, Δ return (%), its Welch p: ``finals`` against ``ref``."""
-    out = []
-    for metric in ("detection_rate", "global_return"):
-        x, y = [float(r[metric]) for r in finals], [float(r[metric]) for r in ref]
-        diff = (
-            100.0 * (np.mean(x) - np.mean(y)) if metric == "detection_rate" else 100.0 * (np.mean(x) / np.mean(y) - 1)
-        )
-        p = welch_p(x, y)
-        out += [f"{diff:+.1f}" if metric == "detection_rate" else f"{diff:+.2f}", "—" if p is None else f"{p:.2f}"]
-    return out
+    """Δ detection (pp), its Welch p, Δ return (%), its Welch p: ``finals`` against ``ref``.
+
+    The return's difference is relative to the reference's mean return, ``—`` when that mean is 0.
+    """
+    x_det, y_det = [float(r["detection_rate"]) for r in finals], [float(r["detection_rate"]) for r in ref]
+    x_ret, y_ret = [float(r["global_return"]) for r in finals], [float(r["global_return"]) for r in ref]
+    p_det, p_ret = welch_p(x_det, y_det), welch_p(x_ret, y_ret)
+    base = float(np.mean(y_ret))
+    return [
+        f"{100.0 * (np.mean(x_det) - np.mean(y_det)):+.1f}",
+        "—" if p_det is None else f"{p_det:.2f}",
+        "—" if base == 0.0 else f"{100.0 * (np.mean(x_ret) / base - 1):+.2f}",
+        "—" if p_ret is None else f"{p_ret:.2f}",
+    ]
 
 
 def weights_table(rows: Sequence[Mapping[str, Any]], method: str = "mprs") -> str:
