@@ -332,3 +332,26 @@ def test_fig12_with_mappo_compares_the_two_at_each_scale_and_keeps_mprs_curves(m
     header = alone.lines[2].splitlines()[0]
     assert header.startswith("| Scale | Global return |") and "ΔDetection" not in header
     assert "## Convergence speed (2v3)" not in alone.lines
+
+
+def test_fig12_prints_the_statistics_notes_once_after_the_last_scale(tmp_path):
+    rows = pair_rows()
+    rows += [{**r, "scenario": "6v9", "n_uavs": 6, "run_id": r["run_id"].replace("2v3", "6v9")} for r in pair_rows()]
+    spec = experiment(
+        "fig12", methods=("mprs", "none"), budget=600, eval_every=150, seeds=(0, 1), scenarios=("2v3", "6v9")
+    )
+    text = "\n".join(builders.fig12(builders.Context(spec, rows, tmp_path, tmp_path)).lines)
+    # each scale keeps its own level (90% of MAPPO's 51.0%), the definitions come once, below the last scale
+    assert (
+        text.count("Level: 90% of MAPPO's final detection rate (the mean of its 2 seeds' final evaluations, 51.0%).")
+        == 2
+    )
+    assert text.count("Agent-steps to reach it: per run") == 1
+    assert text.index("## rliable: interquartile mean and probability of improvement (6v9)") < text.index(
+        "Agent-steps to reach it: per run"
+    )
+    if builders.rliable_unavailable() is None:
+        assert text.count("`rliable.metrics.probability_of_improvement`") == 1
+    # Table 3's builder, one scenario: the definitions stay under its tables
+    one = builders.training_statistics(rows[:12], ["mprs", "none"], "2v3")
+    assert any(line.startswith("Level: 90%") and "Agent-steps to reach it" in line for line in one)

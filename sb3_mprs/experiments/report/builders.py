@@ -99,7 +99,12 @@ CONVERGENCE_FRACTION = 0.9
 
 
 def training_statistics(
-    rows: list[dict[str, Any]], methods: Sequence[str], scenario: str, table: str = "", baseline: str = "none"
+    rows: list[dict[str, Any]],
+    methods: Sequence[str],
+    scenario: str,
+    table: str = "",
+    baseline: str = "none",
+    notes: bool = True,
 ) -> list[str]:
     """The convergence-speed table and rliable's statistics of the trained methods (none if the rows have none).
 
@@ -108,6 +113,8 @@ def training_statistics(
     :param scenario: that scenario
     :param table: display-name context (``"table5"``)
     :param baseline: the reference method (MAPPO, ``"none"``)
+    :param notes: follow each table with its definitions (:func:`statistics_notes`); a report with several
+        scenarios sets it ``False`` and prints them once after the last one
     :return: markdown lines
     """
     trained = trained_methods(rows, methods)
@@ -124,12 +131,32 @@ def training_statistics(
         )
     else:
         level = f"No {base} runs in this report, so no level to reach: the AUC only."
+    convergence_note, rliable_note = statistics_notes(base) if notes else ("", "")
     lines = [
         f"## Convergence speed ({scenario})",
         "",
         convergence_table(rows, trained, scenario, baseline, CONVERGENCE_FRACTION, table),
         "",
-        f"{level} Agent-steps to reach it: per run, the first evaluation point whose detection rate is at or "
+        f"{level} {convergence_note}".rstrip(),
+        "",
+        f"## rliable: interquartile mean and probability of improvement ({scenario})",
+        "",
+        rliable_table(rows, trained, scenario, baseline, table),
+        "",
+    ]
+    if rliable_note:
+        lines += [rliable_note, ""]
+    return lines
+
+
+def statistics_notes(base: str = "MAPPO") -> tuple[str, str]:
+    """The definitions under :func:`training_statistics`' tables: convergence speed, and rliable's figures.
+
+    :param base: the reference method's display name
+    :return: the convergence-speed note, and the rliable note (empty when ``rliable`` is not installed)
+    """
+    convergence = (
+        "Agent-steps to reach it: per run, the first evaluation point whose detection rate is at or "
         "above the level; a run that never gets there is counted as not reached (later than the budget), so "
         'the median is "not reached" when half the seeds or more never reach it; median over seeds [95% '
         f"percentile bootstrap CI of the median, {RESAMPLES} resamples, seed {BOOTSTRAP_SEED}]. Detection AUC: "
@@ -138,27 +165,22 @@ def training_statistics(
         f"the least-squares slope of the run's detection-rate curve over the last {LATE_FRACTION:.0%} of its "
         "training (its evaluation points there, at least the last two), in percentage points (pp) per 1M "
         "agent-steps; mean over seeds [95% "
-        "bootstrap CI]: a CI above 0 says the runs were still improving when the budget ended.",
-        "",
-        f"## rliable: interquartile mean and probability of improvement ({scenario})",
-        "",
-        rliable_table(rows, trained, scenario, baseline, table),
-        "",
-    ]
-    if rliable_unavailable() is None:
-        lines += [
-            "Agarwal et al. (2021), package `rliable`, on each run's final evaluation (one task: this scenario). "
-            "IQM: `rliable.metrics.aggregate_iqm`, the mean after dropping the lowest and the highest quarter of "
-            "the seeds, rounded down (`scipy.stats.trim_mean(x, 0.25)`: 3 seeds drop none, 5 seeds 1 at each end, "
-            "10 seeds 2); [95% stratified bootstrap CI, `rliable.library.get_interval_estimates`, percentile, "
-            f"{RESAMPLES} resamples, numpy seed {BOOTSTRAP_SEED}]. "
-            f"P(X > {base}): `rliable.metrics.probability_of_improvement`, the chance that a random seed of X "
-            f"beats a random seed of {base} (ties count half; 0.5 = no difference), for each shaped variant; "
-            "its CI resamples both methods' seeds independently. An improvement is statistically meaningful when "
-            "the CI's lower end is above 0.5.",
-            "",
-        ]
-    return lines
+        "bootstrap CI]: a CI above 0 says the runs were still improving when the budget ended."
+    )
+    if rliable_unavailable() is not None:
+        return convergence, ""
+    rliable = (
+        "Agarwal et al. (2021), package `rliable`, on each run's final evaluation (one task: this scenario). "
+        "IQM: `rliable.metrics.aggregate_iqm`, the mean after dropping the lowest and the highest quarter of "
+        "the seeds, rounded down (`scipy.stats.trim_mean(x, 0.25)`: 3 seeds drop none, 5 seeds 1 at each end, "
+        "10 seeds 2); [95% stratified bootstrap CI, `rliable.library.get_interval_estimates`, percentile, "
+        f"{RESAMPLES} resamples, numpy seed {BOOTSTRAP_SEED}]. "
+        f"P(X > {base}): `rliable.metrics.probability_of_improvement`, the chance that a random seed of X "
+        f"beats a random seed of {base} (ties count half; 0.5 = no difference), for each shaped variant; "
+        "its CI resamples both methods' seeds independently. An improvement is statistically meaningful when "
+        "the CI's lower end is above 0.5."
+    )
+    return convergence, rliable
 
 
 def comparison(ctx: Context, table: str = "", figure: str = "Fig. 13") -> Section:
@@ -287,7 +309,11 @@ def fig12(ctx: Context) -> Section:
     if len(trained_methods(ctx.rows, methods)) > 1 and "none" in methods:
         for scenario in ctx.spec.scenarios:
             sub = [r for r in ctx.rows if r["scenario"] == scenario]
-            out.lines += training_statistics(sub, methods, scenario)
+            out.lines += training_statistics(sub, methods, scenario, notes=False)
+        convergence_note, rliable_note = statistics_notes()
+        out.lines += ["### How the per-scale tables above are computed", "", convergence_note, ""]
+        if rliable_note:
+            out.lines += [rliable_note, ""]
     curve_method = "mprs" if "mprs" in methods else methods[0]
     scaled = len({ctx.spec.budget_of(s)[0] for s in ctx.spec.scenarios}) > 1
     why = "the budgets are scaled by the number of UAVs" if scaled else "the budgets are equal in agent-steps"
