@@ -352,6 +352,7 @@ def test_fig12_prints_the_statistics_notes_once_after_the_last_scale(tmp_path):
     )
     if builders.rliable_unavailable() is None:
         assert text.count("`rliable.metrics.probability_of_improvement`") == 1
+        assert "(one task: each scale on its own)" in text
     # Table 3's builder, one scenario: the definitions stay under its tables
     one = builders.training_statistics(rows[:12], ["mprs", "none"], "2v3")
     assert any(line.startswith("Level: 90%") and "Agent-steps to reach it" in line for line in one)

@@ -149,10 +149,11 @@ def training_statistics(
     return lines
 
 
-def statistics_notes(base: str = "MAPPO") -> tuple[str, str]:
+def statistics_notes(base: str = "MAPPO", task: str = "this scenario") -> tuple[str, str]:
     """The definitions under :func:`training_statistics`' tables: convergence speed, and rliable's figures.
 
     :param base: the reference method's display name
+    :param task: what rliable's one task is (the report's scenario, or each scale of Fig. 12)
     :return: the convergence-speed note, and the rliable note (empty when ``rliable`` is not installed)
     """
     convergence = (
@@ -170,7 +171,7 @@ def statistics_notes(base: str = "MAPPO") -> tuple[str, str]:
     if rliable_unavailable() is not None:
         return convergence, ""
     rliable = (
-        "Agarwal et al. (2021), package `rliable`, on each run's final evaluation (one task: this scenario). "
+        f"Agarwal et al. (2021), package `rliable`, on each run's final evaluation (one task: {task}). "
         "IQM: `rliable.metrics.aggregate_iqm`, the mean after dropping the lowest and the highest quarter of "
         "the seeds, rounded down (`scipy.stats.trim_mean(x, 0.25)`: 3 seeds drop none, 5 seeds 1 at each end, "
         "10 seeds 2); [95% stratified bootstrap CI, `rliable.library.get_interval_estimates`, percentile, "
@@ -310,8 +311,13 @@ def fig12(ctx: Context) -> Section:
         for scenario in ctx.spec.scenarios:
             sub = [r for r in ctx.rows if r["scenario"] == scenario]
             out.lines += training_statistics(sub, methods, scenario, notes=False)
-        convergence_note, rliable_note = statistics_notes()
-        out.lines += ["### How the per-scale tables above are computed", "", convergence_note, ""]
+        convergence_note, rliable_note = statistics_notes(task="each scale on its own")
+        out.lines += [
+            "### How the per-scale tables above are computed",
+            "",
+            f"The level is each scale's own, in its table's header. {convergence_note}",
+            "",
+        ]
         if rliable_note:
             out.lines += [rliable_note, ""]
     curve_method = "mprs" if "mprs" in methods else methods[0]
