@@ -356,3 +356,41 @@ def test_fig12_prints_the_statistics_notes_once_after_the_last_scale(tmp_path):
     # Table 3's builder, one scenario: the definitions stay under its tables
     one = builders.training_statistics(rows[:12], ["mprs", "none"], "2v3")
     assert any(line.startswith("Level: 90%") and "Agent-steps to reach it" in line for line in one)
+
+
+# ------------------------------------------------------------------------------ cost and figure axes
+def test_compute_line_gives_a_mean_per_method_and_scenario_when_the_scales_differ(tmp_path):
+    import json
+
+    from sb3_mprs.experiments.report.header import compute_line
+    from sb3_mprs.experiments.runner import MARKER, run_dir
+
+    def line(spec: ExperimentSpec, minutes: dict[str, float]) -> str:
+        runs = {r.run_id: r for r in spec.runs()}
+        for run in runs.values():
+            folder = run_dir(tmp_path, run)
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / MARKER).write_text(json.dumps({"seconds": 60 * minutes[run.scenario]}))
+        return compute_line(tmp_path, runs, set())
+
+    scales = line(small(), {"2v3": 6.0, "4v6": 10.0, "6v9": 18.0})
+    assert "- compute: 3 finished runs took 34.0 min of run time" in scales
+    assert scales.endswith("mean minutes per run: MAPPO 2v3 6.0, MAPPO 4v6 10.0, MAPPO 6v9 18.0")
+    one = line(small(scenarios=("4v6",)), {"4v6": 10.0})
+    assert one.endswith("mean minutes per run: MAPPO 10.0")
+
+
+def test_curve_figures_label_the_steps_without_an_offset_text(monkeypatch, tmp_path):
+    from matplotlib.ticker import EngFormatter
+
+    figs = []
+    real = figures.save_png
+    monkeypatch.setattr(figures, "save_png", lambda fig, path: (figs.append(fig), real(fig, path))[1])
+    rows = [{**r, "timesteps": r["timesteps"] * 10_000} for r in pair_rows()]  # 0 ... 3M agent-steps
+    figures.plot_curves(rows, tmp_path / "curves.png")
+    (fig,) = figs
+    for ax in fig.axes:
+        assert isinstance(ax.xaxis.get_major_formatter(), EngFormatter)
+        assert ax.xaxis.get_offset_text().get_text() == ""
+        labels = [t.get_text() for t in ax.get_xticklabels() if t.get_text()]
+        assert "3M" in labels and not any("e" in label for label in labels)

@@ -41,6 +41,14 @@ def new_figure(n_panels: int, figsize: tuple[float, float] = FIGSIZE) -> tuple[A
     return fig, axes
 
 
+def steps_axis(ax: Any) -> None:
+    """Tick labels ``500k``, ``1M``... on the x axis, instead of Matplotlib's ``1e6`` offset text, which sits on
+    the axis label of a constrained layout."""
+    from matplotlib.ticker import EngFormatter
+
+    ax.xaxis.set_major_formatter(EngFormatter(sep=""))
+
+
 def save_png(fig: Any, path: str | os.PathLike) -> Path:
     return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=DPI))
 
@@ -141,6 +149,7 @@ def plot_curves(
                 continue
             _plot_group(ax, groups[name], metric, label, colors(i % 10), x_range, scale)
     for ax, (_, ylabel, _) in zip(axes, panels, strict=True):
+        steps_axis(ax)
         ax.set_xlabel("agent-steps" if x_axis == "agent-steps" else "environment steps (agent-steps / UAVs)")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
@@ -174,6 +183,7 @@ def plot_fusion_weights(
         ax.axhline(PAPER["fig10"]["final"][f], color=colors(i), linestyle=":", linewidth=1)
     if warmup_steps:
         ax.axvline(warmup_steps, color="grey", linestyle="--", linewidth=1, label="end of warm-up")
+    steps_axis(ax)
     ax.set_xlabel("agent-steps")
     ax.set_ylabel("fusion weight (%)")
     ax.grid(alpha=0.3)

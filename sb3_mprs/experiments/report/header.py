@@ -16,15 +16,20 @@ from sb3_mprs.experiments.spec import ExperimentSpec, RunSpec
 
 
 def compute_line(out_dir: Path, runs: Mapping[str, RunSpec], unfinished: set[str]) -> str:
-    """``- compute: ...``: the summed wall time of the finished runs (from ``done.json``) and the mean per method."""
+    """``- compute: ...``: the summed wall time of the finished runs (from ``done.json``) and the mean per method.
+
+    When the runs span several scenarios (``fig12``), the mean is per method and scenario: a 6v9 run costs
+    about 2.5 times a 2v3 one, so one mean per method would hide the spread.
+    """
     per_method: dict[str, list[float]] = defaultdict(list)
+    by_scenario = len({run.scenario for run in runs.values()}) > 1
     for run_id, run in runs.items():
         if run_id in unfinished:
             continue
         done = json.loads((run_dir(out_dir, run) / MARKER).read_text())
         if isinstance(done.get("seconds"), (int, float)):
             coop = " (cooperation, evaluation only)" if run.cooperative is not None else ""
-            label = display_name(run.method) + coop
+            label = display_name(run.method) + (f" {run.scenario}" if by_scenario else "") + coop
             per_method[label].append(float(done["seconds"]))
     if not per_method:
         return ""
