@@ -394,3 +394,20 @@ def test_curve_figures_label_the_steps_without_an_offset_text(monkeypatch, tmp_p
         assert ax.xaxis.get_offset_text().get_text() == ""
         labels = [t.get_text() for t in ax.get_xticklabels() if t.get_text()]
         assert "3M" in labels and not any("e" in label for label in labels)
+
+
+def test_convergence_level_line_prints_the_same_mean_as_the_table_at_a_rounding_tie(tmp_path):
+    # Fig. 12's 2v3 MAPPO finals as results.csv stores them (318, 314, ... of 600 targets): the mean is 54.05%,
+    # where Python's left-to-right sum (0.5405) and numpy's (0.5405000000000001) round to different last digits
+    finals = [0.53, 0.5233333333333333, 0.5816666666666667, 0.55, 0.5633333333333334]
+    finals += [0.5249999999999999, 0.53, 0.5316666666666667, 0.5233333333333333, 0.5466666666666667]
+    assert f"{100 * sum(finals) / len(finals):.1f}" != f"{100 * np.mean(finals):.1f}"  # the tie this test is about
+    base = [r for r in pair_rows() if r["run_id"] == "none-2v3-s0-x"]  # at 0, 150 and 300 agent-steps
+    rows = [
+        {**r, "seed": seed, "run_id": f"none-2v3-s{seed}-x", "detection_rate": final if r["timesteps"] == 300 else 0.1}
+        for seed, final in enumerate(finals)
+        for r in base
+    ]
+    text = "\n".join(builders.training_statistics(rows, ["none"], "2v3"))
+    cell = stats.seed_stats(finals)[0]
+    assert f"the mean of its 10 seeds' final evaluations, {100 * cell:.1f}%)" in text

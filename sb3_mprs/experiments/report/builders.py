@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from sb3_mprs.experiments import methods as methods_registry
 from sb3_mprs.experiments.methods import CEILINGS, display_name
 from sb3_mprs.experiments.report.figures import plot_curves, plot_fusion_weights, plot_trajectories
@@ -127,7 +129,7 @@ def training_statistics(
     if ref:
         level = (
             f"Level: {CONVERGENCE_FRACTION:.0%} of {base}'s final detection rate (the mean of its {len(ref)} "
-            f"seeds' final evaluations, {100 * sum(ref) / len(ref):.1f}%)."
+            f"seeds' final evaluations, {100 * float(np.mean(ref)):.1f}%)."  # np.mean: the table's cell, to the digit
         )
     else:
         level = f"No {base} runs in this report, so no level to reach: the AUC only."
