@@ -968,6 +968,15 @@ def _one_line(text: str) -> str:
     return re.sub(r"^Error parsing [A-Z]\w*: ", "", "; ".join(kept))
 
 
+KEY_VALUE_OPTIONS = ("--env", "--algo", "--shaping", "--benchmarl", "--benchmarl-algo", "--benchmarl-model")
+"""The options that take KEY=VALUE pairs.  Given twice, tyro would keep only the last one's pairs, silently."""
+
+
+def _repeated_option(argv: list[str]) -> str | None:
+    """The first of :data:`KEY_VALUE_OPTIONS` that ``argv`` gives more than once, or ``None``."""
+    return next((option for option in KEY_VALUE_OPTIONS if argv.count(option) > 1), None)
+
+
 def _parse(argv: list[str]) -> tuple[Any, int | None]:
     """Run tyro on ``argv``: ``(the options, None)``, or ``(None, exit status)`` after help or a usage error."""
     description = (
@@ -979,6 +988,15 @@ def _parse(argv: list[str]) -> tuple[Any, int | None]:
             return tyro.cli(_command_type(), args=argv, prog="sb3-mprs", description=description), None
         except SystemExit as exit_:
             return None, exit_.code if isinstance(exit_.code, int) else (0 if exit_.code is None else 2)
+    repeated = _repeated_option(argv)
+    if repeated:
+        command = next((a for a in argv if a in SUBCOMMANDS), "")
+        print(
+            f"sb3-mprs: error: {repeated} is given {argv.count(repeated)} times, and only the last would count; "
+            f"give every KEY=VALUE after one {repeated} (see sb3-mprs {command} --help)".replace("  ", " "),
+            file=sys.stderr,
+        )
+        return None, 2
     captured = io.StringIO()
     try:
         with _wide_terminal(), contextlib.redirect_stderr(captured):

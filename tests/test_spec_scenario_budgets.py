@@ -411,3 +411,16 @@ def test_convergence_level_line_prints_the_same_mean_as_the_table_at_a_rounding_
     text = "\n".join(builders.training_statistics(rows, ["none"], "2v3"))
     cell = stats.seed_stats(finals)[0]
     assert f"the mean of its 10 seeds' final evaluations, {100 * cell:.1f}%)" in text
+
+
+@pytest.mark.parametrize("option", ["--benchmarl-algo", "--env", "--benchmarl"])
+def test_cli_key_value_option_given_twice_is_a_usage_error(option, capsys, tmp_path):
+    # tyro keeps only the last --benchmarl-algo: masac.alpha_init=0.05 was silently dropped from a MASAC run
+    values = {"--benchmarl-algo": ("masac.alpha_init=0.05", "masac.coupled_discrete_values=false")}
+    first, second = values.get(option, ("seed_range=1", "grid_size=8"))
+    argv = ["reproduce", "table3", "--methods", "masac", option, first, option, second]
+    assert main([*argv, "--out-dir", str(tmp_path / "out"), "--report-only"]) == 2
+    text = " ".join(capsys.readouterr().err.split())
+    assert f"{option} is given 2 times, and only the last would count" in text, text
+    assert "(see sb3-mprs reproduce --help)" in text
+    assert not (tmp_path / "out").exists()
