@@ -5,8 +5,9 @@ is *not* shared (``share_features_extractor=False``); the actor's extractor flat
 actor key, the critic's only the critic key.  Acting (``predict``, ``get_distribution``) never
 touches the critic key, so changing ``"state"`` can never change an action distribution.
 
-Only two of SB3's hooks are overridden: ``_build`` (to give the critic its own extractor) and
-``_build_mlp_extractor`` (actor and critic MLPs take inputs of different sizes).
+Only two of SB3's hooks are overridden: ``_build`` (to give the critic its own extractor, and the
+optional residual action prior and PopArt heads) and ``_build_mlp_extractor`` (actor and critic MLPs
+take inputs of different sizes).  The extractors themselves are in :mod:`sb3_mprs.torch_layers`.
 """
 
 from __future__ import annotations
@@ -17,29 +18,21 @@ import gymnasium
 import numpy as np
 import torch as th
 from stable_baselines3.common.policies import MultiInputActorCriticPolicy
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, MlpExtractor
+from stable_baselines3.common.torch_layers import MlpExtractor
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
+from sb3_mprs._validation import check_bool, check_real
+from sb3_mprs.torch_layers import KeyFlattenExtractor, MapEncoderExtractor
 
-class KeyFlattenExtractor(BaseFeaturesExtractor):
-    """Flatten one entry of a ``Dict`` observation.
-
-    :param observation_space: a ``gymnasium.spaces.Dict``
-    :param key: the entry to read
-    """
-
-    def __init__(self, observation_space: gymnasium.spaces.Dict, key: str = "local") -> None:
-        if not isinstance(observation_space, gymnasium.spaces.Dict) or key not in observation_space.spaces:
-            raise ValueError(
-                f"KeyFlattenExtractor needs a Dict observation space with key {key!r}, got {observation_space}"
-            )
-        super().__init__(observation_space, gymnasium.spaces.flatdim(observation_space[key]))
-        self.key = key
-        self.flatten = nn.Flatten()
-
-    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:  # type: ignore[override]
-        return self.flatten(observations[self.key])
+__all__ = [
+    "CentralisedCriticPolicy",
+    "CentralisedMlpExtractor",
+    "KeyFlattenExtractor",
+    "PopArtValueHead",
+    "PriorPassthrough",
+    "ResidualPriorHead",
+]
 
 
 class CentralisedMlpExtractor(nn.Module):
@@ -142,6 +135,47 @@ class PopArtValueHead(nn.Module):
         self.linear.bias.mul_(old_sigma).add_(old_mu - self.mu).div_(self.sigma)
 
 
+class PriorPassthrough(nn.Module):
+    """The actor MLP over all features but the last ``n_prior`` (the prior scores), which it passes on.
+
+    ``forward(f) = [mlp(f[:, :-n_prior]) | f[:, -n_prior:]]``, read by :class:`ResidualPriorHead`.
+
+    :param mlp: the actor MLP
+    :param n_prior: number of prior scores at the end of the features
+    """
+
+    def __init__(self, mlp: nn.Module, n_prior: int) -> None:
+        super().__init__()
+        self.mlp = mlp
+        self.n_prior = n_prior
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        k = self.n_prior
+        return th.cat([self.mlp(features[:, :-k]), features[:, -k:]], dim=1)
+
+
+class ResidualPriorHead(nn.Module):
+    """Logits = the network's head + ``beta`` x the prior scores: ``linear(latent) + beta * scores``.
+
+    A residual policy over a fixed one-step rule: with the head initialised at zero (done by
+    :class:`CentralisedCriticPolicy`), the untrained policy is ``softmax(beta * scores)``, and PPO
+    learns what to change.
+
+    :param linear: the head SB3 built (``nn.Linear(latent_dim_pi, n_actions)``)
+    :param beta: weight of the prior scores (> 0)
+    """
+
+    def __init__(self, linear: nn.Linear, beta: float) -> None:
+        super().__init__()
+        self.linear = linear
+        self.n_prior = linear.out_features
+        self.beta = float(beta)
+
+    def forward(self, latent: th.Tensor) -> th.Tensor:
+        k = self.n_prior
+        return self.linear(latent[:, :-k]) + self.beta * latent[:, -k:]
+
+
 class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
     """Actor on ``obs[actor_key]``, critic on ``obs[critic_key]`` (the ``"MlpPolicy"`` of :class:`~sb3_mprs.MPRSPPO`).
 
@@ -153,6 +187,19 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
         ``"agent_id"`` or ``"agent_local"``; ``"local"`` gives IPPO)
     :param value_normalization: de-normalise the value head by running return statistics
         (:class:`PopArtValueHead`; :class:`~sb3_mprs.MPRSPPO` updates them before each ``train()``)
+    :param feature_norm: normalise the inputs of the actor and the critic by running per-feature
+        statistics (:class:`~sb3_mprs.torch_layers.RunningNormalizer`, the ``normalize`` of this
+        package's extractors; :meth:`update_statistics` folds in a rollout)
+    :param action_prior: ``beta`` of a residual action prior (0: none): the logits get ``beta`` x the
+        z-scores of ``prior_block`` of the actor's entry, one value per action
+        (:class:`ResidualPriorHead`), and the network's head starts at zero
+    :param prior_block: ``(start, stop)`` of the prior's block in the actor's flat entry (needed when
+        ``action_prior > 0``; :class:`~sb3_mprs.MPRSPPO` fills it from the env)
+
+    The actor's extractor is ``features_extractor_class`` (default
+    :class:`~sb3_mprs.torch_layers.KeyFlattenExtractor`); the critic's is a ``KeyFlattenExtractor``
+    of ``critic_key`` while the actor's is one of this package's, else the same class with the same
+    keyword arguments.
     """
 
     def __init__(
@@ -164,6 +211,9 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
         actor_key: str = "local",
         critic_key: str = "state",
         value_normalization: bool = False,
+        feature_norm: bool = False,
+        action_prior: float = 0.0,
+        prior_block: tuple[int, int] | None = None,
         **kwargs: Any,
     ) -> None:
         for name, key in (("actor_key", actor_key), ("critic_key", critic_key)):
@@ -177,35 +227,94 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
             raise ValueError(
                 "CentralisedCriticPolicy needs share_features_extractor=False (actor and critic read different keys)"
             )
+        feature_norm = check_bool("CentralisedCriticPolicy.feature_norm", feature_norm)
+        beta = check_real("CentralisedCriticPolicy.action_prior", action_prior, 0.0)
+        if beta and prior_block is None:
+            raise ValueError(
+                f"CentralisedCriticPolicy.action_prior={action_prior!r} needs prior_block=(start, stop), the actions' "
+                "scores in the actor's entry (MPRSPPO fills it from the env's lookahead block)"
+            )
         kwargs["share_features_extractor"] = False
         kwargs.setdefault("features_extractor_class", KeyFlattenExtractor)
-        kwargs.setdefault("features_extractor_kwargs", {"key": actor_key})
+        extractor_kwargs = dict(kwargs.get("features_extractor_kwargs") or {})
+        if kwargs["features_extractor_class"] in (KeyFlattenExtractor, MapEncoderExtractor):
+            extractor_kwargs.setdefault("key", actor_key)
+            extractor_kwargs.setdefault("normalize", feature_norm)
+            if beta:
+                extractor_kwargs["prior_block"] = tuple(prior_block)  # type: ignore[arg-type]
+        kwargs["features_extractor_kwargs"] = extractor_kwargs
         self.actor_key = actor_key
         self.critic_key = critic_key
         self.value_normalization = value_normalization
+        self.feature_norm = feature_norm
+        self.action_prior = float(beta)  # type: ignore[arg-type]
+        self.prior_block = None if prior_block is None else tuple(prior_block)
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
 
+    @property
+    def _n_prior(self) -> int:
+        return int(getattr(self.pi_features_extractor, "n_prior", 0)) if self.action_prior else 0
+
     def _build(self, lr_schedule: Schedule) -> None:
-        # SB3 made both extractors from features_extractor_kwargs (the actor key); the critic gets its own key.
-        critic_kwargs = {**self.features_extractor_kwargs}
-        if self.features_extractor_class is KeyFlattenExtractor:
-            critic_kwargs["key"] = self.critic_key
-        self.vf_features_extractor = self.features_extractor_class(self.observation_space, **critic_kwargs)
+        # SB3 made both extractors from features_extractor_kwargs (the actor's); the critic gets its own key.
+        if self.features_extractor_class in (KeyFlattenExtractor, MapEncoderExtractor):
+            self.vf_features_extractor = KeyFlattenExtractor(
+                self.observation_space,  # type: ignore[arg-type]
+                key=self.critic_key,
+                normalize=self.feature_norm,
+            )
+        else:
+            self.vf_features_extractor = self.features_extractor_class(
+                self.observation_space, **self.features_extractor_kwargs
+            )
+        if self.action_prior and self._n_prior != self.action_space.n:  # type: ignore[attr-defined]
+            raise ValueError(
+                f"CentralisedCriticPolicy.prior_block {self.prior_block} holds {self._n_prior} scores, but there are "
+                f"{getattr(self.action_space, 'n', None)} actions; the prior needs one score per action"
+            )
         super()._build(lr_schedule)
+        if self.action_prior:
+            head = ResidualPriorHead(self.action_net, self.action_prior)  # type: ignore[arg-type]
+            with th.no_grad():  # the untrained policy is the prior alone
+                head.linear.weight.zero_()
+                head.linear.bias.zero_()
+            self.action_net = head
         if self.value_normalization:
             # wraps the Linear the optimizer already holds: same parameters, de-normalised output
             self.value_net = PopArtValueHead(self.value_net)  # type: ignore[assignment]
 
     def _build_mlp_extractor(self) -> None:
+        n_prior = self._n_prior
         self.mlp_extractor = CentralisedMlpExtractor(  # type: ignore[assignment]
-            self.pi_features_extractor.features_dim,
+            self.pi_features_extractor.features_dim - n_prior,
             self.vf_features_extractor.features_dim,
             net_arch=self.net_arch,
             activation_fn=self.activation_fn,
             device=self.device,
         )
+        if n_prior:
+            self.mlp_extractor.policy_net = PriorPassthrough(self.mlp_extractor.policy_net, n_prior)  # type: ignore[assignment]
+
+    @th.no_grad()
+    def update_statistics(self, observations: dict[str, th.Tensor]) -> None:
+        """Fold a batch of observations (``{key: (M, ...)}``) into the extractors' running normalisers.
+
+        :class:`~sb3_mprs.MPRSPPO` calls it with each rollout after the PPO update; a policy without
+        ``feature_norm`` (and an extractor without ``update_statistics``) is left unchanged.
+        """
+        for extractor in (self.pi_features_extractor, self.vf_features_extractor):
+            update = getattr(extractor, "update_statistics", None)
+            if update is not None:
+                update(observations)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(actor_key=self.actor_key, critic_key=self.critic_key, value_normalization=self.value_normalization)
+        data.update(
+            actor_key=self.actor_key,
+            critic_key=self.critic_key,
+            value_normalization=self.value_normalization,
+            feature_norm=self.feature_norm,
+            action_prior=self.action_prior,
+            prior_block=self.prior_block,
+        )
         return data

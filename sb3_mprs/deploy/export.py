@@ -55,7 +55,10 @@ from sb3_mprs.deploy.actor import (
 )
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.envs.state import LocalLayout
-from sb3_mprs.policies import CentralisedCriticPolicy, KeyFlattenExtractor
+from sb3_mprs.policies import CentralisedCriticPolicy
+from sb3_mprs.torch_layers import KeyFlattenExtractor, MapEncoderExtractor
+
+_EXPORTABLE = (KeyFlattenExtractor, MapEncoderExtractor)
 
 __all__ = [
     "FORMATS",
@@ -71,18 +74,19 @@ __all__ = [
 class LocalActor(nn.Module):
     """The actor of a :class:`~sb3_mprs.policies.CentralisedCriticPolicy`, alone: local observations to logits.
 
-    The same computation as the policy's own acting path (``pi_features_extractor`` flattening
-    ``obs["local"]``, ``mlp_extractor.forward_actor``, ``action_net``), on copies of its weights
-    (on the CPU, float32, in eval mode, without gradients): later training does not change it.
+    The same computation as the policy's own acting path (``pi_features_extractor.encode`` of
+    ``obs["local"]``, with its input normaliser and prior scores, ``mlp_extractor.forward_actor``,
+    ``action_net``), on copies of its weights and statistics (on the CPU, float32, in eval mode,
+    without gradients): later training does not change it.
 
-    :param flatten: the actor's flattening layer
+    :param encoder: the actor's features extractor (:mod:`sb3_mprs.torch_layers`)
     :param policy_net: the actor MLP (``policy.mlp_extractor.policy_net``)
     :param action_net: the logits head (``policy.action_net``)
     """
 
-    def __init__(self, flatten: nn.Module, policy_net: nn.Module, action_net: nn.Module) -> None:
+    def __init__(self, encoder: nn.Module, policy_net: nn.Module, action_net: nn.Module) -> None:
         super().__init__()
-        self.flatten = flatten
+        self.encoder = encoder
         self.policy_net = policy_net
         self.action_net = action_net
 
@@ -90,7 +94,7 @@ class LocalActor(nn.Module):
         """:param local: ``(B, L)`` float32
         :return: logits ``(B, n_actions)`` (unnormalised; the action distribution is their softmax)
         """
-        return self.action_net(self.policy_net(self.flatten(local)))
+        return self.action_net(self.policy_net(self.encoder.encode(local)))  # type: ignore[operator]
 
     def predict(
         self,
@@ -126,9 +130,8 @@ class LocalActor(nn.Module):
         """
         policy = _centralised_policy(model)
         obs_size, _ = _actor_dims(policy)
-        extractor: KeyFlattenExtractor = policy.pi_features_extractor  # type: ignore[assignment]
         actor = cls(
-            copy.deepcopy(extractor.flatten),
+            copy.deepcopy(policy.pi_features_extractor),
             copy.deepcopy(policy.mlp_extractor.policy_net),
             copy.deepcopy(policy.action_net),
         )
@@ -219,12 +222,13 @@ def _centralised_policy(model: Any) -> CentralisedCriticPolicy:
 def _actor_dims(policy: CentralisedCriticPolicy) -> tuple[int, int]:
     """``(L, n_actions)`` after checking the actor reads ``"local"`` only and acts on ``Discrete``."""
     extractor = policy.pi_features_extractor
-    if policy.actor_key != INPUT_NAME or not isinstance(extractor, KeyFlattenExtractor) or extractor.key != INPUT_NAME:
+    if policy.actor_key != INPUT_NAME or not isinstance(extractor, _EXPORTABLE) or extractor.key != INPUT_NAME:
         key = getattr(extractor, "key", None)
         raise ValueError(
             f"export_actor exports actors that read obs[{INPUT_NAME!r}] alone, but this policy has "
             f"actor_key={policy.actor_key!r} and an actor extractor {type(extractor).__name__} (key={key!r}); "
-            "train with CentralisedCriticPolicy's defaults (actor_key='local', KeyFlattenExtractor)"
+            "train with actor_key='local' and one of sb3_mprs.torch_layers' extractors (KeyFlattenExtractor, "
+            "MapEncoderExtractor)"
         )
     if not isinstance(policy.action_space, gymnasium.spaces.Discrete):
         raise TypeError(f"export_actor needs a Discrete action space, got {policy.action_space}")

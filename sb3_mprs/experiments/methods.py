@@ -158,6 +158,9 @@ class _Learned(Kind):
         try:
             if resumed is None:
                 shaping, critic = spec.shaping_config()
+                kwargs = spec.algo_kwargs()
+                if kwargs.get("warm_start") is not None:  # a heuristic's name -> the planner itself
+                    kwargs["warm_start"] = get(kwargs["warm_start"]).make(config, seed=spec.seed)
                 model = MPRSPPO(
                     "MlpPolicy",
                     env,
@@ -165,7 +168,7 @@ class _Learned(Kind):
                     centralised_critic=critic,
                     seed=spec.seed,
                     verbose=0,
-                    **spec.algo_kwargs(),
+                    **kwargs,
                 )
             else:
                 model = resumed.load_model()

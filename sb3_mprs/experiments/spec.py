@@ -86,8 +86,26 @@ _ALGO_FIELDS = frozenset(
         "max_grad_norm",
         "target_kl",
         "policy_kwargs",
+        "feature_norm",
+        "features_extractor",
+        "action_prior",
+        "warm_start",
+        "warm_start_kwargs",
     }
 )
+WARM_START_PLANNERS = ("greedy", "scanline")
+"""Heuristics a learned run may start from (``algo_overrides={"warm_start": "greedy"}``): they read the local
+observation alone (the oracle does not)."""
+LEGACY_ALGO_VALUES: dict[str, Any] = {
+    "feature_norm": False,
+    "features_extractor": "flatten",
+    "action_prior": 0.0,
+    "warm_start": None,
+    "warm_start_kwargs": None,
+}
+"""MPRSPPO arguments added after learned runs were stored, with the values that reproduce the learner those runs
+used: :meth:`RunSpec.resolved` leaves each one out of ``algo_kwargs`` while it resolves to this value, so those
+runs keep their ids, and a spec that sets them keeps reproducing them (``algo_overrides``)."""
 
 
 def method_kind(method: str) -> str:
@@ -363,6 +381,15 @@ class RunSpec:
             check_int("RunSpec.cooperative", self.cooperative, 0, config.n_uavs)
         if self.method in PRESETS:
             self.shaping_config()  # validates shaping_overrides
+        planner = self.algo_overrides.get("warm_start")
+        if planner is not None:
+            check_choice("RunSpec.algo_overrides['warm_start']", planner, WARM_START_PLANNERS)
+            if config.local_obs != "rich":
+                raise ValueError(
+                    f"RunSpec.algo_overrides['warm_start']={planner!r} flies a planner that reads the rich local "
+                    f"observation, but env_overrides give local_obs={config.local_obs!r}; drop the warm start or "
+                    "use local_obs='rich'"
+                )
 
     # ------------------------------------------------------------------ derived
     @property
@@ -424,7 +451,10 @@ class RunSpec:
             out["shaping_config"] = dataclasses.asdict(shaping)
             out["centralised_critic"] = critic
         if self.method_info.kind is registry.LEARNED:
-            out["algo_kwargs"] = {**_algo_defaults(), **self.algo_kwargs()}
+            algo = {**_algo_defaults(), **self.algo_kwargs()}
+            out["algo_kwargs"] = {
+                k: v for k, v in algo.items() if not (k in LEGACY_ALGO_VALUES and v == LEGACY_ALGO_VALUES[k])
+            }
         return out
 
     def search_config(self) -> SearchConfig:
@@ -445,7 +475,8 @@ class RunSpec:
             raise ValueError(f"RunSpec.shaping_overrides: {err}") from err
 
     def algo_kwargs(self) -> dict[str, Any]:
-        """``algo_overrides`` as keyword arguments of :class:`~sb3_mprs.MPRSPPO`."""
+        """``algo_overrides`` as recorded: keyword arguments of :class:`~sb3_mprs.MPRSPPO`, with ``warm_start``
+        a planner's name (the runner builds the planner with the registry's ``Method.make``)."""
         return dict(self.algo_overrides)
 
     def training_spec(self) -> RunSpec:

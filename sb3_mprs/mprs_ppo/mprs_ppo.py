@@ -11,12 +11,16 @@ from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
-from sb3_mprs._validation import check_bool
-from sb3_mprs.envs.config import SCENARIOS
+from sb3_mprs._validation import check_bool, check_real
+from sb3_mprs.envs.config import SCENARIOS, SearchConfig
+from sb3_mprs.envs.kinematics import N_ACTIONS
+from sb3_mprs.envs.state import LocalLayout
+from sb3_mprs.mprs_ppo import warm_start as warm
 from sb3_mprs.policies import CentralisedCriticPolicy, PopArtValueHead
 from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState, PotentialCache
 from sb3_mprs.shaping.config import ShapingConfig, resolve_preset
 from sb3_mprs.shaping.potentials import FIELDS
+from sb3_mprs.torch_layers import features_extractor_class
 
 SelfMPRSPPO = TypeVar("SelfMPRSPPO", bound="MPRSPPO")
 
@@ -49,6 +53,22 @@ class MPRSPPO(PPO):
     :param ent_coef: entropy coefficient
     :param value_norm: normalise the critic's targets by running return statistics (PopArt, as the
         reference MAPPO's value normalisation); sets the policy's ``value_normalization``
+    :param feature_norm: normalise the actor's and the critic's inputs per feature by running statistics
+        kept in the policy (saved with it, exported with the actor), updated with each rollout after the
+        PPO update; sets the policy's ``feature_norm``
+    :param features_extractor: the actor's reader of ``obs["local"]``: ``"flatten"`` (an MLP over the
+        flat vector) or ``"map"`` (:class:`~sb3_mprs.torch_layers.MapEncoderExtractor`: a CNN over the
+        observation's maps in an egocentric window, beside the vector part; its layout is read from the
+        env's ``SearchConfig``, or given in ``policy_kwargs["features_extractor_kwargs"]``)
+    :param action_prior: ``beta`` of a residual prior on the logits (0: none): ``beta`` x the z-scores of
+        the lookahead's next-cell coverage of each action (the one-step rule), with the network's head
+        starting at zero (:class:`~sb3_mprs.policies.ResidualPriorHead`); needs ``local_obs="rich"``
+    :param warm_start: ``None``, or a planner (a :class:`~sb3_mprs.rollout.Policy` over raw local
+        observations, e.g. ``GreedyBeliefPolicy(config)``) to start from: behaviour cloning before the
+        first rollout, the critic trained alone for a few updates, then a decaying imitation term
+        (:mod:`sb3_mprs.mprs_ppo.warm_start`); its demonstrations count in the budget
+    :param warm_start_kwargs: fields of :class:`~sb3_mprs.mprs_ppo.warm_start.WarmStartConfig`
+        (``steps``, ``epochs``, ``critic_rollouts``, ``bc_coef``, ``decay_steps``...)
     :param kwargs: any other argument of SB3's ``PPO`` (``gamma``, ``gae_lambda``,
         ``clip_range``, ``normalize_advantage``, ``seed``, ``tensorboard_log``, ``verbose``...)
     """
@@ -71,6 +91,11 @@ class MPRSPPO(PPO):
         n_epochs: int = 5,
         ent_coef: float = 0.01,
         value_norm: bool = False,
+        feature_norm: bool = False,
+        features_extractor: str = "flatten",
+        action_prior: float = 0.0,
+        warm_start: Any = None,
+        warm_start_kwargs: dict[str, Any] | None = None,
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
@@ -85,11 +110,40 @@ class MPRSPPO(PPO):
             env = make_vec_env(env, n_envs=8, seed=kwargs.get("seed"))
         policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
         policy_class = self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
+        self.feature_norm = check_bool("feature_norm", feature_norm)
+        extractor = features_extractor_class(features_extractor)
+        self.features_extractor = features_extractor
+        self.action_prior: float = check_real("action_prior", action_prior, 0.0)  # type: ignore[assignment]
         if isinstance(policy_class, type) and issubclass(policy_class, CentralisedCriticPolicy):
             policy_kwargs.setdefault("critic_key", "state" if centralised_critic else "local")
             policy_kwargs.setdefault("value_normalization", value_norm)
-        elif value_norm:
-            raise ValueError("value_norm=True needs a CentralisedCriticPolicy (the 'MlpPolicy' of MPRSPPO)")
+            policy_kwargs.setdefault("feature_norm", self.feature_norm)
+            policy_kwargs.setdefault("action_prior", self.action_prior)
+            if features_extractor != "flatten" or self.action_prior:
+                config = getattr(env, "config", None) if _init_setup_model else None
+                _layout_kwargs(policy_kwargs, extractor, features_extractor, self.action_prior, config)
+        else:
+            for name, value, default in (
+                ("value_norm", value_norm, False),
+                ("feature_norm", self.feature_norm, False),
+                ("features_extractor", features_extractor, "flatten"),
+                ("action_prior", self.action_prior, 0.0),
+            ):
+                if value != default:
+                    raise ValueError(
+                        f"{name}={value!r} needs a CentralisedCriticPolicy (the 'MlpPolicy' of MPRSPPO), got policy "
+                        f"{policy!r}"
+                    )
+        if warm_start is not None and not callable(getattr(warm_start, "predict", None)):
+            raise TypeError(
+                f"warm_start must be None or a planner with SB3's predict (e.g. GreedyBeliefPolicy(config)), got "
+                f"{warm_start!r}"
+            )
+        self.warm_start = warm_start
+        self.warm_start_config = warm.WarmStartConfig.build(warm_start_kwargs)
+        self._warm_started = False  # the demonstrations and behaviour cloning are done
+        self._warm_start_end = 0  # num_timesteps when they were
+        self._critic_only_left = 0  # PPO updates still to train the critic alone
         self.fusion_state = FusionState.initial(self.shaping)
         self._shaping_cache: PotentialCache | None = None  # the callback's potentials of the current states
         self._shaping_callback: FusionShapingCallback | None = None  # the one shaping the running learn()
@@ -114,7 +168,80 @@ class MPRSPPO(PPO):
                 "state with env.config); pass shaping='none' for other envs"
             )
 
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> tuple[int, BaseCallback]:
+        """SB3's set-up, then the warm start once, on a fresh model with a planner (``warm_start``)."""
+        total_timesteps, callback = super()._setup_learn(*args, **kwargs)
+        if self.warm_start is not None and not self._warm_started:
+            self._run_warm_start()
+        return total_timesteps, callback
+
+    def _run_warm_start(self) -> None:
+        """Demonstrations by the planner (in the budget), behaviour cloning, then a fresh start of the env."""
+        if self.env is None:
+            raise RuntimeError("the warm start needs the model's env (MPRSPPO.load(..., env=...) to continue training)")
+        config = self.warm_start_config
+        obs, actions, steps = warm.collect_demonstrations(self.env, self.warm_start, config.steps)
+        stats = warm.behaviour_clone(self.policy, obs, actions, config, seed=self.seed)
+        self.num_timesteps += steps
+        self._warm_started = True
+        self._warm_start_end = self.num_timesteps
+        self._critic_only_left = config.critic_rollouts
+        self._last_obs = self.env.reset()  # type: ignore[assignment]
+        self._last_episode_starts = np.ones((self.env.num_envs,), dtype=bool)
+        for key, value in stats.items():
+            self.logger.record(key, value)
+        self.logger.record("bc/demonstration_steps", steps)
+
     def train(self) -> None:
+        """SB3's PPO update, with the warm start's critic-only updates and imitation term around it."""
+        actor = warm.actor_parameters(self.policy) if self._critic_only_left > 0 else []
+        flags = [p.requires_grad for p in actor]
+        for p in actor:
+            p.requires_grad_(False)
+        try:
+            self._ppo_update()
+        finally:
+            for p, flag in zip(actor, flags, strict=True):
+                p.requires_grad_(flag)
+        if actor:
+            self._critic_only_left -= 1
+        elif self.warm_start is not None and self._warm_started:
+            self._imitation_update()
+        self._update_input_statistics()
+
+    def _imitation_update(self) -> None:
+        """One pass of the decaying cross-entropy to the planner's actions on the rollout's observations."""
+        weight = self.warm_start_config.bc_weight(self.num_timesteps - self._warm_start_end)
+        self.logger.record("bc/weight", weight)
+        if weight <= 0:
+            return
+        buffer = self.rollout_buffer
+        n = buffer.buffer_size * buffer.n_envs
+        stored: Any = buffer.observations  # a DictRolloutBuffer's
+        observations = {k: v.reshape(n, -1) for k, v in stored.items()}
+        labels = warm.planner_actions(self.warm_start, self._raw_local(observations["local"]))
+        batch = {k: th.as_tensor(v, device=self.device).float() for k, v in observations.items()}
+        loss = warm.imitation_step(
+            self.policy,
+            batch,
+            th.as_tensor(labels, device=self.device),
+            weight,
+            self.warm_start_config.batch_size,
+            self.max_grad_norm,
+            np.random.default_rng(self.num_timesteps),
+        )
+        self.logger.record("bc/imitation_loss", loss)
+
+    def _raw_local(self, local: np.ndarray) -> np.ndarray:
+        """Rollout local observations as the env made them (undoing ``VecNormalize``'s, if it normalised them)."""
+        vec_normalize = self.get_vec_normalize_env()
+        keys = getattr(vec_normalize, "norm_obs_keys", None) or ["local"]
+        if vec_normalize is None or not vec_normalize.norm_obs or "local" not in keys:
+            return local
+        rms = vec_normalize.obs_rms["local"]  # type: ignore[index]
+        return local * np.sqrt(rms.var + vec_normalize.epsilon) + rms.mean
+
+    def _ppo_update(self) -> None:
         """SB3's PPO update; with value normalisation, on normalised value targets.
 
         The rollout's returns update the PopArt statistics (outputs preserved), the buffer's returns
@@ -135,6 +262,21 @@ class MPRSPPO(PPO):
             super().train()
         finally:
             head.normalized_output = False
+
+    def _update_input_statistics(self) -> None:
+        """Fold the rollout's observations into the policy's input normalisers (``feature_norm``).
+
+        After the PPO update, so that one rollout is collected and trained on with the same statistics.
+        """
+        update = getattr(self.policy, "update_statistics", None)
+        if update is None or not getattr(self.policy, "feature_norm", False):
+            return
+        observations = self.rollout_buffer.observations
+        if not isinstance(observations, dict):
+            return
+        n = self.rollout_buffer.buffer_size * self.rollout_buffer.n_envs
+        batch = {k: th.as_tensor(v.reshape(n, -1), device=self.device).float() for k, v in observations.items()}
+        update(batch)
 
     def learn(
         self: SelfMPRSPPO,
@@ -196,3 +338,36 @@ class MPRSPPO(PPO):
         for name, w in zip(self.fusion_state.fields, self.fusion_state.weights, strict=True):
             weights[name] = float(w)
         return weights
+
+
+def _layout_kwargs(
+    policy_kwargs: dict[str, Any],
+    extractor: type,
+    name: str,
+    action_prior: float,
+    config: SearchConfig | None,
+) -> None:
+    """Fill the policy's extractor layout (maps, UAV cell, prior block) from the env's ``SearchConfig``.
+
+    Keys the user set in ``policy_kwargs`` win; without a ``SearchConfig`` (a foreign env, or a model being
+    loaded) nothing is filled and the policy's own checks name what is missing.
+    """
+    policy_kwargs.setdefault("features_extractor_class", extractor)
+    kwargs = dict(policy_kwargs.get("features_extractor_kwargs") or {})
+    if config is not None:
+        layout = LocalLayout.from_config(config)
+        blocks = layout.blocks
+        if name == "map":
+            maps = blocks["beliefs"] if layout.kind == "paper" else blocks["coverage"]
+            kwargs.setdefault("map_block", (maps.start, maps.stop))
+            kwargs.setdefault("grid_size", config.grid_size)
+            kwargs.setdefault("position", (blocks["position"].start, blocks["position"].start + 1))
+        if action_prior:
+            if "lookahead" not in blocks:
+                raise ValueError(
+                    f"action_prior={action_prior!r} reads the lookahead block of the rich local observation; this "
+                    f"env has local_obs={config.local_obs!r} (no lookahead). Use action_prior=0 or local_obs='rich'"
+                )
+            start = blocks["lookahead"].start
+            policy_kwargs.setdefault("prior_block", (start, start + N_ACTIONS))
+    policy_kwargs["features_extractor_kwargs"] = kwargs

@@ -217,6 +217,30 @@ class FusionShapingCallback(BaseCallback):
             )
         return obs
 
+    def _raw_states(self, obs: dict[str, np.ndarray] | None = None) -> np.ndarray:
+        """The global states, one per env copy, of the current observation (or of the step's ``new_obs``).
+
+        Under SB3's ``VecNormalize`` the observations SB3 holds are normalised; the potentials are
+        functions of the raw state, which ``VecNormalize.get_original_obs()`` returns (for the current
+        observation, which is also the last step's new one).
+        """
+        vec_normalize = self.model.get_vec_normalize_env()
+        if vec_normalize is not None:
+            obs = vec_normalize.get_original_obs()  # type: ignore[assignment]
+        elif obs is None:
+            obs = self._current_obs()
+        return obs["state"][:: self.n_agents]  # type: ignore[index]
+
+    def _raw_terminal_states(self, finals: np.ndarray) -> np.ndarray:
+        """Terminal observations' states as the env made them: ``VecNormalize`` normalises them in ``infos``,
+        undone here with its statistics (exact unless a normalised value was clipped at ``clip_obs``)."""
+        vec_normalize = self.model.get_vec_normalize_env()
+        keys = getattr(vec_normalize, "norm_obs_keys", None) or ["state"]
+        if vec_normalize is None or not vec_normalize.norm_obs or "state" not in keys:
+            return finals
+        rms = vec_normalize.obs_rms["state"]  # type: ignore[index]
+        return finals * np.sqrt(rms.var + vec_normalize.epsilon) + rms.mean
+
     def _on_training_start(self) -> None:
         # The fused potential of each copy's current state, computed when the state was visited (0
         # during the warm-up); taken from the model's cache when this run continues the last one.
@@ -226,7 +250,7 @@ class FusionShapingCallback(BaseCallback):
         if cached is not None:
             self._fused = cached
         elif self.shaping.enabled and self.state.warmup_done(self.shaping):
-            phi = self._fields_of(last_obs["state"][:: self.n_agents])
+            phi = self._fields_of(self._raw_states())
             self._fused = fusion.fused_potential(phi, self.state.weights)
         else:
             self._fused = np.zeros(len(last_obs["state"]) // self.n_agents)
@@ -241,7 +265,7 @@ class FusionShapingCallback(BaseCallback):
         self._rollout_phi = []
         self._rollout_shaping = []
         if self._active:  # the field values (weight-free) of the copies' current states
-            self._phi = self._fields_of(self._current_obs()["state"][:: self.n_agents])
+            self._phi = self._fields_of(self._raw_states())
 
     # --------------------------------------------------------------- each step
     def _fields_of(self, states: np.ndarray) -> np.ndarray:
@@ -259,7 +283,7 @@ class FusionShapingCallback(BaseCallback):
         if not self._active:  # no shaping (preset "none", or the warm-up): rewards untouched
             return True
         new_obs, dones = self.locals["new_obs"], self.locals["dones"]
-        phi_next = self._fields_of(new_obs["state"][::n])  # next states (reset states for finished copies)
+        phi_next = self._fields_of(self._raw_states(new_obs))  # next states (reset states for finished copies)
         fused_next = phi_next @ self._weights  # fusion.fused_potential, with the weights checked at rollout start
         fused_target = fused_next  # potential of s' in the shaping term
         done = np.flatnonzero(dones[::n])
@@ -269,11 +293,14 @@ class FusionShapingCallback(BaseCallback):
             fused_target[done[~truncated]] = 0.0  # true termination: phi(terminal) = 0
             if truncated.any():  # truncation: s' is the terminal observation, not a terminal state
                 finals = np.stack([infos[c * n]["terminal_observation"]["state"] for c in done[truncated]])
-                fused_target[done[truncated]] = self._fields_of(finals) @ self._weights
+                fused_target[done[truncated]] = self._fields_of(self._raw_terminal_states(finals)) @ self._weights
         # F = k (gamma Phi(s') - Phi(s)) on fused potentials: Phi(s) is the one cached when s was reached
         term = fusion.shaping_reward(
             self._fused, fused_target, weights=None, gamma=self.gamma, scale=self.shaping.scale
         )
+        vec_normalize = self.model.get_vec_normalize_env()
+        if vec_normalize is not None and vec_normalize.norm_reward:  # the buffer holds VecNormalize's scaled rewards
+            term = term / np.sqrt(vec_normalize.ret_rms.var + vec_normalize.epsilon)
         rewards = self.locals["rewards"]
         rewards += np.repeat(term.astype(rewards.dtype), n)
         self._fused = fused_next

@@ -1,0 +1,319 @@
+"""The learner's input readers: running feature normalisation, the map encoder, the residual action prior,
+the warm start from a planner, and SB3's VecNormalize beside the shaping."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_mprs import MPRSPPO, make_vec_env
+from sb3_mprs.baselines import GreedyBeliefPolicy
+from sb3_mprs.envs.kinematics import N_ACTIONS
+from sb3_mprs.envs.state import LocalLayout
+from sb3_mprs.experiments import RunSpec
+from sb3_mprs.mprs_ppo.warm_start import WarmStartConfig, behaviour_clone, collect_demonstrations
+from sb3_mprs.torch_layers import MapEncoderExtractor, RunningNormalizer, prior_scores
+
+th.set_num_threads(1)
+
+TINY = dict(n_steps=16, batch_size=64, n_epochs=2)
+
+
+def tiny_env(n_envs: int = 2, seed: int = 0, **overrides):
+    overrides.setdefault("grid_size", 8)
+    overrides.setdefault("max_steps", 30)
+    return make_vec_env("2v3", n_envs=n_envs, seed=seed, **overrides)
+
+
+# ------------------------------------------------------------------ RunningNormalizer
+def test_running_normalizer_merges_batches_into_the_statistics_of_their_union():
+    rng = np.random.default_rng(0)
+    parts = [rng.normal(3.0, 2.0, size=(n, 4)) for n in (5, 17, 1, 40)]
+    norm = RunningNormalizer(4)
+    for part in parts:
+        norm.update(th.as_tensor(part))
+    union = np.concatenate(parts)
+    np.testing.assert_allclose(norm.mean.numpy(), union.mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(norm.var.numpy(), union.var(axis=0), rtol=1e-12)
+    assert float(norm.count) == len(union)
+    x = th.as_tensor(union[:3], dtype=th.float32)
+    expected = (union[:3] - union.mean(0)) / np.sqrt(union.var(0) + 1e-8)
+    np.testing.assert_allclose(norm(x).numpy(), expected, rtol=1e-5)
+
+
+def test_running_normalizer_is_the_identity_before_any_update_and_clips():
+    norm = RunningNormalizer(3, clip=2.0)
+    x = th.tensor([[0.5, -1.0, 7.0]])
+    assert th.allclose(norm(x), th.tensor([[0.5, -1.0, 2.0]]))
+
+
+def test_running_normalizer_per_channel_root_mean_square_keeps_zero():
+    norm = RunningNormalizer(2, center=False, channel_dim=1, clip=1e6)
+    maps = th.zeros(3, 2, 4, 4)
+    maps[:, 0] = 2.0  # channel 0: every pixel 2 -> rms 2
+    maps[:, 1, 0, 0] = 4.0  # channel 1: one pixel in 16 is 4 -> rms 1
+    norm.update(maps)
+    out = norm(maps)
+    assert th.allclose(out[:, 0], th.ones(3, 4, 4), atol=1e-6)
+    assert th.allclose(out[:, 1, 0, 0], th.full((3,), 4.0), atol=1e-6)
+    assert float(out[:, 1, 1, 1].abs().max()) == 0.0
+
+
+@pytest.mark.parametrize("bad", [th.zeros(0, 3), th.zeros(4, 2), th.tensor([[0.0, float("nan"), 1.0]])])
+def test_running_normalizer_rejects_empty_misshapen_and_nan_batches(bad):
+    with pytest.raises(ValueError, match="RunningNormalizer"):
+        RunningNormalizer(3).update(bad)
+
+
+# ------------------------------------------------------------------ feature_norm in MPRSPPO
+def test_feature_norm_statistics_follow_every_rollout_and_survive_save_load(tmp_path):
+    env = tiny_env()
+    model = MPRSPPO("MlpPolicy", env, shaping="none", seed=0, feature_norm=True, **TINY)
+    model.learn(3 * 16 * env.num_envs)
+    actor_norm = model.policy.pi_features_extractor.normalizer
+    critic_norm = model.policy.vf_features_extractor.normalizer
+    assert float(actor_norm.count) == float(critic_norm.count) == 3 * 16 * env.num_envs
+    # the actor's statistics are those of every local observation in the three rollouts: the last one's
+    # observations are the buffer's, and their mean lies within the running mean's reach
+    assert not th.allclose(actor_norm.var, th.ones_like(actor_norm.var))
+    model.save(tmp_path / "m.zip")
+    loaded = MPRSPPO.load(tmp_path / "m.zip", env=env)
+    assert th.equal(loaded.policy.pi_features_extractor.normalizer.mean, actor_norm.mean)
+    obs = env.reset()
+    assert np.array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+
+
+def test_feature_norm_off_builds_the_legacy_policy_exactly():
+    env = tiny_env()
+    model = MPRSPPO("MlpPolicy", env, shaping="none", seed=0, **TINY)
+    assert model.policy.pi_features_extractor.normalizer is None
+    assert not any("normalizer" in k for k in model.policy.state_dict())
+
+
+# ------------------------------------------------------------------ map encoder
+def test_map_encoder_window_is_centred_on_the_uav_and_marks_the_grid():
+    env = tiny_env()
+    g = env.config.grid_size
+    layout = LocalLayout.from_config(env.config)
+    cov = layout.blocks["coverage"]
+    extractor = MapEncoderExtractor(
+        env.observation_space, map_block=(cov.start, cov.stop), grid_size=g, position=(0, 1), normalize=False
+    )
+    x = th.zeros(1, layout.size)
+    uav, mass = (2, 5), (6, 1)
+    x[0, 0], x[0, 1] = uav[0] / (g - 1), uav[1] / (g - 1)
+    x[0, cov.start + mass[0] * g + mass[1]] = 1.0
+    maps, _ = extractor._split(x)
+    window = extractor._window(maps, x)[0]
+    assert window.shape == (2, 2 * g - 1, 2 * g - 1)
+    hot = th.nonzero(window[0])
+    assert hot.tolist() == [[g - 1 + mass[0] - uav[0], g - 1 + mass[1] - uav[1]]]
+    assert float(window[1].sum()) == g * g  # the inside-the-grid channel holds every cell once
+    assert float(window[1, g - 1, g - 1]) == 1.0  # the UAV's own cell is the centre
+
+
+def test_map_encoder_reads_paper_observations_and_rejects_a_bad_layout():
+    env = tiny_env(local_obs="paper")
+    model = MPRSPPO("MlpPolicy", env, shaping="none", seed=0, feature_norm=True, features_extractor="map", **TINY)
+    extractor = model.policy.pi_features_extractor
+    assert isinstance(extractor, MapEncoderExtractor) and extractor.n_maps == env.config.n_targets
+    model.learn(16 * env.num_envs)
+    with pytest.raises(ValueError, match="whole maps"):
+        MapEncoderExtractor(env.observation_space, map_block=(10, 20), grid_size=8)
+    with pytest.raises(ValueError, match="map_block"):
+        MapEncoderExtractor(env.observation_space)
+
+
+def test_unknown_features_extractor_names_the_allowed_ones():
+    with pytest.raises(ValueError, match=r"features_extractor must be one of \['flatten', 'map'\], got 'cnn'"):
+        MPRSPPO("MlpPolicy", tiny_env(), shaping="none", features_extractor="cnn")
+
+
+# ------------------------------------------------------------------ residual prior
+def test_untrained_prior_policy_is_the_softmax_of_the_lookahead_z_scores():
+    env = tiny_env()
+    beta = 2.0
+    model = MPRSPPO("MlpPolicy", env, shaping="none", seed=0, feature_norm=True, action_prior=beta, **TINY)
+    obs = env.reset()
+    look = LocalLayout.from_config(env.config).blocks["lookahead"]
+    scores = th.as_tensor(obs["local"][:, look.start : look.start + N_ACTIONS])
+    centred = scores - scores.mean(1, keepdim=True)
+    z = centred / (centred.pow(2).mean(1, keepdim=True).sqrt() + 1e-6)
+    with th.no_grad():
+        dist = model.policy.get_distribution({k: th.as_tensor(v) for k, v in obs.items()})
+    np.testing.assert_allclose(dist.distribution.probs.numpy(), th.softmax(beta * z, 1).numpy(), rtol=1e-5, atol=1e-6)
+    # deterministic acting is the one-step rule: the action with the best next-cell coverage (first on ties)
+    assert np.array_equal(model.predict(obs, deterministic=True)[0], scores.numpy().argmax(axis=1))
+    model.learn(16 * env.num_envs)  # and PPO trains the residual
+    assert float(model.policy.action_net.linear.weight.detach().abs().sum()) > 0
+
+
+def test_prior_scores_of_a_constant_row_are_zero():
+    x = th.tensor([[1.0, 1.0, 1.0, 0.0], [0.0, 1.0, 2.0, 0.0]])
+    out = prior_scores(x, (0, 3))
+    assert th.equal(out[0], th.zeros(3))
+    assert th.allclose(out[1], th.tensor([-1.0, 0.0, 1.0]) * np.sqrt(1.5), atol=1e-4)
+
+
+@pytest.mark.parametrize("value", [-1.0, float("nan")])
+def test_prior_rejects_negative_or_nan_beta(value):
+    with pytest.raises(ValueError, match="action_prior"):
+        MPRSPPO("MlpPolicy", tiny_env(), shaping="none", action_prior=value)
+
+
+def test_prior_on_the_paper_observation_is_refused():
+    with pytest.raises(ValueError, match="action_prior=1.0 reads the lookahead block"):
+        MPRSPPO("MlpPolicy", tiny_env(local_obs="paper"), shaping="none", action_prior=1.0)
+
+
+# ------------------------------------------------------------------ export
+@pytest.mark.parametrize("kwargs", [dict(action_prior=2.0), dict(features_extractor="map")])
+def test_exported_actor_carries_normaliser_encoder_and_prior(tmp_path, kwargs):
+    pytest.importorskip("onnxruntime")
+    from sb3_mprs.deploy import export_actor, load_actor
+
+    env = make_vec_env("4v6", n_envs=2, seed=0)
+    model = MPRSPPO("MlpPolicy", env, shaping="none", seed=0, feature_norm=True, **{**TINY, **kwargs})
+    model.learn(2 * 16 * env.num_envs)
+    obs = env.reset()
+    expected = model.predict(obs, deterministic=True)[0]
+    for fmt in ("torchscript", "onnx"):
+        actor = load_actor(export_actor(model, tmp_path / f"actor.{fmt}", format=fmt, config="4v6"))
+        assert np.array_equal(actor.predict(obs["local"])[0], expected), fmt
+
+
+# ------------------------------------------------------------------ warm start
+def test_behaviour_cloning_fits_the_planner_and_counts_its_steps(tmp_path):
+    env = tiny_env(n_envs=4)
+    planner = GreedyBeliefPolicy(env.config)
+    model = MPRSPPO(
+        "MlpPolicy",
+        env,
+        shaping="none",
+        seed=0,
+        feature_norm=True,
+        warm_start=planner,
+        warm_start_kwargs=dict(steps=2000, epochs=20, critic_rollouts=1, decay_steps=10_000),
+        **TINY,
+    )
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    rollout = 16 * env.num_envs
+    model.learn(2000 + 2 * rollout)
+    assert model._warm_started and model._warm_start_end == 2000  # 2000 agent-steps = 250 VecEnv steps of 8 slots
+    assert model.num_timesteps == 2000 + 2 * rollout  # the demonstrations counted in the budget
+    # the clone agrees with the planner on fresh states far more often than chance (1/5)
+    obs, actions, _ = collect_demonstrations(tiny_env(n_envs=4, seed=7), planner, 400)
+    with th.no_grad():
+        dist = model.policy.get_distribution({k: th.as_tensor(v) for k, v in obs.items()})
+    agreement = float((dist.get_actions(deterministic=True).numpy() == actions).mean())
+    assert agreement > 0.5
+
+
+def test_critic_only_updates_leave_the_actor_unchanged():
+    env = tiny_env(n_envs=2)
+    model = MPRSPPO(
+        "MlpPolicy",
+        env,
+        shaping="none",
+        seed=0,
+        warm_start=GreedyBeliefPolicy(env.config),
+        warm_start_kwargs=dict(steps=64, epochs=1, critic_rollouts=2),
+        **TINY,
+    )
+    rollout = 16 * env.num_envs
+    state: dict[str, dict[str, th.Tensor]] = {}
+
+    def actor_state():
+        return {k: v.clone() for k, v in model.policy.state_dict().items() if "value" not in k and "vf_" not in k}
+
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class AfterBC(BaseCallback):
+        def _on_training_start(self):
+            state["cloned"] = actor_state()
+
+        def _on_step(self):
+            return True
+
+    model.learn(64 + 2 * rollout, callback=AfterBC())
+    frozen = actor_state()
+    for k, v in state["cloned"].items():
+        assert th.equal(v, frozen[k]), k
+    model.learn(rollout, reset_num_timesteps=False)  # the third update moves the actor
+    assert any(not th.equal(v, actor_state()[k]) for k, v in frozen.items())
+
+
+def test_warm_start_bad_inputs_are_named():
+    env = tiny_env()
+    with pytest.raises(ValueError, match="WarmStartConfig.steps"):
+        WarmStartConfig.build({"steps": 0})
+    with pytest.raises(ValueError, match="unknown key"):
+        WarmStartConfig.build({"stepz": 10})
+    with pytest.raises(TypeError, match="warm_start must be None or a planner"):
+        MPRSPPO("MlpPolicy", env, shaping="none", warm_start="greedy")
+    paper = tiny_env(local_obs="paper")
+    model = MPRSPPO("MlpPolicy", paper, shaping="none", warm_start=GreedyBeliefPolicy(env.config), **TINY)
+    with pytest.raises(ValueError, match="cannot read this env's local observations"):
+        model.learn(64)
+    with pytest.raises(ValueError, match="warm_start"):
+        RunSpec("none", "4v6", 0, 1000, 0, 1, algo_overrides={"warm_start": "oracle"})
+    with pytest.raises(ValueError, match="local_obs='paper'"):
+        RunSpec(
+            "none", "4v6", 0, 1000, 0, 1, algo_overrides={"warm_start": "greedy"}, env_overrides={"local_obs": "paper"}
+        )
+
+
+def test_behaviour_clone_reports_accuracy_on_its_demonstrations():
+    env = tiny_env(n_envs=4)
+    planner = GreedyBeliefPolicy(env.config)
+    obs, actions, steps = collect_demonstrations(env, planner, 1000)
+    assert steps == len(actions) >= 1000 and steps % env.num_envs == 0
+    model = MPRSPPO("MlpPolicy", env, shaping="none", seed=0, feature_norm=True, **TINY)
+    stats = behaviour_clone(model.policy, obs, actions, WarmStartConfig(steps=steps, epochs=30), seed=0)
+    assert stats["bc/accuracy"] > 0.6 and np.isfinite(stats["bc/loss"])
+    assert float(model.policy.pi_features_extractor.normalizer.count) == steps
+
+
+# ------------------------------------------------------------------ run ids
+def test_new_learner_options_at_their_legacy_values_keep_run_ids():
+    base = RunSpec("none", "4v6", 0, 1000, 0, 1)
+    legacy = dict(feature_norm=False, features_extractor="flatten", action_prior=0.0, warm_start=None)
+    explicit = RunSpec("none", "4v6", 0, 1000, 0, 1, algo_overrides=legacy)
+    assert explicit.resolved() == base.resolved()
+    assert RunSpec("none", "4v6", 0, 1000, 0, 1, algo_overrides={"feature_norm": True}).run_id != base.run_id
+
+
+# ------------------------------------------------------------------ VecNormalize
+@pytest.mark.parametrize("keys", [["local"], None])
+def test_shaping_reads_raw_states_under_vec_normalize(keys):
+    """The shaping terms under VecNormalize are those of the raw states (before the fix, a normalised
+    'state' failed with 'a UAV position in the states is off the grid')."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from sb3_mprs.envs.state import StateLayout
+    from sb3_mprs.shaping.callback import state_potentials
+
+    env = VecNormalize(tiny_env(), norm_obs_keys=keys, norm_reward=False)
+    model = MPRSPPO("MlpPolicy", env, shaping="no_warmup", seed=0, **TINY)
+    n, layout, checked = env.n_agents, StateLayout.from_config(env.config), []
+
+    class Check(BaseCallback):  # runs after the shaping callback, within the first rollout (uniform weights)
+        def _on_training_start(self):
+            self.prev = np.array(env.get_original_obs()["state"][::n])
+
+        def _on_step(self):
+            now = np.array(env.get_original_obs()["state"][::n])
+            term = self.model._shaping_callback._rollout_shaping[-1]
+            phi = [state_potentials(s, layout, model.shaping).mean(axis=1) for s in (self.prev, now)]
+            expected = model.shaping.scale * (model.gamma * phi[1] - phi[0])
+            live = ~self.locals["dones"][::n]
+            np.testing.assert_allclose(term[live], expected[live], rtol=1e-5, atol=1e-6)
+            checked.append(int(live.sum()))
+            self.prev = now
+            return True
+
+    model.learn(16 * env.num_envs, callback=Check())
+    assert sum(checked) > 0
