@@ -139,13 +139,14 @@ def test_untrained_prior_policy_is_the_softmax_of_the_lookahead_z_scores():
     model = MPRSPPO("MlpPolicy", env, shaping="none", seed=0, feature_norm=True, action_prior=beta, **TINY)
     obs = env.reset()
     look = LocalLayout.from_config(env.config).blocks["lookahead"]
-    scores = th.as_tensor(obs["local"][:, look.start : look.start + N_ACTIONS])
+    mass = look.start + N_ACTIONS  # the lookahead's second row: coverage mass around each action's next cell
+    scores = th.as_tensor(obs["local"][:, mass : mass + N_ACTIONS])
     centred = scores - scores.mean(1, keepdim=True)
     z = centred / (centred.pow(2).mean(1, keepdim=True).sqrt() + 1e-6)
     with th.no_grad():
         dist = model.policy.get_distribution({k: th.as_tensor(v) for k, v in obs.items()})
     np.testing.assert_allclose(dist.distribution.probs.numpy(), th.softmax(beta * z, 1).numpy(), rtol=1e-5, atol=1e-6)
-    # deterministic acting is the one-step rule: the action with the best next-cell coverage (first on ties)
+    # deterministic acting is the one-step rule: the action with the most mass around its next cell (first on ties)
     assert np.array_equal(model.predict(obs, deterministic=True)[0], scores.numpy().argmax(axis=1))
     model.learn(16 * env.num_envs)  # and PPO trains the residual
     assert float(model.policy.action_net.linear.weight.detach().abs().sum()) > 0

@@ -61,8 +61,8 @@ class MPRSPPO(PPO):
         observation's maps in an egocentric window, beside the vector part; its layout is read from the
         env's ``SearchConfig``, or given in ``policy_kwargs["features_extractor_kwargs"]``)
     :param action_prior: ``beta`` of a residual prior on the logits (0: none): ``beta`` x the z-scores of
-        the lookahead's next-cell coverage of each action (the one-step rule), with the network's head
-        starting at zero (:class:`~sb3_mprs.policies.ResidualPriorHead`); needs ``local_obs="rich"``
+        the lookahead's coverage mass around the cell each action leads to (a one-step rule), with the
+        network's head starting at zero (:class:`~sb3_mprs.policies.ResidualPriorHead`); needs ``local_obs="rich"``
     :param warm_start: ``None``, or a planner (a :class:`~sb3_mprs.rollout.Policy` over raw local
         observations, e.g. ``GreedyBeliefPolicy(config)``) to start from: behaviour cloning before the
         first rollout, the critic trained alone for a few updates, then a decaying imitation term
@@ -368,6 +368,9 @@ def _layout_kwargs(
                     f"action_prior={action_prior!r} reads the lookahead block of the rich local observation; this "
                     f"env has local_obs={config.local_obs!r} (no lookahead). Use action_prior=0 or local_obs='rich'"
                 )
-            start = blocks["lookahead"].start
+            # the lookahead's second row: each action's distance-weighted coverage mass around the cell it
+            # leads to (its argmax detects about as much as the greedy planner; the first row, the next
+            # cell's coverage alone, about 6 points less: docs/mprs_ppo.md)
+            start = blocks["lookahead"].start + N_ACTIONS
             policy_kwargs.setdefault("prior_block", (start, start + N_ACTIONS))
     policy_kwargs["features_extractor_kwargs"] = kwargs
