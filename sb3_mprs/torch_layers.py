@@ -41,9 +41,9 @@ class RunningNormalizer(nn.Module):
     """Per-feature (or per-channel) running mean and variance, applied as ``clip((x - mean) / std)``.
 
     The statistics are merged batch by batch with Chan et al.'s parallel formula (SB3's
-    ``RunningMeanStd``, which ``VecNormalize`` uses), held in float64 buffers and applied in the
-    input's dtype.  Before the first :meth:`update` the module is the identity (mean 0, variance 1)
-    up to the clip.
+    ``RunningMeanStd``, which ``VecNormalize`` uses) in float64 buffers; each :meth:`update` turns
+    them into the float32 ``shift`` and ``scale`` that :meth:`forward` applies.  Before the first
+    :meth:`update` the module is the identity (mean 0, variance 1) up to the clip.
 
     :param size: number of features (``x`` is ``(..., size)``), or of channels when ``channel_dim`` is set
     :param clip: the normalised values are clipped to ``[-clip, clip]``
@@ -57,6 +57,8 @@ class RunningNormalizer(nn.Module):
     mean: th.Tensor
     var: th.Tensor
     count: th.Tensor
+    shift: th.Tensor
+    scale: th.Tensor
 
     def __init__(
         self,
@@ -79,21 +81,24 @@ class RunningNormalizer(nn.Module):
         self.register_buffer("mean", th.zeros(size, dtype=th.float64))
         self.register_buffer("var", th.ones(size, dtype=th.float64))
         self.register_buffer("count", th.tensor(0.0, dtype=th.float64))
+        # what forward applies, ``(x - shift) * scale`` in float32, recomputed from the statistics by update()
+        self.register_buffer("shift", th.zeros(size))
+        self.register_buffer("scale", th.ones(size))
+        self._refresh()
 
-    def _shape(self, x: th.Tensor) -> list[int]:
-        shape = [1] * x.dim()
-        shape[-1 if self.channel_dim is None else self.channel_dim] = self.size
-        return shape
+    def _refresh(self) -> None:
+        with th.no_grad():
+            spread = self.var if self.center else self.var + self.mean * self.mean
+            self.shift.copy_(self.mean if self.center else th.zeros_like(self.mean))
+            self.scale.copy_(1.0 / th.sqrt(spread + self.epsilon))
 
     def forward(self, x: th.Tensor) -> th.Tensor:
-        shape = self._shape(x)
-        mean = self.mean.to(x.dtype).reshape(shape)
-        var = self.var.to(x.dtype).reshape(shape)
-        if self.center:
-            out = (x - mean) / th.sqrt(var + self.epsilon)
-        else:
-            out = x / th.sqrt(var + mean * mean + self.epsilon)
-        return out.clamp(-self.clip, self.clip)
+        shift, scale = self.shift, self.scale
+        if self.channel_dim is not None:
+            shape = [1] * x.dim()
+            shape[self.channel_dim] = self.size
+            shift, scale = shift.reshape(shape), scale.reshape(shape)
+        return ((x - shift) * scale).clamp(-self.clip, self.clip)
 
     @th.no_grad()
     def update(self, x: th.Tensor) -> None:
@@ -120,6 +125,7 @@ class RunningNormalizer(nn.Module):
         self.mean.add_(delta * n / total)
         self.var.copy_(m2 / total)
         self.count.copy_(total)
+        self._refresh()
 
 
 def _check_block(name: str, block: Any, width: int) -> tuple[int, int] | None:

@@ -253,10 +253,15 @@ def test_warm_start_bad_inputs_are_named():
         WarmStartConfig.build({"steps": 0})
     with pytest.raises(ValueError, match="unknown key"):
         WarmStartConfig.build({"stepz": 10})
+    short = MPRSPPO("MlpPolicy", env, shaping="none", warm_start=GreedyBeliefPolicy(env.config), **TINY)
+    with pytest.raises(ValueError, match=r"warm_start_kwargs\['steps'\]=100000 agent-steps"):
+        short.learn(5000)
     with pytest.raises(TypeError, match="warm_start must be None or a planner"):
         MPRSPPO("MlpPolicy", env, shaping="none", warm_start="greedy")
     paper = tiny_env(local_obs="paper")
-    model = MPRSPPO("MlpPolicy", paper, shaping="none", warm_start=GreedyBeliefPolicy(env.config), **TINY)
+    model = MPRSPPO(
+        "MlpPolicy", paper, shaping="none", warm_start=GreedyBeliefPolicy(env.config), warm_start_kwargs={"steps": 8}
+    )
     with pytest.raises(ValueError, match="cannot read this env's local observations"):
         model.learn(64)
     with pytest.raises(ValueError, match="warm_start"):

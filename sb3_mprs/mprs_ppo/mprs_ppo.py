@@ -172,6 +172,12 @@ class MPRSPPO(PPO):
         """SB3's set-up, then the warm start once, on a fresh model with a planner (``warm_start``)."""
         total_timesteps, callback = super()._setup_learn(*args, **kwargs)
         if self.warm_start is not None and not self._warm_started:
+            steps = self.warm_start_config.steps
+            if steps >= total_timesteps - self.num_timesteps:
+                raise ValueError(
+                    f"warm_start_kwargs['steps']={steps} agent-steps of demonstrations count in the budget, which is "
+                    f"{total_timesteps - self.num_timesteps}: learn() longer, or fewer demonstration steps"
+                )
             self._run_warm_start()
         return total_timesteps, callback
 
