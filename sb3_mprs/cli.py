@@ -54,7 +54,7 @@ from typing import Annotated, Any, Literal, TypeVar, Union
 import tyro
 from tyro.conf import Positional
 
-from sb3_mprs._validation import check_bool, check_int, check_real
+from sb3_mprs._validation import check_bool, check_choice, check_int, check_real
 from sb3_mprs.baselines.benchmarl_bridge import check_algorithm_overrides, check_model_overrides, check_reward_scale
 from sb3_mprs.baselines.benchmarl_bridge import check_experiment_overrides as check_benchmarl_overrides
 from sb3_mprs.experiments import methods
@@ -62,7 +62,9 @@ from sb3_mprs.experiments.spec import (
     BENCHMARL_METHODS,
     EVAL_SEED,
     EXPERIMENTS,
+    FEATURES_EXTRACTOR_NAMES,
     HEURISTIC_METHODS,
+    WARM_START_PLANNERS,
     RunSpec,
     experiment,
 )
@@ -271,6 +273,10 @@ _ALGO_CHECKS: dict[str, Callable[[str, Any], Any]] = {
     "target_kl": lambda n, v: check_real(n, v, 0, low_open=True, allow_none=True),
     "normalize_advantage": lambda n, v: check_bool(n, v),
     "value_norm": lambda n, v: check_bool(n, v),
+    "feature_norm": lambda n, v: check_bool(n, v),
+    "action_prior": lambda n, v: check_real(n, v, 0),
+    "features_extractor": lambda n, v: check_choice(n, v, FEATURES_EXTRACTOR_NAMES),
+    "warm_start": lambda n, v: None if v is None else check_choice(n, v, WARM_START_PLANNERS),
 }
 
 
@@ -280,8 +286,8 @@ def check_algo_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
         check = _ALGO_CHECKS.get(key)
         if check is not None:
             check(f"--algo {key}", value)
-        elif key == "policy_kwargs" and not isinstance(value, dict):
-            raise TypeError(f"--algo policy_kwargs must be a JSON object, got {value!r} ({type(value).__name__})")
+        elif key in ("policy_kwargs", "warm_start_kwargs") and not isinstance(value, dict):
+            raise TypeError(f"--algo {key} must be a JSON object, got {value!r} ({type(value).__name__})")
     return dict(overrides)
 
 
@@ -314,7 +320,7 @@ class Train:
     env: tuple[str, ...] = ()
     """SearchConfig overrides, KEY=VALUE"""
     algo: tuple[str, ...] = ()
-    """MPRSPPO arguments, KEY=VALUE (learning_rate, n_steps, batch_size, ...)"""
+    """MPRSPPO arguments, KEY=VALUE (learning_rate, n_steps, batch_size, feature_norm=true, action_prior=2, features_extractor=map, warm_start=greedy, ...)"""  # noqa: E501
     shaping: tuple[str, ...] = ()
     """ShapingConfig overrides, KEY=VALUE (warmup_rollouts, eta, scale, ...)"""
     benchmarl: tuple[str, ...] = ()

@@ -323,3 +323,29 @@ def test_shaping_reads_raw_states_under_vec_normalize(keys):
 
     model.learn(16 * env.num_envs, callback=Check())
     assert sum(checked) > 0
+
+
+def test_extractor_names_of_the_spec_are_the_registry_s():
+    from sb3_mprs.experiments.spec import FEATURES_EXTRACTOR_NAMES
+    from sb3_mprs.torch_layers import FEATURES_EXTRACTORS
+
+    assert tuple(FEATURES_EXTRACTORS) == FEATURES_EXTRACTOR_NAMES
+    with pytest.raises(ValueError, match="features_extractor"):
+        RunSpec("none", "4v6", 0, 1000, 0, 1, algo_overrides={"features_extractor": "cnn"})
+
+
+@pytest.mark.parametrize(
+    "algo, message",
+    [
+        ("feature_norm=1", "--algo feature_norm must be a bool"),
+        ("action_prior=-1", "--algo action_prior must be"),
+        ("features_extractor=cnn", "--algo features_extractor must be one of"),
+        ("warm_start=oracle", "--algo warm_start must be one of"),
+    ],
+)
+def test_cli_rejects_bad_learner_options(tmp_path, capsys, algo, message):
+    from sb3_mprs.cli import main
+
+    code = main(["train", "--method", "none", "--budget", "100", "--out-dir", str(tmp_path), "--algo", algo])
+    assert code == 2
+    assert message in capsys.readouterr().err

@@ -93,6 +93,9 @@ _ALGO_FIELDS = frozenset(
         "warm_start_kwargs",
     }
 )
+FEATURES_EXTRACTOR_NAMES = ("flatten", "map")
+"""The names ``algo_overrides={"features_extractor": ...}`` takes (the keys of
+:data:`sb3_mprs.torch_layers.FEATURES_EXTRACTORS`, listed here without importing torch)."""
 WARM_START_PLANNERS = ("greedy", "scanline")
 """Heuristics a learned run may start from (``algo_overrides={"warm_start": "greedy"}``): they read the local
 observation alone (the oracle does not)."""
@@ -381,6 +384,9 @@ class RunSpec:
             check_int("RunSpec.cooperative", self.cooperative, 0, config.n_uavs)
         if self.method in PRESETS:
             self.shaping_config()  # validates shaping_overrides
+        if "features_extractor" in self.algo_overrides:
+            name = self.algo_overrides["features_extractor"]
+            check_choice("RunSpec.algo_overrides['features_extractor']", name, FEATURES_EXTRACTOR_NAMES)
         planner = self.algo_overrides.get("warm_start")
         if planner is not None:
             check_choice("RunSpec.algo_overrides['warm_start']", planner, WARM_START_PLANNERS)
