@@ -289,6 +289,8 @@ def test_new_learner_options_at_their_legacy_values_keep_run_ids():
     legacy = dict(feature_norm=False, features_extractor="flatten", action_prior=0.0, warm_start=None)
     explicit = RunSpec("none", "4v6", 0, 1000, 0, 1, algo_overrides=legacy)
     assert explicit.resolved() == base.resolved()
+    assert explicit.run_id == base.run_id  # the legacy learner spelled out names the runs made before it
+    assert RunSpec.from_dict(explicit.to_dict()) == explicit  # while spec.json keeps what was asked
     assert RunSpec("none", "4v6", 0, 1000, 0, 1, algo_overrides={"feature_norm": True}).run_id != base.run_id
 
 

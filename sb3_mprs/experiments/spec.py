@@ -111,6 +111,11 @@ used: :meth:`RunSpec.resolved` leaves each one out of ``algo_kwargs`` while it r
 runs keep their ids, and a spec that sets them keeps reproducing them (``algo_overrides``)."""
 
 
+def _is_legacy(name: str, value: Any) -> bool:
+    """Whether algorithm argument ``name`` has the value the learner had before it existed (``LEGACY_ALGO_VALUES``)."""
+    return name in LEGACY_ALGO_VALUES and value == LEGACY_ALGO_VALUES[name]
+
+
 def method_kind(method: str) -> str:
     """The name of ``method``'s kind (``"learned"``, ``"benchmarl"``, ``"heuristic"``); ``ValueError`` if unknown."""
     return registry.get(method).kind.name
@@ -435,7 +440,10 @@ class RunSpec:
         changed default gives every affected run a new id and the runner never takes a run made under the
         old default for a finished one.
         """
-        record = {"spec": self.to_dict(), "resolved": self.resolved()}
+        spec = self.to_dict()
+        if "algo_overrides" in spec:  # an override spelling out a legacy learner value names the legacy run
+            spec["algo_overrides"] = {k: v for k, v in spec["algo_overrides"].items() if not _is_legacy(k, v)}
+        record = {"spec": spec, "resolved": self.resolved()}
         digest = hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:10]
         coop = "" if self.cooperative is None else f"-c{self.cooperative}"
         return f"{self.method}-{self.scenario}-s{self.seed}{coop}-{digest}"
@@ -458,9 +466,7 @@ class RunSpec:
             out["centralised_critic"] = critic
         if self.method_info.kind is registry.LEARNED:
             algo = {**_algo_defaults(), **self.algo_kwargs()}
-            out["algo_kwargs"] = {
-                k: v for k, v in algo.items() if not (k in LEGACY_ALGO_VALUES and v == LEGACY_ALGO_VALUES[k])
-            }
+            out["algo_kwargs"] = {k: v for k, v in algo.items() if not _is_legacy(k, v)}
         return out
 
     def search_config(self) -> SearchConfig:
