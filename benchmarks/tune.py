@@ -37,9 +37,9 @@ import torch
 
 from sb3_mprs import MPRSPPO, make_vec_env
 from sb3_mprs._files import atomic_write
-from sb3_mprs.cli import parse_overrides
 from sb3_mprs.envs.config import make_config
 from sb3_mprs.experiments.callbacks import PeriodicEvalCallback
+from sb3_mprs.experiments.overrides import parse_overrides
 
 try:
     import optuna

@@ -34,7 +34,7 @@ import hashlib
 import inspect
 import json
 import numbers
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,6 +42,9 @@ from sb3_mprs._validation import check_choice, check_int
 from sb3_mprs.baselines.benchmarl_bridge.options import ALGORITHM_CONFIGS, check_reward_scale
 from sb3_mprs.envs.config import SCENARIOS, SearchConfig, make_config
 from sb3_mprs.experiments import methods as registry
+from sb3_mprs.experiments.overrides import ALGO_FIELDS, Overrides, check_algo_overrides
+from sb3_mprs.experiments.overrides import FEATURES_EXTRACTOR_NAMES as FEATURES_EXTRACTOR_NAMES  # re-exported
+from sb3_mprs.experiments.overrides import WARM_START_PLANNERS as WARM_START_PLANNERS  # re-exported
 from sb3_mprs.shaping.config import PRESETS, ShapingConfig
 
 # Views of the registry (sb3_mprs.experiments.methods), for callers that want the keys of one kind
@@ -68,37 +71,6 @@ RESOLVED = "resolved"
 
 _SHAPING_FIELDS = frozenset(f.name for f in dataclasses.fields(ShapingConfig))
 _SEARCH_FIELDS = frozenset(f.name for f in dataclasses.fields(SearchConfig))
-# MPRSPPO / PPO arguments a spec may set; the rest (env, policy, seed, shaping...) belong to the runner
-_ALGO_FIELDS = frozenset(
-    {
-        "learning_rate",
-        "n_steps",
-        "batch_size",
-        "n_epochs",
-        "ent_coef",
-        "value_norm",
-        "gamma",
-        "gae_lambda",
-        "clip_range",
-        "clip_range_vf",
-        "normalize_advantage",
-        "vf_coef",
-        "max_grad_norm",
-        "target_kl",
-        "policy_kwargs",
-        "feature_norm",
-        "features_extractor",
-        "action_prior",
-        "warm_start",
-        "warm_start_kwargs",
-    }
-)
-FEATURES_EXTRACTOR_NAMES = ("flatten", "map")
-"""The names ``algo_overrides={"features_extractor": ...}`` takes (the keys of
-:data:`sb3_mprs.torch_layers.FEATURES_EXTRACTORS`, listed here without importing torch)."""
-WARM_START_PLANNERS = ("greedy", "scanline")
-"""Heuristics a learned run may start from (``algo_overrides={"warm_start": "greedy"}``): they read the local
-observation alone (the oracle does not)."""
 LEGACY_ALGO_VALUES: dict[str, Any] = {
     "feature_norm": False,
     "features_extractor": "flatten",
@@ -127,72 +99,6 @@ _RUN_OVERRIDES = (  # env_overrides: every kind; a kind that does not take one r
 )
 _PER_ALGORITHM = ("benchmarl_algorithm_overrides",)
 """ExperimentSpec fields keyed by BenchMARL method (``{"masac": {...}}``); the RunSpec gets its method's entry."""
-
-
-class Overrides(Mapping[str, Any]):
-    """Overrides as an immutable, hashable mapping (a spec field), stored as sorted ``(key, canonical JSON)`` pairs.
-
-    Reading a value parses its JSON, so the mapping holds plain JSON values (numbers, strings,
-    booleans, ``None``, lists and dicts of them) and two specs with equal overrides compare and hash
-    equal however the overrides were written.
-    """
-
-    __slots__ = ("_pairs",)
-
-    def __init__(self, pairs: Iterable[tuple[str, str]] = ()) -> None:
-        self._pairs: tuple[tuple[str, str], ...] = tuple(sorted(pairs))
-
-    @classmethod
-    def build(cls, owner: str, name: str, value: Any, allowed: frozenset[str] | None) -> Overrides:
-        """Validate ``value`` (a mapping or (key, value) pairs) against the ``allowed`` keys (``None``: any)."""
-        if isinstance(value, Overrides):
-            pairs = list(value._pairs)
-        else:
-            if isinstance(value, Mapping):
-                items = list(value.items())
-            elif isinstance(value, (str, bytes)) or not isinstance(value, Iterable):
-                raise TypeError(f"{owner}.{name} must be a mapping of overrides, got {value!r}")
-            else:
-                items = [tuple(pair) for pair in value]
-                if any(len(pair) != 2 for pair in items):
-                    raise TypeError(f"{owner}.{name} must be a mapping or (key, value) pairs, got {value!r}")
-            pairs = []
-            for key, v in items:
-                try:
-                    pairs.append((key, json.dumps(v, sort_keys=True, allow_nan=False)))
-                except (TypeError, ValueError) as err:
-                    raise TypeError(f"{owner}.{name}[{key!r}] must be a JSON value, got {v!r}") from err
-        keys = [k for k, _ in pairs]
-        if not all(isinstance(k, str) for k in keys) or len(set(keys)) != len(keys):
-            raise ValueError(f"{owner}.{name} must have distinct string keys, got {keys!r}")
-        if allowed is not None:
-            unknown = sorted(set(keys) - allowed)
-            if unknown:
-                raise ValueError(f"{owner}.{name}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
-        return cls(pairs)
-
-    def __getitem__(self, key: str) -> Any:
-        for k, v in self._pairs:
-            if k == key:
-                return json.loads(v)
-        raise KeyError(key)
-
-    def __iter__(self) -> Iterator[str]:
-        return (k for k, _ in self._pairs)
-
-    def __len__(self) -> int:
-        return len(self._pairs)
-
-    def __hash__(self) -> int:
-        return hash(self._pairs)
-
-    def __eq__(self, other: object) -> bool:
-        if isinstance(other, Overrides):
-            return self._pairs == other._pairs
-        return isinstance(other, Mapping) and dict(self) == dict(other)
-
-    def __repr__(self) -> str:
-        return repr(dict(self))
 
 
 LATER_FIELDS = frozenset(
@@ -269,7 +175,7 @@ def _algo_defaults() -> dict[str, Any]:
     out: dict[str, Any] = {}
     for cls in (PPO, MPRSPPO):  # MPRSPPO's own defaults win
         for name, param in inspect.signature(cls.__init__).parameters.items():
-            if name in _ALGO_FIELDS and param.default is not inspect.Parameter.empty:
+            if name in ALGO_FIELDS and param.default is not inspect.Parameter.empty:
                 out[name] = param.default
     return out
 
@@ -349,7 +255,7 @@ class RunSpec:
         check_final_eval_episodes("RunSpec", self.final_eval_episodes, self.eval_episodes)
         for name, allowed in (
             ("env_overrides", _SEARCH_FIELDS),
-            ("algo_overrides", _ALGO_FIELDS),
+            ("algo_overrides", ALGO_FIELDS),
             ("shaping_overrides", _SHAPING_FIELDS),
             ("benchmarl_overrides", None),
             ("benchmarl_algorithm_overrides", None),
@@ -384,12 +290,9 @@ class RunSpec:
             check_int("RunSpec.cooperative", self.cooperative, 0, config.n_uavs)
         if self.method in PRESETS:
             self.shaping_config()  # validates shaping_overrides
-        if "features_extractor" in self.algo_overrides:
-            name = self.algo_overrides["features_extractor"]
-            check_choice("RunSpec.algo_overrides['features_extractor']", name, FEATURES_EXTRACTOR_NAMES)
+        check_algo_overrides(self.algo_overrides, "RunSpec.algo_overrides[{key!r}]")  # values and ranges
         planner = self.algo_overrides.get("warm_start")
         if planner is not None:
-            check_choice("RunSpec.algo_overrides['warm_start']", planner, WARM_START_PLANNERS)
             if config.local_obs != "rich":
                 raise ValueError(
                     f"RunSpec.algo_overrides['warm_start']={planner!r} flies a planner that reads the rich local "
