@@ -362,8 +362,27 @@ def display_name(key: str, table: str = "") -> str:
     return key if method is None else method.display(table)
 
 
-def load_model(path: str | Path) -> Any:
-    """A saved :class:`~sb3_mprs.MPRSPPO` model (``model.zip``) on the CPU."""
+def load_model(path: str | Path, config: SearchConfig | None = None, world: str = "the given config") -> Any:
+    """A saved :class:`~sb3_mprs.MPRSPPO` model (``model.zip``) on the CPU, checked first.
+
+    The file is checked before it is unpickled (:func:`~sb3_mprs.experiments.model_file.check_model`): a
+    truncated or foreign zip, or (given ``config``) a model of another world, is a
+    :class:`~sb3_mprs.experiments.model_file.ModelFileError` that says what it holds and what to do, and so is
+    a file that passes the checks but that Stable-Baselines3 cannot load.
+
+    :param path: the model zip
+    :param config: the world it is to fly in (``None``: its spaces are not compared)
+    :param world: how the messages name that world (``"scenario 2v3 --env grid_size=6"``)
+    :return: the model
+    """
+    from sb3_mprs.experiments.model_file import ModelFileError, check_model
     from sb3_mprs.mprs_ppo import MPRSPPO
 
-    return MPRSPPO.load(path, device="cpu")
+    check_model(path, config, world)
+    try:
+        return MPRSPPO.load(path, device="cpu")
+    except Exception as err:  # noqa: BLE001 - anything SB3 / torch / pickle raise on a bad file
+        raise ModelFileError(
+            f"{path} could not be loaded as an MPRSPPO model ({type(err).__name__}: {err}); give a "
+            f"model.zip that sb3-mprs train or reproduce wrote"
+        ) from err
