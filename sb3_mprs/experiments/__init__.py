@@ -9,35 +9,46 @@
     write_report(spec, "outputs/experiments")            # docs/results/table5.md + figures
 
 The same from the shell: ``sb3-mprs reproduce table5 --seeds 0 1 2 --workers 2``.
+
+The names below are imported on first access (PEP 562), as those of :mod:`sb3_mprs`: the specs
+(:mod:`~sb3_mprs.experiments.spec`) load without torch or Stable-Baselines3, so ``sb3-mprs --help`` and
+a spec's checks are quick; the callbacks, the runner and the reports import them when they are used.
 """
 
-from sb3_mprs.experiments.callbacks import PeriodicEvalCallback, ProgressBarCallback
-from sb3_mprs.experiments.metrics import ROW_FIELDS, ROW_TYPES, rolling_std, with_rolling_std
-from sb3_mprs.experiments.report import PAPER, write_report
-from sb3_mprs.experiments.runner import (
-    ExperimentError,
-    ExperimentResult,
-    collect,
-    execute,
-    is_finished,
-    load_rows,
-    read_experiment,
-    run_dir,
-    run_experiment,
-    run_one,
-)
-from sb3_mprs.experiments.spec import (
-    EVAL_SEED,
-    EXPERIMENTS,
-    FULL,
-    METHODS,
-    QUICK,
-    STD_WINDOW,
-    ExperimentSpec,
-    RunSpec,
-    experiment,
-    method_kind,
-)
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from sb3_mprs.experiments.callbacks import PeriodicEvalCallback, ProgressBarCallback
+    from sb3_mprs.experiments.metrics import ROW_FIELDS, ROW_TYPES, rolling_std, with_rolling_std
+    from sb3_mprs.experiments.report import PAPER, write_report
+    from sb3_mprs.experiments.runner import (
+        ExperimentError,
+        ExperimentResult,
+        collect,
+        execute,
+        is_finished,
+        load_rows,
+        read_experiment,
+        run_dir,
+        run_experiment,
+        run_one,
+    )
+    from sb3_mprs.experiments.spec import (
+        EVAL_SEED,
+        EXPERIMENTS,
+        FULL,
+        METHODS,
+        QUICK,
+        STD_WINDOW,
+        ExperimentSpec,
+        RunSpec,
+        experiment,
+        method_kind,
+    )
 
 __all__ = [
     "EVAL_SEED",
@@ -69,3 +80,50 @@ __all__ = [
     "with_rolling_std",
     "write_report",
 ]
+
+_MODULES = {
+    "sb3_mprs.experiments.callbacks": ("PeriodicEvalCallback", "ProgressBarCallback"),
+    "sb3_mprs.experiments.metrics": ("ROW_FIELDS", "ROW_TYPES", "rolling_std", "with_rolling_std"),
+    "sb3_mprs.experiments.report": ("PAPER", "write_report"),
+    "sb3_mprs.experiments.runner": (
+        "ExperimentError",
+        "ExperimentResult",
+        "collect",
+        "execute",
+        "is_finished",
+        "load_rows",
+        "read_experiment",
+        "run_dir",
+        "run_experiment",
+        "run_one",
+    ),
+    "sb3_mprs.experiments.spec": (
+        "EVAL_SEED",
+        "EXPERIMENTS",
+        "FULL",
+        "METHODS",
+        "QUICK",
+        "STD_WINDOW",
+        "ExperimentSpec",
+        "RunSpec",
+        "experiment",
+        "method_kind",
+    ),
+}
+_LAZY = {name: module for module, names in _MODULES.items() for name in names}
+"""Public name -> the module that defines it, imported on first access."""
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    """The public names, and the submodules imported so far."""
+    loaded = {n for n, v in globals().items() if isinstance(v, ModuleType) and v.__name__.startswith(f"{__name__}.")}
+    return sorted(set(__all__) | loaded)
