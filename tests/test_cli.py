@@ -9,7 +9,8 @@ import torch
 
 from sb3_mprs import cli
 from sb3_mprs.baselines import benchmarl_bridge
-from sb3_mprs.cli import SUBCOMMANDS, main
+from sb3_mprs.cli import SUBCOMMANDS, main, options
+from sb3_mprs.cli.parse import parse_args
 from sb3_mprs.envs import SCENARIOS
 from sb3_mprs.experiments.metrics import ROW_TYPES
 from sb3_mprs.experiments.spec import EXPERIMENTS, METHODS, TRAINABLE_METHODS
@@ -26,10 +27,37 @@ def output(capsys) -> str:
 
 
 def test_cli_choices_match_the_registries():
-    assert get_args(cli.Scenario) == tuple(SCENARIOS)
-    assert get_args(cli.Method) == METHODS
-    assert get_args(cli.TrainableMethod) == TRAINABLE_METHODS
-    assert get_args(cli.ExperimentName) == tuple(EXPERIMENTS)
+    assert get_args(options.Scenario) == tuple(SCENARIOS)
+    assert get_args(options.Method) == METHODS
+    assert get_args(options.TrainableMethod) == TRAINABLE_METHODS
+    assert get_args(options.ExperimentName) == tuple(EXPERIMENTS)
+
+
+_NO_TORCH = """
+import contextlib, io, sys
+import sb3_mprs.cli
+from sb3_mprs.cli import main
+assert "torch" not in sys.modules and "stable_baselines3" not in sys.modules, "imported"
+with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+    codes = [main([*argv, "--help"]) for argv in ([], ["train"], ["reproduce"])]
+    codes.append(main(["train", "--method", "foo"]))  # a usage error
+assert codes == [0, 0, 0, 2], codes
+heavy = sorted(m for m in ("torch", "stable_baselines3") if m in sys.modules)
+assert not heavy, f"parsed with {heavy} imported"
+"""
+
+
+def test_import_help_and_usage_errors_do_not_import_torch():
+    """``sb3-mprs --help`` and a usage error are quick: torch and SB3 are imported only after parsing."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[1])  # this checkout's package, whatever is installed
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [root, os.environ.get("PYTHONPATH")])))
+    proc = subprocess.run([sys.executable, "-c", _NO_TORCH], capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
 
 
 @pytest.mark.parametrize("argv", [["--help"]] + [[name, "--help"] for name in SUBCOMMANDS])
@@ -186,7 +214,7 @@ def test_benchmarl_algorithm_and_model_overrides_reach_their_runs():
 def test_benchmarl_reward_scale_reaches_only_the_benchmarl_runs():
     """--benchmarl-reward-scale is parsed into the specs: new qmix/masac runs, every other id unchanged."""
     default = {r.method: r for r in cli.Reproduce("table3").experiment_spec().runs() if r.seed == 0}
-    args, code = cli._parse(["reproduce", "table3", "--benchmarl-reward-scale", "0.1"])
+    args, code = parse_args(["reproduce", "table3", "--benchmarl-reward-scale", "0.1"])
     assert code is None and args.benchmarl_reward_scale == 0.1
     spec = args.experiment_spec()
     assert spec.benchmarl_reward_scale == 0.1
@@ -196,11 +224,11 @@ def test_benchmarl_reward_scale_reaches_only_the_benchmarl_runs():
     for method in ("qmix", "masac"):
         assert tuned[method].benchmarl_reward_scale == 0.1 and tuned[method].run_id != default[method].run_id
     # 1 is the default: the same runs as without the option
-    args, _ = cli._parse(["reproduce", "table3", "--benchmarl-reward-scale", "1"])
+    args, _ = parse_args(["reproduce", "table3", "--benchmarl-reward-scale", "1"])
     assert [r.run_id for r in args.experiment_spec().runs()] == [
         r.run_id for r in cli.Reproduce("table3").experiment_spec().runs()
     ]
-    args, code = cli._parse(["train", "--method", "masac", "--benchmarl-reward-scale", "0.02"])
+    args, code = parse_args(["train", "--method", "masac", "--benchmarl-reward-scale", "0.02"])
     assert code is None and args.run_spec().benchmarl_reward_scale == 0.02
     assert cli.Train(method="masac").run_spec() == cli.Train(method="masac", benchmarl_reward_scale=1).run_spec()
 

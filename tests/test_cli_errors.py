@@ -80,6 +80,26 @@ def files(tmp_path_factory):
     return root
 
 
+def test_load_model_gives_library_users_the_same_diagnostics(files):
+    """``methods.load_model`` checks the file (and, given a world, its spaces) before SB3 unpickles it."""
+    from sb3_mprs.envs import make_config
+    from sb3_mprs.experiments.model_file import ModelFileError
+
+    for name, piece in [
+        ("truncated.zip", "not a complete zip archive"),
+        ("foreign.zip", "not a Stable-Baselines3 model"),
+        ("garbled.zip", "no readable observation/action space"),
+    ]:
+        with pytest.raises(ModelFileError, match=piece):
+            methods.load_model(files / name)
+    with pytest.raises(ModelFileError, match=r"trained on 2v3 --env grid_size=6 .* the given config needs 263"):
+        methods.load_model(files / "trained" / "model.zip", make_config("6v9"))
+    with pytest.raises(ModelFileError, match="match 2v3 --env grid_size=6"):
+        methods.load_model(files / "bare" / "model.zip", make_config("6v9"), "scenario 6v9")
+    model = methods.load_model(files / "trained" / "model.zip", make_config("2v3", grid_size=6))
+    assert model.observation_space is not None
+
+
 def run_cli(argv, capsys) -> tuple[int, str, str]:
     code = main(argv)
     captured = capsys.readouterr()
@@ -228,12 +248,12 @@ def test_a_failed_run_exits_1_with_one_line_per_run(monkeypatch, tmp_path, capsy
 
 
 def test_an_unexpected_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, capsys):
-    from sb3_mprs import cli
+    from sb3_mprs.cli import commands
 
     def broken(args, argv):
         raise ZeroDivisionError("division by zero")
 
-    monkeypatch.setitem(cli._HANDLERS, cli.Bench, broken)
+    monkeypatch.setitem(commands.HANDLERS, commands.Bench, broken)
     code, _, err = run_cli(["bench"], capsys)
     assert code == 1 and TRACEBACK not in err
     assert err.strip() == (

@@ -118,7 +118,7 @@ def test_key_pages_are_built(html_dir: Path) -> None:
         "experiments.runner.run_experiment",
         "experiments.metrics.rolling_std",
         "experiments.report.write_report",
-        "cli.Reproduce",
+        "cli.options.Reproduce",
         "deploy.export.export_actor",
         "deploy.mission.SearchMission",
         "baselines.benchmarl_bridge.api.train_benchmarl",

@@ -9,6 +9,7 @@ import pytest
 
 from sb3_mprs import cli
 from sb3_mprs.cli import main
+from sb3_mprs.cli.parse import parse_args
 from sb3_mprs.experiments.report import builders, figures, stats
 from sb3_mprs.experiments.report.figures import on_x_axis
 from sb3_mprs.experiments.report.header import header_lines
@@ -179,7 +180,7 @@ def test_header_prints_each_scenario_budget_when_they_differ(tmp_path):
 
 # ------------------------------------------------------------------------------ the command line
 def test_cli_scenario_budget_reaches_the_runs():
-    args, code = cli._parse(["reproduce", "fig12", "--scenario-budget", "2v3=300_000", "6v9=3000000"])
+    args, code = parse_args(["reproduce", "fig12", "--scenario-budget", "2v3=300_000", "6v9=3000000"])
     assert code is None and args.scenario_budget == ("2v3=300_000", "6v9=3000000")
     spec = args.experiment_spec()
     assert dict(spec.scenario_budgets) == {"2v3": 300_000, "6v9": 3_000_000}
@@ -191,7 +192,7 @@ def test_cli_scenario_budget_reaches_the_runs():
     # the default scales fig12 from --budget; --no-scale-budgets gives every scenario --budget
     scaled = cli.Reproduce("fig12", paper=True).experiment_spec()
     assert scaled == experiment("fig12", scale="paper")
-    args, code = cli._parse(["reproduce", "fig12", "--budget", "200000", "--no-scale-budgets"])
+    args, code = parse_args(["reproduce", "fig12", "--budget", "200000", "--no-scale-budgets"])
     assert code is None and {(r.budget, r.eval_every) for r in args.experiment_spec().runs()} == {(200_000, 8_000)}
     assert cli.Reproduce("fig12", budget=200_000).experiment_spec().budget_of("6v9") == (300_000, 12_000)
 

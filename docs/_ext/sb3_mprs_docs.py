@@ -290,7 +290,12 @@ def cli_options(name: str) -> list[dict[str, Any]]:
 
     cls = SUBCOMMANDS[name]
     hints = typing.get_type_hints(cls, include_extras=True)
-    attr_docs = ModuleAnalyzer.for_module(cls.__module__).find_attr_docs()
+    # a field's docstring is in the class that declares it: the subcommand's, or a base's (OverrideOptions)
+    attr_docs: dict[tuple[str, str], list[str]] = {}
+    for klass in reversed(cls.__mro__[:-1]):
+        for (qualname, attr), lines in ModuleAnalyzer.for_module(klass.__module__).find_attr_docs().items():
+            if qualname == klass.__qualname__:
+                attr_docs[(cls.__qualname__, attr)] = lines
     out = []
     for field in dataclasses.fields(cls):
         hint, positional = _unwrap(hints[field.name])

@@ -1,0 +1,61 @@
+"""Checks of the files and folders a command line names: the policy to load, the folders and files to write.
+
+Each raises a ``ValueError`` naming the option, the path and what to give instead; the option dataclasses
+(:mod:`sb3_mprs.cli.options`) call them in ``__post_init__``, so a bad path is a usage error before anything runs.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from sb3_mprs.experiments.spec import HEURISTIC_METHODS
+
+
+def check_policy(policy: str) -> None:
+    """``ValueError`` unless ``policy`` is a heuristic's name or a readable ``.zip`` file (a saved model)."""
+    if policy in HEURISTIC_METHODS:
+        return
+    path = Path(policy)
+    if path.suffix != ".zip" or not path.is_file():
+        raise ValueError(
+            f"policy must be a saved model (an existing .zip, e.g. outputs/train/model.zip) or one of "
+            f"{list(HEURISTIC_METHODS)}, got {policy!r}"
+        )
+    if not os.access(path, os.R_OK):
+        raise ValueError(f"policy {policy!r} is not readable (permission denied); check its permissions")
+
+
+def _nearest_existing(path: Path) -> Path:
+    path = path.absolute()
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
+def check_out_dir(option: str, path: Path) -> None:
+    """``ValueError`` unless ``path`` is a folder this process can write, or can be created as one.
+
+    :param option: the option's name, for the message (``--out-dir``)
+    :param path: the folder
+    """
+    if path.exists() and not path.is_dir():
+        raise ValueError(
+            f"{option} {str(path)!r} is a file, not a folder; give a folder path (it is created if missing)"
+        )
+    base = _nearest_existing(path)
+    if not base.is_dir():
+        raise ValueError(f"{option} {str(path)!r} cannot be created: {str(base)!r} is a file; give another folder")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise ValueError(
+            f"{option} {str(path)!r} is not writable ({str(base)!r}: permission denied); give a folder you can write"
+        )
+
+
+def check_out_file(option: str, path: Path | None) -> None:
+    """``ValueError`` unless ``path`` (if given) can be written as a file: not a folder, in a writable folder."""
+    if path is None:
+        return
+    if path.is_dir():
+        raise ValueError(f"{option} {str(path)!r} is a folder; give a file path")
+    check_out_dir(f"{option}'s folder", path.parent if str(path.parent) else Path("."))

@@ -1,0 +1,441 @@
+"""The options of each ``sb3-mprs`` subcommand: one frozen dataclass per subcommand, which tyro turns into its parser.
+
+Each field is an option and its docstring the option's ``--help`` (the tables of the docs' command-line
+page are generated from them too).  ``__post_init__`` checks the values the moment tyro builds the
+object, so a bad value is a usage error (exit 2) before anything runs, and the classes that make runs
+build their spec here: :meth:`Train.run_spec` (a :class:`~sb3_mprs.experiments.RunSpec`) and
+:meth:`Reproduce.experiment_spec` (an :class:`~sb3_mprs.experiments.ExperimentSpec`).  Their ``KEY=VALUE``
+options are the fields of one base class, :class:`OverrideOptions`, read by
+:mod:`sb3_mprs.experiments.overrides`.
+
+No torch or Stable-Baselines3 import: parsing and checking the options loads neither.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, TypeVar
+
+from tyro.conf import Positional
+
+from sb3_mprs._validation import check_int
+from sb3_mprs.baselines.benchmarl_bridge.options import check_experiment_overrides as check_benchmarl_overrides
+from sb3_mprs.baselines.benchmarl_bridge.options import check_model_overrides, check_reward_scale
+from sb3_mprs.cli.inputs import check_out_dir, check_out_file, check_policy
+from sb3_mprs.envs.config import SearchConfig
+from sb3_mprs.experiments import methods
+from sb3_mprs.experiments.overrides import (
+    check_algo_overrides,
+    parse_algorithm_overrides,
+    parse_overrides,
+    parse_scenario_budgets,
+)
+from sb3_mprs.experiments.spec import (
+    BENCHMARL_METHODS,
+    EVAL_SEED,
+    EXPERIMENTS,
+    ExperimentSpec,
+    RunSpec,
+    experiment,
+)
+
+# The choices, spelled out for the type checker and the help; tests/test_cli.py checks that they match
+# SCENARIOS, METHODS, TRAINABLE_METHODS and EXPERIMENTS.
+Scenario = Literal["2v3", "4v6", "6v9", "field"]
+Method = Literal[
+    "mprs",
+    "no_warmup",
+    "fixed",
+    "edge",
+    "pmax",
+    "pcov",
+    "none",
+    "ippo",
+    "qmix",
+    "masac",
+    "scanline",
+    "greedy",
+    "random",
+    "oracle",
+]
+TrainableMethod = Literal["mprs", "no_warmup", "fixed", "edge", "pmax", "pcov", "none", "ippo", "qmix", "masac"]
+ExperimentName = Literal["table3", "table5", "table6", "fig10", "fig12"]
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _checks(method: _F) -> _F:
+    """Wrap a ``__post_init__``: a ``TypeError`` of a check becomes a ``ValueError`` (tyro reports those as usage)."""
+
+    @functools.wraps(method)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return method(*args, **kwargs)
+        except TypeError as err:
+            raise ValueError(str(err)) from err
+
+    return wrapper  # type: ignore[return-value]
+
+
+def world_config(scenario: str, env: Sequence[str]) -> SearchConfig:
+    """The world of ``--scenario`` with the ``--env`` pairs (``ValueError`` for a bad pair)."""
+    from sb3_mprs.envs.config import make_config
+
+    try:
+        return make_config(scenario, **parse_overrides(env, "--env"))
+    except TypeError as err:
+        raise ValueError(str(err)) from err
+
+
+# ------------------------------------------------------------------------------ the subcommands
+@dataclass(frozen=True, kw_only=True)
+class OverrideOptions:
+    """The ``KEY=VALUE`` options of the subcommands that make runs (``train``, ``reproduce``): their spec's overrides.
+
+    Values are JSON (``--env grid_size=6 motion=uniform``, ``--benchmarl lr=0.0003``); a value that is not
+    JSON is a string.  An override makes runs of their own, with other run ids.
+    """
+
+    env: tuple[str, ...] = ()
+    """SearchConfig overrides of the runs, KEY=VALUE (grid_size=6, motion=uniform, ...): new runs, other ids"""
+    algo: tuple[str, ...] = ()
+    """MPRSPPO arguments of the SB3 runs, KEY=VALUE (learning_rate, n_steps, batch_size, feature_norm=true, action_prior=2, features_extractor=map, warm_start=greedy, ...): new runs, other ids"""  # noqa: E501
+    shaping: tuple[str, ...] = ()
+    """ShapingConfig overrides of the SB3 runs, KEY=VALUE (warmup_rollouts, eta, scale, ...): new runs, other ids"""
+    benchmarl: tuple[str, ...] = ()
+    """BenchMARL ExperimentConfig fields of the qmix/masac runs, KEY=VALUE (lr, gamma, off_policy_n_optimizer_steps, ...): new runs, other ids"""  # noqa: E501
+    benchmarl_algo: tuple[str, ...] = ()
+    """BenchMARL algorithm config fields of the qmix/masac runs (QmixConfig, MasacConfig), [ALGO.]KEY=VALUE (masac.alpha_init=0.1, masac.discrete_target_entropy_weight=0.5, qmix.mixing_embed_dim=64; ALGO. may be left out when the runs hold one BenchMARL method): new runs of that algorithm, other ids"""  # noqa: E501
+    benchmarl_model: tuple[str, ...] = ()
+    """BenchMARL MlpConfig fields of the qmix/masac runs, KEY=VALUE (num_cells=[64,64], activation_class=ReLU, ...): new runs, other ids"""  # noqa: E501
+    benchmarl_reward_scale: float = 1.0
+    """factor on every UAV's training reward for the qmix/masac runs only (> 0; e.g. 0.1 for smaller Q-targets); their evaluations are unscaled, in the world's units; not 1: new runs, other ids"""  # noqa: E501
+
+    def reward_scale(self) -> float:
+        """``--benchmarl-reward-scale``, checked."""
+        return check_reward_scale(self.benchmarl_reward_scale, "--benchmarl-reward-scale")
+
+    def benchmarl_option_given(self) -> str | None:
+        """The first BenchMARL option given (a reward scale other than 1 counts), or ``None``."""
+        scale = self.reward_scale()
+        for option, given in (
+            ("--benchmarl", self.benchmarl),
+            ("--benchmarl-algo", self.benchmarl_algo),
+            ("--benchmarl-model", self.benchmarl_model),
+            ("--benchmarl-reward-scale", scale != 1.0),
+        ):
+            if given:
+                return option
+        return None
+
+    def spec_overrides(self, algorithms: Sequence[str]) -> dict[str, Any]:
+        """The override fields of the spec, parsed and checked (``env_overrides``, ``algo_overrides``, ...).
+
+        :param algorithms: the BenchMARL methods of the runs (``--benchmarl-algo``'s keys name one of them)
+        :return: keyword arguments of an :class:`~sb3_mprs.experiments.ExperimentSpec`, whose
+            ``benchmarl_algorithm_overrides`` are per algorithm (a :class:`~sb3_mprs.experiments.RunSpec` takes its
+            method's entry)
+        """
+        return {
+            "env_overrides": parse_overrides(self.env, "--env"),
+            "algo_overrides": check_algo_overrides(parse_overrides(self.algo, "--algo"), "--algo {key}"),
+            "shaping_overrides": parse_overrides(self.shaping, "--shaping"),
+            "benchmarl_overrides": check_benchmarl_overrides(parse_overrides(self.benchmarl, "--benchmarl")),
+            "benchmarl_algorithm_overrides": parse_algorithm_overrides(
+                self.benchmarl_algo, "--benchmarl-algo", algorithms
+            ),
+            "benchmarl_model_overrides": check_model_overrides(
+                parse_overrides(self.benchmarl_model, "--benchmarl-model"), "--benchmarl-model"
+            ),
+            "benchmarl_reward_scale": self.reward_scale(),
+        }
+
+
+KEY_VALUE_OPTIONS: tuple[str, ...] = tuple(
+    "--" + f.name.replace("_", "-") for f in dataclasses.fields(OverrideOptions) if f.default == ()
+)
+"""The options that take KEY=VALUE pairs.  Given twice, tyro would keep only the last one's pairs, silently."""
+
+
+@dataclass(frozen=True)
+class Train(OverrideOptions):
+    """Train one method on a scenario; write model.zip, SB3 logs (progress.csv) and results.csv to --out-dir."""
+
+    method: TrainableMethod = "mprs"
+    """method to train: a shaping preset (mprs, no_warmup, fixed, edge, pmax, pcov, none = MAPPO, ippo) or a BenchMARL algorithm (qmix, masac; needs the benchmarl extra)"""  # noqa: E501
+    scenario: Scenario = "4v6"
+    """task scale"""
+    budget: int = 1_000_000
+    """training budget in agent-steps (one step of one UAV)"""
+    seed: int = 0
+    """training seed"""
+    n_envs: int = 8
+    """env copies collected in parallel (each holds every UAV)"""
+    eval_every: int = 0
+    """agent-steps between evaluations during training (0: evaluate at the start and the end only)"""
+    eval_episodes: int = 20
+    """episodes per evaluation"""
+    eval_seed: int = EVAL_SEED
+    """seed of the first evaluation episode"""
+    out_dir: Path = Path("outputs/train")
+    """output folder"""
+    tensorboard: bool = False
+    """also write TensorBoard events"""
+    progress: bool = True
+    """show a progress bar"""
+    final_eval_episodes: int | None = None
+    """episodes of one more evaluation of the trained model after training (more than --eval-episodes); None: the last evaluation is the final one"""  # noqa: E501
+    overwrite: bool = False
+    """replace a run of another spec already in --out-dir (without it, that is a usage error)"""
+
+    @_checks
+    def __post_init__(self) -> None:
+        spec = self.run_spec()  # validate every value now, so a bad one is a usage error (exit 2)
+        check_out_dir("--out-dir", self.out_dir)
+        recorded = self.out_dir / "spec.json"
+        if not self.overwrite and recorded.is_file():
+            from sb3_mprs.experiments.runner import spec_differences
+
+            try:
+                old = json.loads(recorded.read_text())
+            except (OSError, ValueError) as err:
+                raise ValueError(
+                    f"--out-dir {str(self.out_dir)!r} holds an unreadable {recorded.name} ({err}); give "
+                    f"a new --out-dir, or --overwrite to replace what is there"
+                ) from err
+            diff = spec_differences(old if isinstance(old, dict) else {}, spec)
+            if diff:
+                raise ValueError(
+                    f"--out-dir {str(self.out_dir)!r} holds a run of another spec ({'; '.join(diff)}); "
+                    f"give a new --out-dir, or --overwrite to replace it"
+                )
+
+    def run_spec(self) -> RunSpec:
+        """The :class:`~sb3_mprs.experiments.RunSpec` of this run."""
+        takes = methods.get(self.method).kind.overrides
+        if (self.algo or self.shaping) and "algo_overrides" not in takes:
+            raise ValueError(f"--algo and --shaping apply to the SB3 methods, not to {self.method!r}")
+        option = self.benchmarl_option_given()
+        if option is not None and "benchmarl_overrides" not in takes:
+            raise ValueError(
+                f"{option} applies to the BenchMARL methods ({', '.join(BENCHMARL_METHODS)}), not to {self.method!r}"
+            )
+        overrides = self.spec_overrides((self.method,))
+        overrides["benchmarl_algorithm_overrides"] = overrides["benchmarl_algorithm_overrides"].get(self.method, {})
+        return RunSpec(
+            method=self.method,
+            scenario=self.scenario,
+            seed=self.seed,
+            budget=self.budget,
+            eval_every=self.eval_every,
+            eval_episodes=self.eval_episodes,
+            n_envs=self.n_envs,
+            eval_seed=self.eval_seed,
+            final_eval_episodes=self.final_eval_episodes,
+            **overrides,
+        )
+
+
+@dataclass(frozen=True)
+class Evaluate:
+    """Score a saved model or a heuristic on fixed episodes; print mean and 95% bootstrap CI of each metric."""
+
+    policy: Positional[str]
+    """a saved model (.zip from train or reproduce) or a heuristic: scanline, greedy, random, oracle (the ceiling)"""
+    scenario: Scenario = "4v6"
+    """task scale (must match the model's)"""
+    episodes: int = 100
+    """evaluation episodes"""
+    seed: int = EVAL_SEED
+    """seed of the first episode (episodes are seeded seed, seed + 1, ...)"""
+    cooperative: int | None = None
+    """fly only this many UAVs with the policy, the rest random (Table 6); None: all"""
+    stochastic: bool = False
+    """sample actions instead of taking the most likely one"""
+    out: Path | None = None
+    """also write the per-episode rows to this CSV"""
+    env: tuple[str, ...] = ()
+    """SearchConfig overrides, KEY=VALUE"""
+
+    @_checks
+    def __post_init__(self) -> None:
+        check_policy(self.policy)
+        check_out_file("--out", self.out)
+        check_int("Evaluate.episodes", self.episodes, 1)
+        check_int("Evaluate.seed", self.seed, 0)
+        config = world_config(self.scenario, self.env)
+        check_int(
+            f"Evaluate.cooperative (UAVs of {self.scenario})", self.cooperative, 0, config.n_uavs, allow_none=True
+        )
+
+
+@dataclass(frozen=True)
+class Render:
+    """Fly one episode with a saved model or a heuristic; save a GIF and a trajectory still."""
+
+    policy: Positional[str]
+    """a saved model (.zip) or a heuristic: scanline, greedy, random, oracle (the ceiling)"""
+    scenario: Scenario = "4v6"
+    """task scale (must match the model's)"""
+    seed: int = EVAL_SEED
+    """episode seed"""
+    gif: Path | None = Path("episode.gif")
+    """GIF of the episode (None: not written)"""
+    png: Path | None = Path("trajectory.png")
+    """still of the last step with the paths flown (None: not written)"""
+    env: tuple[str, ...] = ()
+    """SearchConfig overrides, KEY=VALUE"""
+
+    @_checks
+    def __post_init__(self) -> None:
+        check_policy(self.policy)
+        check_int("Render.seed", self.seed, 0)
+        world_config(self.scenario, self.env)
+        if self.gif is None and self.png is None:
+            raise ValueError("Render needs --gif or --png (both are None)")
+        check_out_file("--gif", self.gif)
+        check_out_file("--png", self.png)
+
+
+@dataclass(frozen=True)
+class Reproduce(OverrideOptions):
+    """Run one of the paper's experiments (resumable) and write its report (markdown + figures)."""
+
+    target: Positional[ExperimentName]
+    """experiment: table3 (methods), table5 (ablations), table6 (cooperation), fig10 (weights), fig12 (scales)"""
+    full: bool = False
+    """the full budget (3M agent-steps, 10 seeds) instead of the quick one (1M, 5 seeds)"""
+    paper: bool = False
+    """the paper-scale budget (5M agent-steps, 10 seeds, 50 episodes every 100k, the final evaluation on 200)"""
+    budget: int | None = None
+    """agent-steps per run; None: the quick (1M), full (3M) or paper-scale (5M) budget; fig12: per 4v6 run, the other scenarios get it scaled by their UAVs (2v3 half, 6v9 1.5x)"""  # noqa: E501
+    scenario_budget: tuple[str, ...] = ()
+    """per-scenario budgets instead of --budget, SCENARIO=AGENT_STEPS (2v3=2500000 6v9=7500000), evaluated as many times (--eval-every scaled in proportion): new runs, other ids; given, it replaces fig12's scaling"""  # noqa: E501
+    scale_budgets: bool = True
+    """fig12: scale the 2v3 and 6v9 budgets from 4v6's by their number of UAVs (--no-scale-budgets: --budget for every scenario)"""  # noqa: E501
+    seeds: tuple[int, ...] | None = None
+    """training seeds; None: 0..4 (quick) or 0..9 (full)"""
+    methods: tuple[Method, ...] | None = None
+    """methods to run; None: the experiment's own"""
+    eval_every: int | None = None
+    """agent-steps between evaluations; None: budget / 25 (quick) or budget / 50 (full)"""
+    eval_episodes: int | None = None
+    """episodes per evaluation; None: 20 (quick) or 50 (full)"""
+    final_eval_episodes: int | None = None
+    """episodes of one more evaluation of each trained model after training, and of each heuristic's and cooperation run's single evaluation (more than --eval-episodes): new runs, other ids; None: the last periodic evaluation is the final one"""  # noqa: E501
+    n_envs: int = 8
+    """env copies per SB3 run"""
+    backend: Literal["local", "ray"] = "local"
+    """local process pool, or Ray (pip install sb3_mprs[ray])"""
+    workers: int | None = None
+    """parallel runs; None: the CPU count; 0: one after the other in this process"""
+    address: str | None = None
+    """Ray cluster address ("auto", "ray://host:10001"); None: start a local cluster"""
+    out_dir: Path = Path("outputs/experiments")
+    """where the runs go (shared between experiments: a run needed twice is done once)"""
+    report_dir: Path = Path("docs/results")
+    """where the report goes"""
+    report: bool = True
+    """write the report after the runs"""
+    report_only: bool = False
+    """train nothing: rewrite the experiment's results.csv and the report from the runs already finished"""
+    progress: bool = True
+    """show a progress bar over the runs"""
+    tensorboard: bool = False
+    """also write TensorBoard events for each SB3 run"""
+    checkpoint_every: int | None = None
+    """agent-steps between checkpoints of a learned run (a killed run resumes from the last); None: budget / 20"""
+    wait: bool = True
+    """after its own runs, wait for the runs that other runners on --out-dir hold (--no-wait: list them, exit 0)"""
+
+    @_checks
+    def __post_init__(self) -> None:
+        check_out_dir("--out-dir", self.out_dir)
+        if self.report or self.report_only:
+            check_out_dir("--report-dir", self.report_dir)
+        spec = self.experiment_spec()
+        if (self.algo or self.shaping) and not any(
+            "algo_overrides" in methods.get(m).kind.overrides for m in spec.methods
+        ):
+            raise ValueError(
+                f"--algo and --shaping apply to the SB3 runs, and {self.target} runs none of them "
+                f"(methods {', '.join(spec.methods)})"
+            )
+        check_int("Reproduce.workers", self.workers, 0, allow_none=True)
+        check_int("Reproduce.checkpoint_every", self.checkpoint_every, 0, allow_none=True)
+        if self.backend == "ray" and self.workers == 0:
+            raise ValueError("Reproduce.workers=0 (in this process) is for --backend local; give Ray workers >= 1")
+        if self.address is not None and self.backend != "ray":
+            raise ValueError(f"Reproduce.address is for --backend ray, got --address {self.address}")
+
+    def experiment_spec(self) -> ExperimentSpec:
+        """The :class:`~sb3_mprs.experiments.ExperimentSpec`."""
+        chosen = EXPERIMENTS[self.target].methods if self.methods is None else self.methods
+        algorithms = tuple(m for m in chosen if m in BENCHMARL_METHODS)
+        option = self.benchmarl_option_given()
+        if option is not None and not algorithms:
+            raise ValueError(
+                f"{option} applies to the qmix/masac runs, and {self.target} runs none of them "
+                f"(methods {', '.join(chosen)})"
+            )
+        if self.full and self.paper:
+            raise ValueError("--full and --paper are two budgets: give one of them")
+        extra: dict[str, Any] = {}
+        if self.final_eval_episodes is not None or not self.paper:  # the paper budget brings its own
+            extra["final_eval_episodes"] = self.final_eval_episodes
+        if self.scenario_budget:
+            extra["scenario_budgets"] = parse_scenario_budgets(
+                self.scenario_budget, "--scenario-budget", EXPERIMENTS[self.target].scenarios
+            )
+        elif not self.scale_budgets:
+            extra["scenario_budgets"] = {}  # one budget for every scenario (None: the experiment's scaling)
+        return experiment(
+            self.target,
+            quick=not self.full,
+            scale="paper" if self.paper else None,
+            budget=self.budget,
+            seeds=self.seeds,
+            eval_every=self.eval_every,
+            eval_episodes=self.eval_episodes,
+            methods=self.methods,
+            n_envs=self.n_envs,
+            **self.spec_overrides(algorithms),
+            **extra,
+        )
+
+
+@dataclass(frozen=True)
+class Bench:
+    """Measure training and evaluation speed with --workers concurrent processes; estimate experiment wall times."""
+
+    experiments: tuple[ExperimentName, ...] = ("table3", "table5")
+    """experiments to estimate (at the quick budget unless --full)"""
+    full: bool = False
+    """estimate the full budget"""
+    workers: int = 2
+    """concurrent runs (as with reproduce --workers)"""
+    timesteps: int = 32_768
+    """agent-steps trained per worker for the measurement"""
+    episodes: int = 20
+    """evaluation episodes timed per worker"""
+
+    @_checks
+    def __post_init__(self) -> None:
+        check_int("Bench.workers", self.workers, 1)
+        check_int("Bench.timesteps", self.timesteps, 1)
+        check_int("Bench.episodes", self.episodes, 1)
+
+
+SUBCOMMANDS: dict[str, type] = {
+    "train": Train,
+    "evaluate": Evaluate,
+    "render": Render,
+    "reproduce": Reproduce,
+    "bench": Bench,
+}
+"""Subcommand name -> its options dataclass."""
