@@ -375,8 +375,7 @@ def _layout_kwargs(
                     f"env has local_obs={config.local_obs!r} (no lookahead). Use action_prior=0 or local_obs='rich'"
                 )
             # the lookahead's second row: each action's distance-weighted coverage mass around the cell it
-            # leads to (its argmax detects about as much as the greedy planner; the first row, the next
-            # cell's coverage alone, about 6 points less: docs/mprs_ppo.md)
+            # leads to (the better one-step rule of the two rows: docs/mprs_ppo.md has the measurement)
             start = blocks["lookahead"].start + N_ACTIONS
             policy_kwargs.setdefault("prior_block", (start, start + N_ACTIONS))
     policy_kwargs["features_extractor_kwargs"] = kwargs
