@@ -24,6 +24,7 @@ from sb3_mprs.experiments import (
     is_finished,
     load_rows,
     methods,
+    progress_log,
     rolling_std,
     run_dir,
     run_experiment,
@@ -314,7 +315,12 @@ def test_local_backend_end_to_end(local_run):
         assert (folder / "done.json").is_file() and (folder / "results.csv").is_file()
         assert not folder.with_name(folder.name + ".partial").exists()
         if run.method == "none":
-            assert (folder / "model.zip").stat().st_size > 0 and (folder / "progress.csv").stat().st_size > 0
+            assert (folder / "model.zip").stat().st_size > 0
+            # the finished run's SB3 log is kept compressed, with a row per rollout (TINY: 8 of 256 agent-steps)
+            assert not (folder / "progress.csv").exists() and progress_log.find(folder).name == "progress.csv.gz"
+            assert [r["time/total_timesteps"] for r in progress_log.read_progress(folder)] == [
+                str(256 * k) for k in range(1, 9)
+            ]
     assert (out / "table3" / "results.csv").is_file()
 
 

@@ -18,7 +18,7 @@ import time
 import pytest
 import torch
 
-from sb3_mprs.experiments import checkpoint, experiment, methods, run_dir, run_experiment, run_one
+from sb3_mprs.experiments import checkpoint, experiment, methods, progress_log, run_dir, run_experiment, run_one
 from sb3_mprs.experiments import runner as runner_mod
 from sb3_mprs.experiments.checkpoint import CheckpointCallback, default_every, listing, resolve_every
 from sb3_mprs.experiments.storage import read_rows
@@ -82,6 +82,7 @@ def test_finished_run_keeps_no_checkpoint_and_records_no_resume(uninterrupted):
     final = run_dir(out, SPEC)
     assert [r["timesteps"] for r in rows] == POINTS
     assert not (final / checkpoint.FOLDER).exists() and not list(final.rglob("*.pkl"))
+    assert not (final / progress_log.PLAIN).exists() and (final / progress_log.COMPRESSED).is_file()
     assert json.loads((final / "done.json").read_text())["resumed_from"] == []
 
 
@@ -203,6 +204,12 @@ def test_run_killed_after_a_checkpoint_resumes_to_the_same_results(uninterrupted
     (resumed,) = json.loads((final / "done.json").read_text())["resumed_from"]
     assert resumed == left[-1].timesteps and resumed in POINTS[1:-1]
     assert not staging.exists() and not (final / checkpoint.FOLDER).exists()
+    # the compressed log holds both attempts' rows: the training statistics of the run in one go, row for row
+    full = progress_log.read_progress(run_dir(uninterrupted[0], SPEC))
+    again = progress_log.read_progress(final)
+    assert [r["time/total_timesteps"] for r in again] == [r["time/total_timesteps"] for r in full]
+    for key in [k for k in full[0] if k.startswith("train/") or k == "rollout/ep_rew_mean"]:
+        assert [r[key] for r in again] == [r[key] for r in full], key
 
 
 def test_ray_retries_a_killed_worker_which_resumes(uninterrupted, tmp_path, monkeypatch):

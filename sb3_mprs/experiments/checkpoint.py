@@ -41,7 +41,8 @@ the counters, and its ``_total_timesteps`` (and so the progress schedules) is th
 uninterrupted run.  The resumed run's rows, model and trajectory are the uninterrupted run's, bit for
 bit on CPU (``tests/test_resume.py``).  What differs: ``progress.csv``'s wall times and
 ``time/iterations`` (counted from the resume; its rows before the checkpoint are kept), and a run
-with TensorBoard gets a second events file.
+with TensorBoard gets a second events file.  The merged ``progress.csv`` stays plain in the
+``.partial`` folder; the runner compresses it once the run has finished (:mod:`.progress_log`).
 
 A checkpoint of another spec, format or version of sb3_mprs / SB3 / torch / numpy is not resumed
 (a warning says why): the run starts again from zero.
@@ -69,6 +70,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_mprs._files import atomic_write
 from sb3_mprs._validation import check_int
+from sb3_mprs.experiments import progress_log
 from sb3_mprs.experiments.storage import atomic_write_json, atomic_write_text
 
 if TYPE_CHECKING:
@@ -88,8 +90,8 @@ FORMAT = 1
 """Version of the checkpoint's content; a checkpoint of another format is not resumed."""
 RESUMED = "resumed.json"
 """File (in :data:`FOLDER`) listing the agent-steps each attempt of the run resumed from."""
-PROGRESS = "progress.csv"
-"""SB3's CSV log in the run folder (kept across resumes)."""
+PROGRESS = progress_log.PLAIN
+"""SB3's CSV log in the run folder (kept across resumes; compressed once the run has finished, :mod:`.progress_log`)."""
 KILL_AFTER_ENV = "SB3_MPRS_TEST_KILL_AFTER_CHECKPOINT"
 """Test hook: when this environment variable names a file that does not exist, the process that has
 just written a checkpoint creates the file and kills itself (SIGKILL): the first attempt of a run

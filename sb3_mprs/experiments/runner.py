@@ -5,7 +5,8 @@ Layout under ``out_dir``::
     runs/<run_id>/spec.json       the RunSpec and what its defaults resolved to (RunSpec.record; from_dict reads it)
     runs/<run_id>/results.csv     one row per evaluation point (RESULT_FIELDS), then the final evaluation on
                                   final_eval_episodes episodes when the spec sets it (same timesteps, final=true)
-    runs/<run_id>/progress.csv    SB3's logs (and TensorBoard events with tensorboard=True)
+    runs/<run_id>/progress.csv.gz SB3's CSV log, compressed when the run finished (progress_log.py; plain
+                                  progress.csv while it trains), and TensorBoard events with tensorboard=True
     runs/<run_id>/model.zip       the trained model (learned methods; benchmarl/ for BenchMARL's), not in git
     runs/<run_id>/trajectory.json one evaluation episode's actions and metrics (trajectory.py), for Fig. 14
     runs/<run_id>/done.json       the marker: written last; run time, versions, sha256 of results.csv
@@ -14,8 +15,9 @@ Layout under ``out_dir``::
 
 Crash safety and resuming
 -------------------------
-A run works in ``runs/<run_id>.partial/``: results.csv is written atomically there, then
-``done.json`` (atomically, last), then the whole folder is renamed to ``runs/<run_id>`` (one atomic
+A run works in ``runs/<run_id>.partial/``: results.csv is written atomically there, the training log
+is compressed (:func:`~sb3_mprs.experiments.progress_log.compress`), then ``done.json`` (atomically,
+last), then the whole folder is renamed to ``runs/<run_id>`` (one atomic
 ``rename``).  So ``runs/<run_id>/done.json`` exists exactly when the run finished, and a run killed
 at any point leaves only a ``.partial`` folder.  :func:`run_experiment` skips every finished run.
 
@@ -76,7 +78,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_mprs._validation import check_bool, check_choice, check_int
-from sb3_mprs.experiments import checkpoint, methods, trajectory
+from sb3_mprs.experiments import checkpoint, methods, progress_log, trajectory
 from sb3_mprs.experiments.lock import LOCK_SUFFIX, Claimed, RunLock, holder
 from sb3_mprs.experiments.metrics import ROW_TYPES, with_rolling_std
 from sb3_mprs.experiments.spec import ExperimentSpec, RunSpec
@@ -320,8 +322,9 @@ def claim_and_run(
     """Claim the run (its lock), then do it under the crash-safe folder protocol, unless it has finished.
 
     The work happens in ``runs/<run_id>.partial/``: a folder a previous attempt left is kept when it
-    holds a checkpoint of the run (the run resumes from it), else deleted first.  The checkpoints are
-    deleted, the results and then the marker are written there atomically and the folder is renamed
+    holds a checkpoint of the run (the run resumes from it), else deleted first.  The training log is
+    compressed (``progress.csv.gz``), the checkpoints are deleted, the results and then the marker are
+    written there atomically and the folder is renamed
     to ``runs/<run_id>`` in one step, then the lock is removed (see the module docs).
 
     :param spec: the run
@@ -356,6 +359,8 @@ def claim_and_run(
             keep_checkpoints=True,
         )
         results = (staging / RESULTS).read_bytes()
+        # before the checkpoints go: killed here, the next attempt resumes, and its log replaces this one
+        progress_log.compress(staging)
         resumed_from = checkpoint.resumed_from(staging)
         checkpoint.clear(staging)
         atomic_write_json(

@@ -8,6 +8,7 @@ the complete new one, never a prefix.
 from __future__ import annotations
 
 import csv
+import gzip
 import io
 import json
 import math
@@ -73,11 +74,12 @@ def write_rows(path: str | os.PathLike, rows: Sequence[Mapping[str, Any]], field
 def read_rows(path: str | os.PathLike, types: Mapping[str, type]) -> list[dict[str, Any]]:
     """Read a CSV of :func:`write_rows` back, converting each column with ``types`` (empty cell -> ``None``).
 
-    :param path: the CSV file
+    :param path: the CSV file, gzip-compressed if its name ends in ``.gz``
     :param types: column -> ``int``, ``float``, ``bool`` or ``str``; columns not listed stay strings
     :return: one dict per row
     """
-    with open(path, newline="", encoding="utf-8") as fh:
+    opener = gzip.open if Path(path).suffix == ".gz" else open
+    with opener(path, "rt", newline="", encoding="utf-8") as fh:
         reader = csv.DictReader(fh)
         return [{k: _parse(v, types.get(k, str)) for k, v in row.items()} for row in reader]
 
