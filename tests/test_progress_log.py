@@ -81,5 +81,6 @@ def test_only_finished_runs_are_converted(tmp_path, capsys):
     assert progress_log.compress_finished(tmp_path / "out") == []  # idempotent
     assert progress_log.main([str(tmp_path / "out")]) == 0
     assert "compressed 0 training log(s)" in capsys.readouterr().out
-    assert progress_log.main([str(tmp_path / "missing")]) == 2
-    assert "has no runs/ folder" in capsys.readouterr().err
+    assert progress_log.main([str(tmp_path / "missing"), str(tmp_path / "out")]) == 2  # the others still done
+    captured = capsys.readouterr()
+    assert "missing has no runs/ folder" in captured.err and "compressed 0 training log(s)" in captured.out

@@ -15,9 +15,9 @@ Nothing records a checksum of the log: ``done.json``'s ``results_sha256`` is tha
 which stays plain (the reports read it).
 
 Convert the logs of the finished runs (folders with ``done.json``) of results folders made before
-the runner compressed them, or copied in from elsewhere::
+the runner compressed them, or copied in from elsewhere (:func:`compress_finished`, :func:`main`)::
 
-    python -m sb3_mprs.experiments.progress_log results/calibrated_5m [more results folders]
+    python benchmarks/compress_progress_logs.py results/calibrated_5m [more results folders]
 """
 
 from __future__ import annotations
@@ -118,23 +118,21 @@ def compress_finished(out_dir: str | os.PathLike) -> list[Path]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m sb3_mprs.experiments.progress_log OUT_DIR...``: compress the finished runs' logs."""
+    """``benchmarks/compress_progress_logs.py OUT_DIR...``: :func:`compress_finished` each (exit 2: no runs/ folder)."""
     parser = argparse.ArgumentParser(
-        prog="python -m sb3_mprs.experiments.progress_log",
+        prog="compress_progress_logs.py",
         description="Compress the progress.csv of every finished run under each results folder to "
         "progress.csv.gz (idempotent).",
     )
     parser.add_argument("out_dirs", nargs="+", type=Path, metavar="OUT_DIR", help="experiment output folder")
     args = parser.parse_args(argv)
+    code = 0
     for out_dir in args.out_dirs:
         try:
             done = compress_finished(out_dir)
         except FileNotFoundError as err:
             print(f"error: {err}", file=sys.stderr)
-            return 2
+            code = 2
+            continue
         print(f"{out_dir}: compressed {len(done)} training log(s)")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return code
