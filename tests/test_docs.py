@@ -1,9 +1,10 @@
 """The documentation: it builds with warnings as errors, its links resolve, its tables match the code,
 and the quick start's code runs.
 
-The build needs the ``docs`` extra (``pip install -e ".[docs]"``) and no other: a second build runs
-with BenchMARL, TorchRL and TensorDict made unimportable. Without Sphinx and MyST those tests are
-skipped. The quick-start test needs only the package.
+The build needs the ``docs`` extra (``pip install -e ".[docs]"``) and no other: the one build the
+tests share runs with BenchMARL, TorchRL and TensorDict made unimportable, as in a docs-only install,
+and records every time it looked one of them up (none: so a build with them installed is the same).
+Without Sphinx and MyST those tests are skipped. The quick-start test needs only the package.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import html
 import importlib.util
+import json
 import os
 import re
 import subprocess
@@ -46,28 +48,43 @@ needs_sphinx = pytest.mark.skipif(
 EXTRAS = ("benchmarl", "torchrl", "tensordict")
 """The packages of the ``benchmarl`` extra, which a docs-only install lacks."""
 
-# run before Sphinx in the no-extra build: an import hook that makes the extra's packages
-# unimportable, as in a venv with only the docs extra (no second venv needed)
+# runs Sphinx behind an import hook that makes the extra's packages unimportable, as in a venv with only
+# the docs extra (no second venv needed), and writes each lookup of them (name, first caller outside
+# importlib) as JSON to the file named by its first argument.  autodoc's mock of them (conf.py) sits in
+# front of the hook while autodoc imports, so only the lookups outside the mock reach it.
 _WITHOUT_EXTRAS = textwrap.dedent(
     f"""
+    import json
     import sys
+    import traceback
 
     class _NoExtra:
+        looked_up = []
+
         def find_spec(self, name, path=None, target=None):
             if name.partition(".")[0] in {EXTRAS!r}:
+                frames = [f for f in traceback.extract_stack()[:-1] if "importlib" not in f.filename]
+                caller = f"{{frames[-1].filename}}:{{frames[-1].lineno}}" if frames else "?"
+                self.looked_up.append([name, caller])
                 raise ModuleNotFoundError(f"No module named {{name!r}}", name=name)
             return None
 
-    sys.meta_path.insert(0, _NoExtra())
+    hook = _NoExtra()
+    sys.meta_path.insert(0, hook)
     try:
         import benchmarl
     except ModuleNotFoundError:
-        pass
+        hook.looked_up.clear()
     else:
         raise SystemExit("the import hook did not block benchmarl")
     from sphinx.cmd.build import main
 
-    sys.exit(main(sys.argv[1:]))
+    try:
+        code = main(sys.argv[2:])
+    finally:
+        with open(sys.argv[1], "w") as fh:
+            json.dump(hook.looked_up, fh)
+    sys.exit(code)
     """
 )
 
@@ -78,18 +95,28 @@ def _env() -> dict[str, str]:
     return env
 
 
-def _build(out: Path, without_extras: bool = False) -> Path:
-    """``sphinx -W --keep-going -b html docs out`` in a subprocess, optionally with the extras unimportable."""
-    python = [sys.executable, "-c", _WITHOUT_EXTRAS] if without_extras else [sys.executable, "-m", "sphinx"]
-    cmd = [*python, "-W", "--keep-going", "-q", "-b", "html", str(DOCS), str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=300)
+def _build(out: Path, record: Path) -> Path:
+    """``sphinx -W --keep-going -b html docs out`` in a subprocess with the extras unimportable.
+
+    :param record: where the lookups of the extras go (JSON: a list of ``[name, caller]``)
+    """
+    cmd = [sys.executable, "-c", _WITHOUT_EXTRAS, str(record), "-W", "--keep-going", "-q", "-b", "html", str(DOCS)]
+    proc = subprocess.run([*cmd, str(out)], capture_output=True, text=True, env=_env(), timeout=300)
     assert proc.returncode == 0, f"sphinx failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
     return out
 
 
 @pytest.fixture(scope="module")
-def html_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return _build(tmp_path_factory.mktemp("docs") / "html")
+def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[list[str]]]:
+    """The docs, built once for every test here (the slow part, a minute or more), and the lookups of the extras."""
+    folder = tmp_path_factory.mktemp("docs")
+    html_dir = _build(folder / "html", folder / "extras_looked_up.json")
+    return html_dir, json.loads((folder / "extras_looked_up.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def html_dir(built: tuple[Path, list[list[str]]]) -> Path:
+    return built[0]
 
 
 def _text(path: Path) -> str:
@@ -134,25 +161,27 @@ def test_key_pages_are_built(html_dir: Path) -> None:
 
 
 @needs_sphinx
-def test_builds_without_the_benchmarl_extra(html_dir: Path, tmp_path: Path) -> None:
+def test_builds_without_the_benchmarl_extra(built: tuple[Path, list[list[str]]]) -> None:
     """``pip install -e ".[docs]"`` then ``sphinx -W``: no BenchMARL, TorchRL or TensorDict, no warning.
 
-    The BenchMARL side is documented with those packages mocked, so its pages are the same as
-    those of the build with the extra.
+    The shared build is that one (the fixture fails on any warning).  The BenchMARL side is documented
+    with those packages mocked, and the build never looked them up outside the mock: nothing in it
+    could take another path with them installed, so every page is that of the build with the extra.
     """
-    bare = _build(tmp_path / "html", without_extras=True)
-
-    def bridge_section(html_file: Path) -> str:
-        page = html_file.read_text(encoding="utf-8")
-        start = page.index('id="module-sb3_mprs.baselines.benchmarl_bridge"')
-        return page[start : page.index('id="module-sb3_mprs.experiments"', start)]
-
-    assert bridge_section(bare / "api.html") == bridge_section(html_dir / "api.html")
-    assert _text(bare / "baselines.html") == _text(html_dir / "baselines.html")
-    section = bridge_section(bare / "api.html")
+    bare, looked_up = built
+    assert looked_up == [], (
+        f"the docs build looked the extras up outside autodoc's mock ({looked_up}): its pages may depend on "
+        "whether they are installed; keep them mocked (conf.py, docs/_ext) or compare with a build that has them"
+    )
+    page = (bare / "api.html").read_text(encoding="utf-8")
+    start = page.index('id="module-sb3_mprs.baselines.benchmarl_bridge"')
+    section = page[start : page.index('id="module-sb3_mprs.experiments"', start)]
     for name in ("UAVSearchTask", "PeriodicEvaluation", "train", "load"):
         assert f'id="sb3_mprs.baselines.benchmarl_bridge.backend.{name}"' in section, name
     assert "PettingZooClass" in section  # the task's base class, though mocked
+    # the guide's references into the mocked module resolve
+    baselines = (bare / "baselines.html").read_text(encoding="utf-8")
+    assert 'href="api.html#sb3_mprs.baselines.benchmarl_bridge.backend.PeriodicEvaluation"' in baselines
     assert (bare / "_modules" / "sb3_mprs" / "baselines" / "benchmarl_bridge" / "backend.html").is_file()
 
 

@@ -19,7 +19,9 @@
 Nothing here needs an optional extra: the docs build with ``pip install -e ".[docs]"`` alone. The
 one module that imports BenchMARL (:mod:`sb3_mprs.baselines.benchmarl_bridge.backend`) is documented
 through ``autodoc_mock_imports`` (``conf.py``), and a name that cannot be imported here (its module
-needs a missing extra) is simply not resolved by the handler, as a name that does not exist.
+needs a missing extra) is simply not resolved by the handler, as a name that does not exist.  Sphinx's
+source analyser is kept off the mocked packages too (:func:`keep_mocked_sources_unread`), so the build
+never looks an extra up and its pages are the same whether or not the extra is installed.
 
 The table directives emit reST, so use them inside ``{eval-rst}`` blocks of a MyST page.
 """
@@ -39,6 +41,8 @@ from typing import Any
 from docutils import nodes
 from docutils.statemachine import StringList
 from sphinx.application import Sphinx
+from sphinx.config import Config
+from sphinx.errors import PycodeError
 from sphinx.pycode import ModuleAnalyzer
 from sphinx.util import logging
 from sphinx.util.docutils import SphinxDirective
@@ -485,6 +489,28 @@ def resolve_reexport(app: Sphinx, env, node, contnode):
     return None
 
 
+def keep_mocked_sources_unread(app: Sphinx, config: Config) -> None:
+    """Make Sphinx's source analyser refuse the modules of ``autodoc_mock_imports``, as when they are not installed.
+
+    autodoc reads the source of a class's bases (for ``__init__`` overloads), a mocked one too (``UAVSearchTask``'s
+    BenchMARL base): :class:`~sphinx.pycode.ModuleAnalyzer` imports its module outside the mock, for real when the
+    extra is installed.  Refused, it is never imported, and the pages cannot depend on the extra being installed.
+    """
+    mocked = tuple(config.autodoc_mock_imports)
+    read = ModuleAnalyzer.for_module.__func__  # type: ignore[attr-defined]
+    if getattr(read, "mocked", None) is not None:  # already guarded (a second build in this process)
+        read = read.unguarded
+
+    def for_module(cls: type[ModuleAnalyzer], modname: str) -> ModuleAnalyzer:
+        if any(modname == name or modname.startswith(name + ".") for name in mocked):
+            raise PycodeError(f"{modname} is mocked (autodoc_mock_imports): its source is not read")
+        return read(cls, modname)
+
+    for_module.mocked = mocked  # type: ignore[attr-defined]
+    for_module.unguarded = read  # type: ignore[attr-defined]
+    ModuleAnalyzer.for_module = classmethod(for_module)  # type: ignore[method-assign, assignment]
+
+
 def setup(app: Sphinx) -> dict[str, Any]:
     app.add_directive("dataclass-table", DataclassTable)
     app.add_directive("scenario-table", ScenarioTable)
@@ -497,4 +523,5 @@ def setup(app: Sphinx) -> dict[str, Any]:
     app.connect("env-get-outdated", reread_results)
     app.add_role("source", source_role)
     app.connect("missing-reference", resolve_reexport)
+    app.connect("config-inited", keep_mocked_sources_unread)
     return {"version": "0.1", "parallel_read_safe": True, "parallel_write_safe": True}
