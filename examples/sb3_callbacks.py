@@ -33,7 +33,7 @@ What ``EvalCallback``'s ``eval/mean_reward`` means here (measured with SB3 2.9; 
 ``EvalCallback`` calls ``evaluate_policy``, which treats every VecEnv *slot* as an environment:
 
 - it warns "Evaluation environment is not wrapped with a ``Monitor`` wrapper" (our VecEnv has no
-  ``Monitor``/``VecMonitor`` on purpose, see :mod:`sb3_mprs.vec_env`), so it takes the non-Monitor path
+  ``Monitor``/``VecMonitor`` on purpose, see docs/env.md, "SuperSuit and SB3"), so it takes the non-Monitor path
   and ignores our ``info["episode"]`` (the team return, on slot ``copy * n_uavs`` only).  That path is
   the right one here (its Monitor path counts an episode only where ``info["episode"]`` is, which on
   our env is one slot of each copy); ``EvalCallback(warn=False)`` silences the warning.  Wrapping the

@@ -1,8 +1,8 @@
 """Tests of :mod:`sb3_mprs.vec_env`: the SB3 ``VecEnv`` conventions of both :func:`make_vec_env` backends.
 
-Each numbered SuperSuit problem of the module docstring has a test here, for the SuperSuit path with
-one process and two and, where it is a convention of the search world's VecEnv, for the batched
-backend (:class:`~sb3_mprs.batched_vec_env.UAVSearchVecEnv`) too.
+Each numbered SuperSuit problem of docs/env.md ("SuperSuit and SB3") has a test here, for the
+SuperSuit path with one process and two and, where it is a convention of the search world's VecEnv,
+for the batched backend (:class:`~sb3_mprs.batched_vec_env.UAVSearchVecEnv`) too.
 """
 
 from __future__ import annotations

@@ -10,8 +10,9 @@
   options of one, read from the option dataclasses of :mod:`sb3_mprs.cli` (what ``--help`` shows);
 - ``.. results-reports::``: a toctree of the reports ``sb3-mprs reproduce`` wrote to ``docs/results/``
   (only those present, so the build passes before any exists) and the command of each missing one;
-- the ``source`` role: ``{source}`sb3_mprs/vec_env.py``` (optionally ``path::Qualified.name``)
+- the ``source`` role: ``{source}`sb3_mprs/rollout.py``` (optionally ``path::Qualified.name``)
   links to the page ``sphinx.ext.viewcode`` renders for that file; an unknown file is a warning;
+  ``x.py`` for a module that became a package ``x/`` links to the package's ``__init__.py``;
 - a ``missing-reference`` handler that resolves a Python cross-reference to a *re-exported* name
   (``sb3_mprs.MPRSPPO``, ``sb3_mprs.envs.SearchConfig``, or ``SearchConfig`` inside a module that
   imports it) to the place where the object is documented.
@@ -418,6 +419,8 @@ def source_role(name, rawtext, text, lineno, inliner, options=None, content=None
     env = inliner.document.settings.env
     path, _, qualname = text.partition("::")
     path = path.strip()
+    if path.endswith(".py") and os.path.isfile(os.path.join(REPO_ROOT, path[: -len(".py")], "__init__.py")):
+        path = f"{path[: -len('.py')]}/__init__.py"  # a module that became a package: the package's page
     if not (path.endswith(".py") and os.path.isfile(os.path.join(REPO_ROOT, path))):
         msg = inliner.reporter.warning(f"source: no such Python file in the repository: {path!r}", line=lineno)
         return [inliner.problematic(rawtext, rawtext, msg)], [msg]

@@ -3,7 +3,7 @@
 Every rule of the world lives here once; the views read and drive it:
 
 - :class:`~sb3_mprs.envs.UAVSearchEnv` (PettingZoo ``ParallelEnv``) is the ``B = 1`` view;
-- :class:`~sb3_mprs.batched_vec_env.UAVSearchVecEnv` (SB3 ``VecEnv``) steps ``B`` copies, slot
+- :class:`~sb3_mprs.vec_env.UAVSearchVecEnv` (SB3 ``VecEnv``) steps ``B`` copies, slot
   ``copy * N + agent``;
 - :class:`BeliefTracker` is the belief filter alone (prediction with the simulator's kernel, the exact
   Bayes update, confirmed finds), for a caller that brings its own sensor readings.

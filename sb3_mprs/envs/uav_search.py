@@ -66,7 +66,7 @@ counted as a false confirmation.  Observations are shared (one fused belief, as 
 station).
 
 The rules live in :class:`~sb3_mprs.envs.engine.SearchEngine`; this env is its ``B = 1`` view (or
-the view of one copy of a batched engine, as :class:`~sb3_mprs.batched_vec_env.UAVSearchVecEnv`
+the view of one copy of a batched engine, as :class:`~sb3_mprs.vec_env.UAVSearchVecEnv`
 hands out through ``get_attr`` / ``env_method``).
 """
 

@@ -1,14 +1,14 @@
 """The search world's SB3 ``VecEnv``, one slot per UAV, with two backends; and any PettingZoo env's.
 
 :func:`make_vec_env` builds the search world's VecEnv with ``backend="batched"`` (the default:
-:class:`~sb3_mprs.vec_env.batched.UAVSearchVecEnv`, every copy stepped at once by one batched engine)
-or ``backend="supersuit"`` (:class:`~sb3_mprs.vec_env.supersuit.PettingZooVecEnv` over copies of
+:class:`~sb3_mprs.vec_env.UAVSearchVecEnv`, every copy stepped at once by one batched engine)
+or ``backend="supersuit"`` (:class:`~sb3_mprs.vec_env.PettingZooVecEnv` over copies of
 :class:`~sb3_mprs.envs.UAVSearchEnv`); both give the same episodes for the same seeds.
 :func:`pettingzoo_to_vec_env` serves any PettingZoo ``ParallelEnv`` through SuperSuit.
 
 One module per job, as SB3's ``common/vec_env``:
 
-- :mod:`sb3_mprs.vec_env.base`: :class:`~sb3_mprs.vec_env.base.SlotVecEnv`, the slot layout
+- :mod:`sb3_mprs.vec_env.base`: :class:`~sb3_mprs.vec_env.SlotVecEnv`, the slot layout
   (``copy * n_agents + agent``), seeding and attribute access both backends share;
 - :mod:`sb3_mprs.vec_env.batched`: the default backend, over :class:`~sb3_mprs.envs.engine.SearchEngine`;
 - :mod:`sb3_mprs.vec_env.supersuit`: the SuperSuit path, the only module that imports SuperSuit.  It is
@@ -58,9 +58,9 @@ def make_vec_env(
     Two backends give the same VecEnv, step for step, for the same seeds (``tests/test_batched_vec_env.py``
     holds them identical):
 
-    - ``"batched"`` (default): :class:`~sb3_mprs.vec_env.batched.UAVSearchVecEnv`, every copy stepped at
+    - ``"batched"`` (default): :class:`~sb3_mprs.vec_env.UAVSearchVecEnv`, every copy stepped at
       once by one :class:`~sb3_mprs.envs.engine.SearchEngine`, in this process;
-    - ``"supersuit"``: :class:`~sb3_mprs.vec_env.supersuit.PettingZooVecEnv`, copies of
+    - ``"supersuit"``: :class:`~sb3_mprs.vec_env.PettingZooVecEnv`, copies of
       :class:`~sb3_mprs.envs.UAVSearchEnv` flattened by SuperSuit, optionally in ``num_cpus`` worker
       processes (the only backend that needs SuperSuit installed).
 

@@ -12,8 +12,8 @@ A slot VecEnv holds ``n_copies`` copies of a multi-agent env and gives every age
 
 A backend subclasses :class:`SlotVecEnv`, implements ``reset`` / ``step_async`` / ``step_wait`` and says
 where its env copies are (:meth:`~SlotVecEnv._env_copies_for`, :meth:`~SlotVecEnv._wrapped_env`,
-:meth:`~SlotVecEnv._close_envs`).  The backends: :class:`~sb3_mprs.vec_env.batched.UAVSearchVecEnv` and
-:class:`~sb3_mprs.vec_env.supersuit.PettingZooVecEnv`.
+:meth:`~SlotVecEnv._close_envs`).  The backends: :class:`~sb3_mprs.vec_env.UAVSearchVecEnv` and
+:class:`~sb3_mprs.vec_env.PettingZooVecEnv`.
 """
 
 from __future__ import annotations

@@ -2,8 +2,8 @@
 
 The default backend of :func:`~sb3_mprs.make_vec_env` (``backend="batched"``).
 :class:`~sb3_mprs.envs.engine.SearchEngine` steps ``n_envs`` copies of the world at once; this class
-lays them out as SB3 expects, with the conventions of :class:`~sb3_mprs.vec_env.base.SlotVecEnv` that
-:class:`~sb3_mprs.vec_env.supersuit.PettingZooVecEnv` (the SuperSuit path) shares, so that the two
+lays them out as SB3 expects, with the conventions of :class:`~sb3_mprs.vec_env.SlotVecEnv` that
+:class:`~sb3_mprs.vec_env.PettingZooVecEnv` (the SuperSuit path) shares, so that the two
 backends are interchangeable, step for step, for the same seeds:
 
 - slot ``copy * n_agents + i`` is UAV ``i`` of copy ``copy``; observations are a dict of arrays

@@ -3,7 +3,7 @@
 The ``backend="supersuit"`` path of :func:`~sb3_mprs.make_vec_env` and the whole of
 :func:`pettingzoo_to_vec_env`: SuperSuit flattens ``n_envs`` copies of a ParallelEnv into one slot per
 agent (``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``, in one process or ``num_cpus``), and
-:class:`PettingZooVecEnv`, a :class:`~sb3_mprs.vec_env.base.SlotVecEnv`, serves them to SB3 in place of
+:class:`PettingZooVecEnv`, a :class:`~sb3_mprs.vec_env.SlotVecEnv`, serves them to SB3 in place of
 SuperSuit's own adaptor, fixing what that adaptor gets wrong for SB3 (seeding, truncation, dones dtype,
 shared infos, the VecEnv methods, per-team episode statistics): the notes are on the env page,
 "SuperSuit and SB3" (``docs/env.md``), and each fix has a test in ``tests/test_vec_env.py``.
