@@ -1,12 +1,13 @@
 """``PettingZooVecEnv``: any PettingZoo ``ParallelEnv`` -> SuperSuit -> Stable-Baselines3 ``VecEnv``.
 
 The ``backend="supersuit"`` path of :func:`~sb3_mprs.make_vec_env` and the whole of
-:func:`pettingzoo_to_vec_env`: SuperSuit flattens ``n_envs`` copies of a ParallelEnv into one slot per
-agent (``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``, in one process or ``num_cpus``), and
-:class:`PettingZooVecEnv`, a :class:`~sb3_mprs.vec_env.SlotVecEnv`, serves them to SB3 in place of
-SuperSuit's own adaptor, fixing what that adaptor gets wrong for SB3 (seeding, truncation, dones dtype,
-shared infos, the VecEnv methods, per-team episode statistics): the notes are on the env page,
-"SuperSuit and SB3" (``docs/env.md``), and each fix has a test in ``tests/test_vec_env.py``.
+:func:`~sb3_mprs.vec_env.pettingzoo_to_vec_env`: SuperSuit flattens ``n_envs`` copies of a ParallelEnv
+into one slot per agent (``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``, in one process or
+``num_cpus``), and :class:`~sb3_mprs.vec_env.PettingZooVecEnv`, a :class:`~sb3_mprs.vec_env.SlotVecEnv`,
+serves them to SB3 in place of SuperSuit's own adaptor, fixing what that adaptor gets wrong for SB3
+(seeding, truncation, dones dtype, shared infos, the VecEnv methods, per-team episode statistics): the
+notes are on the env page, "SuperSuit and SB3" (``docs/env.md``), and each fix has a test in
+``tests/test_vec_env.py``.
 
 This is the only module that imports SuperSuit; :mod:`sb3_mprs.vec_env` imports it on first use.
 Like SuperSuit, it needs every agent present until the episode ends and all agents ending together.
