@@ -252,7 +252,8 @@ def test_shaped_reading_uses_buffer_advantages_and_base_reading_removes_shaping(
             "MlpPolicy", tiny_env(), shaping=ShapingConfig(warmup_rollouts=0, advantage=reading), seed=0, **TINY
         )
         model.learn(16 * 4)  # set the model up (and move the critic away from its initial values)
-        spy = Spy()
+        layout = StateLayout.from_config(model.env.config)
+        spy = Spy(model.shaping, model.fusion_state, gamma=model.gamma, layout=layout, n_agents=model.env.n_agents)
         spy.init_callback(model)
         spy.on_training_start(locals(), globals())
         model.collect_rollouts(model.env, spy, model.rollout_buffer, n_rollout_steps=16)
@@ -541,8 +542,54 @@ def test_learn_accepts_a_plain_function_callback():
 
 
 def test_shaping_callback_needs_an_mprsppo_model():
-    from sb3_mprs.shaping.callback import FusionShapingCallback
+    from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState
 
-    model = PPO(CentralisedCriticPolicy, tiny_env(), **TINY)
+    env = tiny_env()
+    model = PPO(CentralisedCriticPolicy, env, **TINY)
+    shaping = ShapingConfig()
+    callback = FusionShapingCallback(
+        shaping, FusionState.initial(shaping), gamma=model.gamma, layout=StateLayout.from_config(env.config)
+    )
     with pytest.raises(TypeError, match="FusionShapingCallback shapes the rewards of an MPRSPPO model.*got PPO"):
-        model.learn(64, callback=FusionShapingCallback())
+        model.learn(64, callback=callback)
+
+
+def test_shaping_package_never_imports_the_algorithm():
+    """The shaping callback gets its collaborators in ``__init__``: no module of sb3_mprs.shaping imports
+    sb3_mprs.mprs_ppo, not even inside a function or under TYPE_CHECKING (no import cycle)."""
+    import ast
+    from pathlib import Path
+
+    import sb3_mprs.shaping
+
+    for path in Path(sb3_mprs.shaping.__file__).parent.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            else:
+                continue
+            assert not any(n == "sb3_mprs.mprs_ppo" or n.startswith("sb3_mprs.mprs_ppo.") for n in names), path
+
+
+def test_potential_cache_is_set_between_learn_calls_only():
+    model = MPRSPPO("MlpPolicy", tiny_env(), shaping="no_warmup", seed=0, **TINY)
+    assert model.potential_cache() is None  # before the first learn()
+    seen = []
+
+    class Inside(BaseCallback):  # at a rollout boundary, as the checkpoints read them
+        def _on_rollout_start(self):
+            seen.append((model.potential_cache(), model._last_obs))
+            with pytest.raises(RuntimeError, match="inside learn"):
+                model.set_potential_cache(None)
+
+        def _on_step(self):
+            return True
+
+    model.learn(64, callback=Inside())
+    assert seen and all(cache is not None and cache.obs is obs for cache, obs in seen)
+    cache = model.potential_cache()
+    assert cache is not None and cache.obs is model._last_obs
+    model.set_potential_cache(None)
+    assert model.potential_cache() is None

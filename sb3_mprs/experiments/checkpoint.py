@@ -29,7 +29,7 @@ Everything the rest of the run depends on:
 - SB3's rollout state: ``_last_obs``, ``_last_episode_starts``, ``ep_info_buffer``,
   ``ep_success_buffer``;
 - the shaping potentials of the current states (:meth:`~sb3_mprs.MPRSPPO.potential_cache`), put
-  back as the model's ``_shaping_cache`` against the restored ``_last_obs``;
+  back against the restored ``_last_obs`` (:meth:`~sb3_mprs.MPRSPPO.set_potential_cache`);
 - the evaluation callback's rows and schedule, the checkpoint schedule, the logger's pending
   records (the last update's ``train/*``, this boundary's ``eval/*``) and ``progress.csv`` so far;
 - the global random states SB3 draws from: numpy's (minibatch permutations in
@@ -379,7 +379,7 @@ class Resumed:
         model.ep_info_buffer = state["ep_info_buffer"]
         model.ep_success_buffer = state["ep_success_buffer"]
         fused = state["shaping_fused"]
-        model._shaping_cache = None if fused is None else PotentialCache(obs=model._last_obs, fused=fused)  # type: ignore[arg-type]
+        model.set_potential_cache(None if fused is None else PotentialCache(obs=model._last_obs, fused=fused))  # type: ignore[arg-type]
         evaluator.set_state(state["evaluator"])
         checkpointer._next = int(state["next_checkpoint"])
         checkpointer._earlier_progress = state["progress"]

@@ -14,7 +14,7 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from sb3_mprs._validation import check_bool, check_real
 from sb3_mprs.envs.config import SCENARIOS, SearchConfig
 from sb3_mprs.envs.kinematics import N_ACTIONS
-from sb3_mprs.envs.state import LocalLayout
+from sb3_mprs.envs.state import LocalLayout, StateLayout
 from sb3_mprs.mprs_ppo import warm_start as warm
 from sb3_mprs.policies import CentralisedCriticPolicy, PopArtValueHead
 from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState, PotentialCache
@@ -145,7 +145,7 @@ class MPRSPPO(PPO):
         self._warm_start_end = 0  # num_timesteps when they were
         self._critic_only_left = 0  # PPO updates still to train the critic alone
         self.fusion_state = FusionState.initial(self.shaping)
-        self._shaping_cache: PotentialCache | None = None  # the callback's potentials of the current states
+        self._shaping_cache: PotentialCache | None = None  # the potentials of the current states, between learn()s
         self._shaping_callback: FusionShapingCallback | None = None  # the one shaping the running learn()
         super().__init__(
             # pass the class: SB3 rejects the *name* "MlpPolicy" with a Dict observation space
@@ -293,8 +293,13 @@ class MPRSPPO(PPO):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMPRSPPO:
-        """SB3's ``learn`` with the fusion shaping callback installed before the user's ``callback``."""
-        shaping = FusionShapingCallback(verbose=self.verbose)
+        """SB3's ``learn`` with the fusion shaping callback installed before the user's ``callback``.
+
+        The callback gets its collaborators here: the shaping config, the fusion state (adapted in
+        place), the env's state layout and UAV slots, and the potentials the last ``learn()`` ended with;
+        the potentials this one ends with are kept for the next (:meth:`potential_cache`).
+        """
+        shaping = self._new_shaping_callback()
         callbacks: list[BaseCallback] = [shaping]
         if isinstance(callback, list):
             callbacks.extend(callback)
@@ -304,7 +309,7 @@ class MPRSPPO(PPO):
             callbacks.append(ConvertCallback(callback))
         self._shaping_callback = shaping
         try:
-            return super().learn(
+            super().learn(
                 total_timesteps=total_timesteps,
                 callback=callbacks,
                 log_interval=log_interval,
@@ -314,6 +319,21 @@ class MPRSPPO(PPO):
             )
         finally:
             self._shaping_callback = None
+        self._shaping_cache = shaping.potential_cache()  # (not after a failed run: the last cache stays)
+        return self
+
+    def _new_shaping_callback(self) -> FusionShapingCallback:
+        """The shaping callback of one ``learn()`` call, with what it needs of the model and its env."""
+        config = getattr(self.env, "config", None)  # a VecEnv from make_vec_env (VecEnvWrappers forward it)
+        return FusionShapingCallback(
+            self.shaping,
+            self.fusion_state,
+            gamma=self.gamma,
+            layout=StateLayout.from_config(config) if config is not None else None,
+            n_agents=int(getattr(self.env, "n_agents", 1)),
+            cache=self._shaping_cache,
+            verbose=self.verbose,
+        )
 
     def potential_cache(self) -> PotentialCache | None:
         """The shaping potentials of the current states (``_last_obs``), wherever they are now.
@@ -327,12 +347,23 @@ class MPRSPPO(PPO):
             ``learn()`` (and inside one, before its first step is prepared)
         """
         running = self._shaping_callback
-        if running is None:
-            return self._shaping_cache
-        fused = getattr(running, "_fused", None)  # set by the callback's on_training_start
-        if fused is None or not isinstance(self._last_obs, dict):
-            return None
-        return PotentialCache(obs=self._last_obs, fused=np.array(fused, copy=True))
+        return self._shaping_cache if running is None else running.potential_cache()
+
+    def set_potential_cache(self, cache: PotentialCache | None) -> None:
+        """Put back the shaping potentials of the current states, as :meth:`potential_cache` returned them.
+
+        For a run restored from a checkpoint (:mod:`sb3_mprs.experiments.checkpoint`): ``cache.obs``
+        must be the restored ``_last_obs`` for the next ``learn(reset_num_timesteps=False)`` to use them.
+
+        :param cache: the potentials, or ``None`` (the next ``learn()`` computes them afresh)
+        :raises RuntimeError: called inside ``learn()``, whose shaping callback holds the potentials
+        """
+        if self._shaping_callback is not None:
+            raise RuntimeError(
+                "set_potential_cache sets the potentials the next learn() starts from; inside learn() the running "
+                "shaping callback holds them: call it before learn()"
+            )
+        self._shaping_cache = cache
 
     def _excluded_save_params(self) -> list[str]:
         # the shaping callback's potentials of the current states belong to _last_obs, which load() discards

@@ -14,6 +14,14 @@ Where it hooks into SB3's ``OnPolicyAlgorithm.collect_rollouts``:
 
 It also reports the per-team search metrics (``search/*``) and the fusion state
 (``shaping/*``) through SB3's logger.
+
+Its collaborators come in ``__init__``, as SB3's ``EvalCallback(eval_env, ...)`` gets its env:
+:meth:`sb3_mprs.MPRSPPO.learn` builds it with the model's shaping config and fusion state (which it
+adapts in place), the env's state layout and the potentials cached by the previous ``learn()``.
+It knows nothing of :class:`~sb3_mprs.MPRSPPO`; the model reads the potentials back through
+:meth:`FusionShapingCallback.potential_cache`.  Of the model it reads SB3's public
+``get_vec_normalize_env()`` and, in :meth:`FusionShapingCallback._current_obs` only, SB3's
+``_last_obs``; the rollout buffer and the step's values come from ``self.locals``.
 """
 
 from __future__ import annotations
@@ -23,7 +31,6 @@ import os
 from collections import deque
 from dataclasses import dataclass, field
 from types import ModuleType
-from typing import TYPE_CHECKING
 
 import numpy as np
 from stable_baselines3.common.buffers import RolloutBuffer
@@ -39,9 +46,6 @@ from sb3_mprs.shaping.potentials import (
     potentials_of_sums,
     sum_coefficient,
 )
-
-if TYPE_CHECKING:
-    from sb3_mprs.mprs_ppo.mprs_ppo import MPRSPPO
 
 SEARCH_METRICS = ("detection_rate", "global_return", "episode_length", "false_confirmations")
 
@@ -96,7 +100,8 @@ class PotentialCache:
 
     Dynamic PBRS computes a state's fused potential once, with the weights in force when the state
     is reached.  ``learn()`` builds a new callback each call, so the potentials of the states a run
-    stopped in are kept on the model (``MPRSPPO._shaping_cache``) and reused by the next call.  They
+    stopped in are kept on the model (:meth:`FusionShapingCallback.potential_cache` at the end of the
+    run, handed to the next call's callback as ``cache``).  They
     belong to one observation object, SB3's ``_last_obs`` at the end of the run: after an env reset
     (``reset_num_timesteps=True``, ``set_env``, ``load``) the model's observation is another object
     and the cache does not apply.  Not saved with the model (its observation is not restored).
@@ -157,59 +162,79 @@ def state_potentials(
 class FusionShapingCallback(BaseCallback):
     """Shapes the rewards of an :class:`~sb3_mprs.MPRSPPO` run and adapts the fusion weights.
 
-    :class:`~sb3_mprs.MPRSPPO` installs it in ``learn()``; it reads the model's ``shaping``
-    config, ``fusion_state`` and ``_shaping_cache`` and the env's ``config`` / ``n_agents`` (set by
-    :func:`~sb3_mprs.make_vec_env`).
+    :meth:`sb3_mprs.MPRSPPO.learn` builds it with the model's collaborators and installs it before the
+    user's callbacks.  The model must hold ``state`` as its ``fusion_state`` (it saves it with itself).
 
+    :param shaping: the shaping configuration (fields, warm-up, scale, adaptation)
+    :param state: the fusion state to adapt, in place (the model's ``fusion_state``)
+    :param gamma: the discount of the shaping term (the model's ``gamma``)
+    :param layout: the env's state layout, to decode the global states (``None``: an env not built by
+        :func:`~sb3_mprs.make_vec_env`, accepted only without shaping)
+    :param n_agents: UAV slots per env copy (the VecEnv's ``n_agents``; one reward per copy is shaped)
+    :param cache: the potentials of the current states from the previous ``learn()`` call (reused if
+        they belong to the model's current observation)
     :param verbose: verbosity
+    :raises ValueError: shaping enabled without a ``layout``
     """
 
-    shaping: ShapingConfig
-    state: FusionState
-    n_agents: int
-    gamma: float
-    _algo: MPRSPPO
-
-    def __init__(self, verbose: int = 0) -> None:
+    def __init__(
+        self,
+        shaping: ShapingConfig,
+        state: FusionState,
+        gamma: float,
+        layout: StateLayout | None = None,
+        n_agents: int = 1,
+        cache: PotentialCache | None = None,
+        verbose: int = 0,
+    ) -> None:
         super().__init__(verbose)
-        self._search_buffer: deque[dict[str, float]] = deque(maxlen=100)
-        self._rollout_phi: list[np.ndarray] = []
-        self._rollout_shaping: list[np.ndarray] = []
-        self._active = False
-
-    # ------------------------------------------------------------------ set-up
-    def _init_callback(self) -> None:
-        from sb3_mprs.mprs_ppo.mprs_ppo import MPRSPPO  # imported here: mprs_ppo imports this module
-
-        if not isinstance(self.model, MPRSPPO):
-            raise TypeError(
-                f"FusionShapingCallback shapes the rewards of an MPRSPPO model (it reads its shaping config and "
-                f"fusion state), got {type(self.model).__name__}"
-            )
-        self._algo = self.model
-        self.shaping = self._algo.shaping
-        self.state = self._algo.fusion_state
-        env = self.training_env
-        self.n_agents = int(getattr(env, "n_agents", 1))
-        env_config = getattr(env, "config", None)
-        self._layout = StateLayout.from_config(env_config) if env_config is not None else None
-        self.gamma = float(self._algo.gamma)
-        self._field_idx = np.array([FIELDS.index(f) for f in self.shaping.fields], dtype=np.int64)
-        self._kernel = _field_kernel() if self.shaping.enabled else None
-        if self.shaping.enabled and self._layout is None:
+        if shaping.enabled and layout is None:
             raise ValueError(
                 "MPRSPPO shaping needs an env built by sb3_mprs.make_vec_env (it reads the SearchConfig "
                 "from env.config to decode the global state); use shaping='none' for other envs"
             )
+        self.shaping = shaping
+        self.state = state
+        self.gamma = float(gamma)
+        self.n_agents = int(n_agents)
+        self._layout = layout
+        self._cache = cache
+        self._field_idx = np.array([FIELDS.index(f) for f in shaping.fields], dtype=np.int64)
+        self._kernel = _field_kernel() if shaping.enabled else None
+        self._search_buffer: deque[dict[str, float]] = deque(maxlen=100)
+        self._rollout_phi: list[np.ndarray] = []
+        self._rollout_shaping: list[np.ndarray] = []
+        self._active = False
+        self._fused = np.zeros(0)  # Phi(s) of each copy's current state, set in on_training_start
+        self._started = False  # on_training_start has set _fused
+
+    # ------------------------------------------------------------------ set-up
+    def _init_callback(self) -> None:
+        if getattr(self.model, "fusion_state", None) is not self.state:
+            raise TypeError(
+                f"FusionShapingCallback shapes the rewards of an MPRSPPO model (the fusion state it adapts must be "
+                f"the model's fusion_state, saved with the model), got {type(self.model).__name__}"
+            )
+
+    def potential_cache(self) -> PotentialCache | None:
+        """The fused potentials of the copies' current states (the model's current observation).
+
+        :return: the potentials and the observation they belong to, or ``None`` before
+            ``on_training_start`` (they are computed there)
+        """
+        if not self._started:
+            return None
+        return PotentialCache(obs=self._current_obs(), fused=np.array(self._fused, copy=True))
 
     def _current_obs(self) -> dict[str, np.ndarray]:
-        """The observation the next env step starts from: SB3's ``_last_obs``.
+        """The observation the next env step starts from: SB3's ``_last_obs``, the one private read of the model.
 
         SB3 has no public accessor for it: ``learn()`` sets ``_last_obs`` by resetting the env (unless
         continuing) and ``collect_rollouts`` replaces it after every step; it is the only source of
-        the states whose potentials the next shaping term needs.  Read here only.
+        the states whose potentials the next shaping term needs (in ``on_training_start``, where
+        ``self.locals`` does not hold it yet) and the key of :meth:`potential_cache`.  Read here only.
         """
-        obs = self._algo._last_obs
+        obs = self.model._last_obs
         if not isinstance(obs, dict):
             raise TypeError(
                 f"MPRSPPO needs Dict observations with a 'state' entry, the model's current observation is "
@@ -243,9 +268,9 @@ class FusionShapingCallback(BaseCallback):
 
     def _on_training_start(self) -> None:
         # The fused potential of each copy's current state, computed when the state was visited (0
-        # during the warm-up); taken from the model's cache when this run continues the last one.
+        # during the warm-up); taken from the cache of the last learn() when this run continues it.
         last_obs = self._current_obs()
-        cache = self._algo._shaping_cache
+        cache = self._cache
         cached = cache.fused_for(last_obs) if cache is not None else None
         if cached is not None:
             self._fused = cached
@@ -254,9 +279,7 @@ class FusionShapingCallback(BaseCallback):
             self._fused = fusion.fused_potential(phi, self.state.weights)
         else:
             self._fused = np.zeros(len(last_obs["state"]) // self.n_agents)
-
-    def _on_training_end(self) -> None:
-        self._algo._shaping_cache = PotentialCache(obs=self._current_obs(), fused=self._fused)
+        self._started = True
 
     def _on_rollout_start(self) -> None:
         self._active = self.shaping.enabled and self.state.warmup_done(self.shaping)
@@ -270,7 +293,7 @@ class FusionShapingCallback(BaseCallback):
     # --------------------------------------------------------------- each step
     def _fields_of(self, states: np.ndarray) -> np.ndarray:
         """Potentials ``(B, n_fields)`` of ``B`` global states (one per env copy)."""
-        if self._layout is None:  # _init_callback rejects such an env whenever shaping is enabled
+        if self._layout is None:  # __init__ rejects such an env whenever shaping is enabled
             raise RuntimeError("FusionShapingCallback computes potentials only on an env from make_vec_env")
         return state_potentials(states, self._layout, self.shaping, kernel=self._kernel)[:, self._field_idx]
 
@@ -332,7 +355,7 @@ class FusionShapingCallback(BaseCallback):
     def _update_weights(self) -> None:
         if not (self.shaping.adaptive and self._active and len(self.shaping.fields) > 1 and self._rollout_phi):
             return
-        buffer = self._algo.rollout_buffer
+        buffer: RolloutBuffer = self.locals["rollout_buffer"]  # collect_rollouts' own, its advantages computed
         phi = np.repeat(np.asarray(self._rollout_phi), self.n_agents, axis=1)  # (n_steps, n_envs, F)
         advantages = self._advantages(buffer)
         new_alpha, rho = fusion.fusion_update(
