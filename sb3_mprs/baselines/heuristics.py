@@ -38,12 +38,9 @@ from sb3_mprs._validation import check_int, check_real
 from sb3_mprs.envs.config import SearchConfig, make_config
 from sb3_mprs.envs.kinematics import ACTION_TURNS, DIRECTIONS, N_ACTIONS, N_HEADINGS, TURN_TABLE
 from sb3_mprs.envs.state import DecodedLocal, LocalLayout
-from sb3_mprs.rollout import Policy, PolicyLike, as_policy, attach_env
+from sb3_mprs.rollout import PolicyLike, as_policy, attach_env
 
 _UNREACHABLE = np.iinfo(np.int32).max // 4
-
-SupportsPredict = Policy
-"""Former name of :class:`sb3_mprs.rollout.Policy`, kept for imports of it."""
 
 
 # ---------------------------------------------------------------------------- state graph
