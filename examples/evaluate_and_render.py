@@ -17,8 +17,8 @@ import tyro
 
 from sb3_mprs import MPRSPPO
 from sb3_mprs.envs import parallel_env
-from sb3_mprs.envs.render import record_episode
 from sb3_mprs.evaluation import EvaluationResult, evaluate
+from sb3_mprs.rollout import record_episode
 
 
 @dataclass
@@ -44,9 +44,9 @@ def render_model(model: MPRSPPO, scenario: str, out_dir: str | Path, seed: int) 
     """Fly one episode with ``model`` (local observations only) and save ``episode.gif`` / ``trajectory.png``."""
     env = parallel_env(scenario, render_mode="rgb_array")
     out = Path(out_dir)
-    metrics = record_episode(env, model, path_gif=out / "episode.gif", path_png=out / "trajectory.png", seed=seed)
+    episode = record_episode(env, model, path_gif=out / "episode.gif", path_png=out / "trajectory.png", seed=seed)
     env.close()
-    return metrics
+    return episode.metrics
 
 
 def main(argv: list[str] | None = None) -> EvaluationResult:

@@ -6,11 +6,14 @@ Writes, under ``--out-dir`` (default ``outputs/render_episode``):
 - ``episode.gif``: every step of the episode;
 - ``trajectory.png``: a higher-resolution still of the whole episode, with arrows along the paths.
 
-Policies (no learning):
+Policies (no learning), in the two forms every episode loop of sb3_mprs takes:
 
 - ``greedy``: each UAV takes the action whose next cell has the highest coverage
-  ``C(g) = sum_j b_j(g)`` (a one-step look-ahead through the UAV kinematics, ties broken at random);
-- ``random``: uniform random actions.
+  ``C(g) = sum_j b_j(g)`` (a one-step look-ahead through the UAV kinematics, ties broken at random).
+  It reads the env (the UAVs' cells and the team's coverage map), so it is a policy with SB3's
+  ``predict`` and ``attach_env(env)``, which the episode loop calls after the reset
+  (:class:`sb3_mprs.rollout.EnvAwarePolicy`);
+- ``random``: uniform random actions, a plain callable ``local (N, L) -> actions (N,)``.
 
 Run it with ``python examples/render_episode.py --scenario 4v6 --policy greedy --seed 0``.
 """
@@ -27,7 +30,8 @@ import tyro
 
 from sb3_mprs.envs import UAVSearchEnv, parallel_env
 from sb3_mprs.envs.kinematics import N_ACTIONS, step_uavs
-from sb3_mprs.envs.render import record_episode, render_frame, save_frame
+from sb3_mprs.envs.render import render_frame, save_frame
+from sb3_mprs.rollout import record_episode
 
 PolicyName = Literal["greedy", "random"]
 POLICIES: tuple[str, ...] = get_args(PolicyName)
@@ -47,11 +51,27 @@ class Args:
     """override the scenario's episode length (None: the scenario's)"""
 
 
-def greedy_policy(seed: int) -> Any:
-    """One-step greedy on the coverage map: the next cell with the most belief, ties at random."""
-    rng = np.random.default_rng(seed)
+class CoverageGreedy:
+    """One-step greedy on the coverage map: the next cell with the most belief, ties at random.
 
-    def act(obs: dict, env: UAVSearchEnv) -> dict[str, int]:
+    :param seed: seed of the tie-breaking generator
+    """
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.env: UAVSearchEnv | None = None
+
+    def attach_env(self, env: UAVSearchEnv) -> None:
+        """Fly in ``env`` (the episode loop calls this after each reset)."""
+        self.env = env
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
+        """``(actions (N,), state)``: every UAV's action, in agent order, read from the attached env."""
+        env = self.env
+        if env is None:
+            raise RuntimeError("CoverageGreedy reads the env: fly it with sb3_mprs.rollout.record_episode")
         n = env.config.n_uavs
         actions = np.tile(np.arange(N_ACTIONS), n)
         cells, _ = step_uavs(
@@ -62,16 +82,18 @@ def greedy_policy(seed: int) -> Any:
         )
         value = env.coverage[cells[:, 0], cells[:, 1]].reshape(n, N_ACTIONS)
         best = value >= value.max(axis=1, keepdims=True) - 1e-12
-        choice = np.where(best, rng.random(best.shape), -1.0).argmax(axis=1)
-        return {agent: int(choice[i]) for i, agent in enumerate(env.agents)}
+        return np.where(best, self.rng.random(best.shape), -1.0).argmax(axis=1), state
 
-    return act
+
+def greedy_policy(seed: int) -> CoverageGreedy:
+    """One-step greedy on the coverage map (:class:`CoverageGreedy`)."""
+    return CoverageGreedy(seed)
 
 
 def random_policy(seed: int) -> Any:
-    """Uniform random actions from a seeded generator."""
+    """Uniform random actions from a seeded generator: a callable ``local (N, L) -> actions (N,)``."""
     rng = np.random.default_rng(seed)
-    return lambda obs, env: {agent: int(rng.integers(N_ACTIONS)) for agent in env.agents}
+    return lambda local: rng.integers(N_ACTIONS, size=len(local))
 
 
 def run(args: Args) -> dict[str, Any]:
@@ -86,10 +108,10 @@ def run(args: Args) -> dict[str, Any]:
     policy = (greedy_policy if args.policy == "greedy" else random_policy)(args.seed)
     out = Path(args.out_dir)
     paths = {"frame": out / "frame.png", "gif": out / "episode.gif", "trajectory": out / "trajectory.png"}
-    metrics = record_episode(env, policy, path_gif=paths["gif"], path_png=paths["trajectory"], seed=args.seed)
+    episode = record_episode(env, policy, path_gif=paths["gif"], path_png=paths["trajectory"], seed=args.seed)
     save_frame(render_frame(env), paths["frame"])
     env.close()
-    return {**metrics, "paths": {k: str(p) for k, p in paths.items()}}
+    return {**episode.metrics, "paths": {k: str(p) for k, p in paths.items()}}
 
 
 def parse_args(argv: Sequence[str] | None = None) -> Args:

@@ -26,8 +26,8 @@ from stable_baselines3.common.logger import configure
 
 from sb3_mprs import MPRSPPO, make_vec_env, parallel_env
 from sb3_mprs.baselines import RandomPolicy
-from sb3_mprs.envs.render import record_episode
 from sb3_mprs.evaluation import evaluate
+from sb3_mprs.rollout import record_episode
 
 
 @dataclass
@@ -104,7 +104,7 @@ def train(args: Args) -> dict[str, Any]:
     render_env = parallel_env(args.scenario, render_mode="rgb_array")
     rendered = record_episode(
         render_env, model, path_gif=out / "episode.gif", path_png=out / "trajectory.png", seed=seed
-    )
+    ).metrics
     render_env.close()
     print(f"  episodes with a find: {len(finds)} of {args.eval_episodes} (random team: {n_random})")
     print(

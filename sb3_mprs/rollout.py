@@ -1,4 +1,4 @@
-"""One policy protocol and one episode loop, for evaluation, rendering, reports and the flight bridge.
+"""One policy protocol, one episode loop and one recorder: for evaluation, rendering, reports and the flight bridge.
 
 **The protocol.**  A policy is anything with Stable-Baselines3's ``predict`` (:class:`Policy`)::
 
@@ -19,7 +19,7 @@ one adapter (:class:`LocalCallablePolicy`, made by :func:`as_policy`).
 oracle ceiling :class:`~sb3_mprs.baselines.OraclePolicy`, which reads the true target positions),
 also has ``attach_env(env)`` (:class:`EnvAwarePolicy`).  :func:`run_episode` hands it the env after
 every reset (through :func:`attach_env`), before the first ``predict`` of the episode, so
-:func:`sb3_mprs.evaluate`, :func:`~sb3_mprs.envs.render.record_episode` and the experiment runner
+:func:`sb3_mprs.evaluate`, :func:`record_episode` and the experiment runner
 fly it like any other policy.  Where no episode loop of this module runs (a VecEnv training loop,
 :class:`~sb3_mprs.deploy.SearchMission`, a bare ``predict``) nobody attaches an env, and such a
 policy's ``predict`` raises a ``RuntimeError`` saying so.  A wrapper around a policy forwards
@@ -28,16 +28,23 @@ policy's ``predict`` raises a ``RuntimeError`` saying so.  A wrapper around a po
 **The loop.**  :func:`run_episode` plays one seeded episode of a
 :class:`~sb3_mprs.envs.UAVSearchEnv` with a policy and returns the episode's metrics row (what
 :func:`sb3_mprs.evaluate` summarises); its ``on_step`` hook sees the env after the reset and
-after every step (:func:`sb3_mprs.envs.render.record_episode` collects its frames there).
+after every step.
 :func:`predict_actions` is the single place where a policy is asked for actions: the loop and
 :class:`~sb3_mprs.deploy.SearchMission` both go through it.
 
-Nothing here imports torch.
+**The recorder.**  :func:`record_episode` is that loop keeping what it saw: every step's joint
+actions (:class:`RecordedEpisode`, what a run's ``trajectory.json`` holds:
+:func:`sb3_mprs.experiments.trajectory.record`) and, when asked, a GIF of every step and a still of
+the last, drawn by :mod:`sb3_mprs.envs.render` (which only draws).
+
+Nothing here imports torch; Matplotlib is imported only when :func:`record_episode` draws.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -52,12 +59,14 @@ __all__ = [
     "LocalCallablePolicy",
     "Policy",
     "PolicyLike",
+    "RecordedEpisode",
     "as_policy",
     "attach_env",
     "episode_row",
     "objective",
     "policy_observation",
     "predict_actions",
+    "record_episode",
     "run_episode",
 ]
 
@@ -272,3 +281,76 @@ def run_episode(
         if not env.agents:
             metrics = infos[agents[0]]["search"]
     return episode_row(metrics, env.config.max_steps, seed)
+
+
+@dataclass(frozen=True)
+class RecordedEpisode:
+    """One episode as :func:`record_episode` kept it.
+
+    :param seed: the seed given to ``env.reset``
+    :param actions: the joint action of every step, ``n_uavs`` ints in agent order (``episode_length`` lists)
+    :param metrics: ``env.episode_metrics()`` at the end of the episode
+    """
+
+    seed: int | None
+    actions: list[list[int]]
+    metrics: dict[str, Any]
+
+
+class _ActionRecorder:
+    """Passes ``predict`` through to ``policy`` and keeps each step's joint actions."""
+
+    def __init__(self, policy: Policy) -> None:
+        self.policy = policy
+        self.actions: list[list[int]] = []
+
+    def attach_env(self, env: Any) -> None:
+        """Hand the env on to a policy that takes one (an oracle; :func:`attach_env`)."""
+        attach_env(self.policy, env)
+
+    def predict(
+        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[Any, Any]:
+        joint, state = self.policy.predict(observation, state, episode_start, deterministic)
+        self.actions.append([int(u) for u in np.asarray(joint).reshape(-1)])
+        return joint, state
+
+
+def record_episode(
+    env: UAVSearchEnv,
+    policy: PolicyLike,
+    path_gif: str | os.PathLike | None = None,
+    path_png: str | os.PathLike | None = None,
+    seed: int | None = None,
+    fps: float | None = None,
+    deterministic: bool = True,
+) -> RecordedEpisode:
+    """Play one episode with :func:`run_episode`, keep its joint actions, and save a GIF and/or a still.
+
+    The episode is the one :func:`sb3_mprs.evaluate` plays for the same policy and seed.  Frames come
+    from :func:`~sb3_mprs.envs.render.render_frame` whatever the env's ``render_mode``.
+
+    :param env: a :class:`~sb3_mprs.envs.UAVSearchEnv` (PettingZoo parallel API); left open
+    :param policy: a :class:`Policy` (SB3's ``predict``: a model, a heuristic, an exported actor) or a
+        callable ``local (N, L) -> actions (N,)``
+    :param path_gif: where to save a GIF of every step, the reset included (``None``: no frame drawn)
+    :param path_png: where to save :func:`~sb3_mprs.envs.render.save_trajectory_png`'s still of the last
+        step (``None``: not saved)
+    :param seed: passed to ``env.reset``
+    :param fps: GIF frame rate (default: the env's ``metadata["render_fps"]``)
+    :param deterministic: passed to ``predict``
+    :return: the seed, the joint actions and ``env.episode_metrics()`` at the end
+    """
+    recorder = _ActionRecorder(as_policy(policy))
+    frames: list[np.ndarray] = []
+    on_step: Callable[[UAVSearchEnv], None] | None = None
+    if path_gif is not None:
+        from sb3_mprs.envs.render import render_frame  # Matplotlib, only to draw
+
+        on_step = lambda e: frames.append(render_frame(e))  # noqa: E731
+    run_episode(env, recorder, seed, deterministic, on_step)
+    if path_gif is not None or path_png is not None:
+        from sb3_mprs.envs.render import save_episode
+
+        save_episode(env, frames, path_gif=path_gif, path_png=path_png, fps=fps)
+    return RecordedEpisode(seed=seed, actions=recorder.actions, metrics=env.episode_metrics())

@@ -27,8 +27,8 @@ from sb3_mprs.envs.render import (  # noqa: E402
     FrameRenderer,
     HumanRenderer,
     frame_renderer,
-    record_episode,
     render_frame,
+    save_episode,
     save_frame,
     save_gif,
     save_trajectory_png,
@@ -250,62 +250,34 @@ def test_save_trajectory_png(tmp_path: Path) -> None:
         assert im.size == (960, 900)  # FIGSIZE (6.4 x 6.0 in) at 150 dpi
 
 
-def test_record_episode(tmp_path: Path) -> None:
-    env = parallel_env("2v3", max_steps=8)  # render_mode None: record_episode renders anyway
-    rng = np.random.default_rng(0)
-    metrics = record_episode(
-        env,
-        lambda obs, e: _random_actions(e, rng),
-        path_gif=tmp_path / "ep.gif",
-        path_png=tmp_path / "ep.png",
-        seed=4,
-    )
-    assert metrics == env.episode_metrics()
-    assert 1 <= metrics["episode_length"] <= 8
-    with Image.open(tmp_path / "ep.gif") as im:
-        assert sum(1 for _ in ImageSequence.Iterator(im)) == metrics["episode_length"] + 1  # reset + steps
-        assert im.info["duration"] == 200  # the env's render_fps = 5
-    assert (tmp_path / "ep.png").is_file()
+def test_save_episode_writes_what_is_asked(tmp_path: Path) -> None:
+    env = parallel_env("2v3", max_steps=3)
+    env.reset(seed=0)
+    frames = [render_frame(env)]
+    save_episode(env, frames)  # nothing asked, nothing written
+    assert list(tmp_path.iterdir()) == []
+    save_episode(env, frames, path_gif=tmp_path / "a.gif", fps=10)
+    with Image.open(tmp_path / "a.gif") as im:
+        assert im.info["duration"] == 100
+    save_episode(env, [], path_png=tmp_path / "a.png")  # the still needs no frames
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.gif", "a.png"]
 
 
-def test_record_episode_is_the_evaluation_loop(tmp_path: Path) -> None:
-    """record_episode runs evaluate's loop: the same policy and seed give the same episode and numbers."""
-    from sb3_mprs.baselines import GreedyBeliefPolicy
-    from sb3_mprs.evaluation import evaluate
+def test_envs_import_nothing_above_them() -> None:
+    """``envs/`` is the bottom layer: it imports only itself and sb3_mprs's private helpers (``_files``...)."""
+    import ast
 
-    cfg = make_config("2v3", max_steps=15)
-    for seed in (0, 1):
-        env = parallel_env(cfg)
-        metrics = record_episode(env, GreedyBeliefPolicy(cfg), path_gif=tmp_path / f"ep{seed}.gif", seed=seed)
-        (row,) = evaluate(GreedyBeliefPolicy(cfg), cfg, n_episodes=1, seed=seed).episodes
-        for key in ("detection_rate", "global_return", "episode_length", "false_confirmations", "n_found", "n_escaped"):
-            assert metrics[key] == row[key], key
-        with Image.open(tmp_path / f"ep{seed}.gif") as im:
-            assert sum(1 for _ in ImageSequence.Iterator(im)) == metrics["episode_length"] + 1
-    # a plain local -> actions callable goes through the same adapter as in evaluate
-    straight = lambda local: np.zeros(len(local), dtype=np.int64)  # noqa: E731
-    metrics = record_episode(parallel_env(cfg), straight, seed=2)
-    assert metrics["global_return"] == evaluate(straight, cfg, n_episodes=1, seed=2).episodes[0]["global_return"]
-
-
-def test_record_episode_legacy_env_policy_sees_zeroed_state() -> None:
-    """The legacy ``policy(obs_dict, env) -> {agent: action}`` form: per-agent observations, "state" zeroed."""
-    env = parallel_env("2v3", max_steps=4)
-    seen: list[dict] = []
-
-    def legacy(obs: dict, e: Any) -> dict[str, int]:
-        assert e is env
-        seen.append(obs)
-        return {a: 0 for a in e.possible_agents}
-
-    metrics = record_episode(env, legacy, seed=0)
-    assert len(seen) == metrics["episode_length"]
-    first = seen[0]
-    assert sorted(first) == sorted(env.possible_agents)
-    assert first["uav_0"]["local"].shape == env.observation_space("uav_0")["local"].shape
-    assert not first["uav_0"]["state"].any()
-    with pytest.raises(TypeError, match="predict"):
-        record_episode(env, "greedy", seed=0)
+    root = Path(render_lib.__file__).parent
+    for path in root.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("sb3_mprs"):
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names if a.name.startswith("sb3_mprs")]
+            else:
+                continue
+            for name in names:
+                assert name.startswith(("sb3_mprs.envs", "sb3_mprs._")), f"{path.name} imports {name}"
 
 
 # ---------------------------------------------------------------------------------- render modes
@@ -384,9 +356,11 @@ def test_example_greedy_takes_a_best_next_cell() -> None:
     env = parallel_env("4v6")
     env.reset(seed=7)
     policy = example.greedy_policy(0)
+    policy.attach_env(env)
     rng = np.random.default_rng(7)
     for _ in range(5):
-        actions = policy(None, env)
+        joint, _ = policy.predict(None)
+        actions = {agent: int(a) for agent, a in zip(env.possible_agents, joint, strict=True)}
         for i, agent in enumerate(env.agents):
             pos = np.repeat(env.uav_positions[i : i + 1], N_ACTIONS, axis=0)
             head = np.repeat(env.uav_headings[i : i + 1], N_ACTIONS)

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from PIL import Image, ImageSequence
 
 from sb3_mprs.baselines import GreedyBeliefPolicy, MixedTeamPolicy, RandomPolicy, ScanlinePolicy
 from sb3_mprs.envs import make_config, parallel_env
@@ -22,6 +23,7 @@ from sb3_mprs.rollout import (
     as_policy,
     policy_observation,
     predict_actions,
+    record_episode,
     run_episode,
 )
 
@@ -163,6 +165,65 @@ def test_evaluate_is_run_episode_over_consecutive_seeds() -> None:
     env = parallel_env(CFG)
     policy = GreedyBeliefPolicy(CFG)
     assert result.episodes == [run_episode(env, policy, seed=s) for s in (7, 8, 9)]
+
+
+# ------------------------------------------------------------------------------- recorder
+def test_record_episode(tmp_path: Path) -> None:
+    env = parallel_env("2v3", max_steps=8)  # render_mode None: record_episode renders anyway
+    rng = np.random.default_rng(0)
+    episode = record_episode(
+        env,
+        lambda local: rng.integers(N_ACTIONS, size=len(local)),
+        path_gif=tmp_path / "ep.gif",
+        path_png=tmp_path / "ep.png",
+        seed=4,
+    )
+    metrics = episode.metrics
+    assert metrics == env.episode_metrics()
+    assert 1 <= metrics["episode_length"] <= 8
+    assert episode.seed == 4 and len(episode.actions) == metrics["episode_length"]
+    assert all(len(joint) == env.config.n_uavs for joint in episode.actions)
+    with Image.open(tmp_path / "ep.gif") as im:
+        assert sum(1 for _ in ImageSequence.Iterator(im)) == metrics["episode_length"] + 1  # reset + steps
+        assert im.info["duration"] == 200  # the env's render_fps = 5
+    assert (tmp_path / "ep.png").is_file()
+
+
+def test_record_episode_is_the_evaluation_loop(tmp_path: Path) -> None:
+    """record_episode runs evaluate's loop: the same policy and seed give the same episode and numbers."""
+    cfg = make_config("2v3", max_steps=15)
+    for seed in (0, 1):
+        env = parallel_env(cfg)
+        metrics = record_episode(env, GreedyBeliefPolicy(cfg), path_gif=tmp_path / f"ep{seed}.gif", seed=seed).metrics
+        (row,) = evaluate(GreedyBeliefPolicy(cfg), cfg, n_episodes=1, seed=seed).episodes
+        for key in ("detection_rate", "global_return", "episode_length", "false_confirmations", "n_found", "n_escaped"):
+            assert metrics[key] == row[key], key
+        with Image.open(tmp_path / f"ep{seed}.gif") as im:
+            assert sum(1 for _ in ImageSequence.Iterator(im)) == metrics["episode_length"] + 1
+    # a plain local -> actions callable goes through the same adapter as in evaluate
+    straight = lambda local: np.zeros(len(local), dtype=np.int64)  # noqa: E731
+    metrics = record_episode(parallel_env(cfg), straight, seed=2).metrics
+    assert metrics["global_return"] == evaluate(straight, cfg, n_episodes=1, seed=2).episodes[0]["global_return"]
+
+
+def test_record_episode_takes_the_protocol_only() -> None:
+    """The legacy ``policy(obs_dict, env)`` form is gone: a callable is ``local -> actions``, nothing else."""
+    env = parallel_env("2v3", max_steps=4)
+    with pytest.raises(TypeError, match="predict"):
+        record_episode(env, "greedy", seed=0)
+    with pytest.raises(TypeError, match="missing 1 required positional argument"):
+        record_episode(env, lambda obs, e: {a: 0 for a in e.possible_agents}, seed=0)
+
+
+def test_trajectory_files_are_record_episode_s_actions() -> None:
+    """One recorder: a run's trajectory.json holds the joint actions record_episode keeps, and replays."""
+    from sb3_mprs.experiments import trajectory
+
+    flown = trajectory.record(GreedyBeliefPolicy(CFG), CFG, 3)
+    episode = record_episode(parallel_env(CFG), GreedyBeliefPolicy(CFG), seed=3)
+    assert flown["actions"] == episode.actions and flown["episode_seed"] == episode.seed
+    assert flown["metrics"]["n_found"] == episode.metrics["n_found"]
+    assert trajectory.replay(flown) == flown["metrics"]
 
 
 # --------------------------------------------------------------------------- lazy imports

@@ -19,7 +19,11 @@ Entry points::
     frame = render_frame(env)                      # (H, W, 3) uint8; env.render() in "rgb_array" mode
     save_gif(frames, "episode.gif", fps=5)
     save_trajectory_png(env, "trajectory.png")     # the episode so far, higher dpi, direction arrows
-    metrics = record_episode(env, policy, path_gif="episode.gif", seed=0)
+    save_episode(env, frames, path_gif="episode.gif", path_png="trajectory.png")  # both, at the env's fps
+
+This module only draws: the episode itself is run and recorded by
+:func:`sb3_mprs.rollout.record_episode` (a policy's episode, drawn here) or replayed by
+:func:`sb3_mprs.experiments.trajectory.render` (a recorded one).
 
 :func:`render_frame` keeps one :class:`FrameRenderer` per env (a Matplotlib ``Figure`` on the Agg
 canvas, redrawn by blitting: the axes, colorbar and legend are drawn once, each frame only redraws
@@ -31,10 +35,9 @@ so a failed save never leaves a partial file.
 
 from __future__ import annotations
 
-import inspect
 import os
 import weakref
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -54,25 +57,17 @@ from sb3_mprs._files import atomic_write
 from sb3_mprs._validation import check_real
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.envs.kinematics import N_HEADINGS
-from sb3_mprs.rollout import Policy as _Policy
-from sb3_mprs.rollout import PolicyLike, as_policy, run_episode
 
 __all__ = [
     "FrameRenderer",
     "HumanRenderer",
     "frame_renderer",
-    "record_episode",
     "render_frame",
+    "save_episode",
     "save_frame",
     "save_gif",
     "save_trajectory_png",
 ]
-
-Policy = _Policy
-"""What :func:`record_episode` runs: :class:`sb3_mprs.rollout.Policy`, SB3's ``predict`` (a plain callable
-``local (N, L) -> actions (N,)`` or an :data:`EnvPolicy` is adapted to it)."""
-EnvPolicy = Callable[[dict[str, Any], Any], dict[str, int]]
-"""The legacy policy form :func:`record_episode` still accepts: ``policy(obs_dict, env) -> {agent: action}``."""
 
 UAV_COLORS = ("#1f77b4", "#9467bd", "#17becf", "#e377c2", "#8c564b", "#000080", "#7f7f7f", "#bcbd22")
 """One colour per UAV (cycled); chosen away from the heat map's yellows and reds and the targets' green."""
@@ -494,82 +489,23 @@ def save_trajectory_png(env: Any, path: str | os.PathLike, dpi: float = 200.0) -
     return save_frame(frame, path)
 
 
-def record_episode(
+def save_episode(
     env: Any,
-    policy: PolicyLike | EnvPolicy,
+    frames: Sequence[np.ndarray],
     path_gif: str | os.PathLike | None = None,
     path_png: str | os.PathLike | None = None,
-    seed: int | None = None,
     fps: float | None = None,
-    deterministic: bool = True,
-) -> dict[str, Any]:
-    """Run one episode with ``policy``, render every step, and save a GIF and/or a still.
+) -> None:
+    """Save an episode's frames as a GIF and/or the env's last step as :func:`save_trajectory_png`'s still.
 
-    The episode is :func:`sb3_mprs.rollout.run_episode` (the loop :func:`sb3_mprs.evaluate` runs,
-    so the same policy and seed give the same episode); its ``on_step`` hook collects the frames,
-    from :func:`render_frame` whatever the env's ``render_mode``.
-
-    :param env: a :class:`~sb3_mprs.envs.UAVSearchEnv` (PettingZoo parallel API)
-    :param policy: a :class:`~sb3_mprs.rollout.Policy` (SB3's ``predict``: a model, a heuristic,
-        an exported actor) or a callable ``local (N, L) -> actions (N,)``.  The legacy form
-        ``policy(obs_dict, env) -> {agent: action}`` (a callable that needs two positional
-        arguments, :data:`EnvPolicy`) is still accepted: it gets the per-agent observations with
-        the ``"state"`` entry zeroed, and the env
-    :param path_gif: where to save the GIF of the episode (None: not saved)
-    :param path_png: where to save :func:`save_trajectory_png`'s still of the last step (None: not saved)
-    :param seed: passed to ``env.reset``
-    :param fps: GIF frame rate (default: the env's ``metadata["render_fps"]``)
-    :param deterministic: passed to ``predict``
-    :return: ``env.episode_metrics()`` at the end of the episode
+    :param env: the env the frames are of, at the end of the episode (its ``metadata["render_fps"]``
+        and, for the still, its state)
+    :param frames: the episode's frames (:func:`render_frame`), needed only with ``path_gif``
+    :param path_gif: the GIF to write (``None``: not written)
+    :param path_png: the PNG still to write (``None``: not written)
+    :param fps: GIF frame rate (default: the env's ``metadata["render_fps"]``, else 5)
     """
-    frames: list[np.ndarray] = []
-    on_step = None if path_gif is None else (lambda e: frames.append(render_frame(e)))
-    run_episode(env, _as_policy(policy, env), seed, deterministic, on_step)
     if path_gif is not None:
         save_gif(frames, path_gif, fps=fps or float(env.metadata.get("render_fps", 5)))
     if path_png is not None:
         save_trajectory_png(env, path_png)
-    return env.episode_metrics()
-
-
-class _EnvCallablePolicy:
-    """The legacy ``policy(obs_dict, env) -> {agent: action}`` with SB3's ``predict`` (see :func:`record_episode`)."""
-
-    def __init__(self, function: EnvPolicy, env: Any) -> None:
-        self.function = function
-        self.env = env
-
-    def predict(
-        self,
-        observation: dict[str, np.ndarray],
-        state: Any = None,
-        episode_start: Any = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        agents = self.env.possible_agents
-        per_agent = {a: {key: value[i] for key, value in observation.items()} for i, a in enumerate(agents)}
-        chosen = self.function(per_agent, self.env)
-        return np.asarray([chosen[a] for a in agents]), state
-
-
-def _as_policy(policy: Any, env: Any) -> Policy:
-    """A :class:`~sb3_mprs.rollout.Policy` from what :func:`record_episode` accepts."""
-    if not isinstance(policy, Policy) and callable(policy) and _needs_two_arguments(policy):
-        return _EnvCallablePolicy(policy, env)
-    return as_policy(policy)
-
-
-def _needs_two_arguments(function: Callable[..., Any]) -> bool:
-    try:
-        signature = inspect.signature(function)
-    except (TypeError, ValueError):  # a builtin without a signature: take it as local -> actions
-        return False
-    try:
-        signature.bind(None)
-    except TypeError:
-        try:
-            signature.bind(None, None)
-        except TypeError:
-            return False
-        return True
-    return False

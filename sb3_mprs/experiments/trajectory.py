@@ -30,7 +30,7 @@ import numpy as np
 from sb3_mprs._validation import check_int
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.experiments.storage import atomic_write_text
-from sb3_mprs.rollout import as_policy, attach_env, run_episode
+from sb3_mprs.rollout import record_episode
 
 TRAJECTORY = "trajectory.json"
 """File name of a run's recorded episode (in its run folder)."""
@@ -44,29 +44,11 @@ class ReplayMismatch(ValueError):
     """A replay did not end as recorded (the world changed since the run); the message says how."""
 
 
-class _RecordingPolicy:
-    """Passes ``predict`` through to ``policy`` and keeps each step's joint actions."""
-
-    def __init__(self, policy: Any) -> None:
-        self.policy = as_policy(policy)
-        self.actions: list[list[int]] = []
-
-    def attach_env(self, env: Any) -> None:
-        """Hand the env on to a policy that takes one (an oracle; :func:`sb3_mprs.rollout.attach_env`)."""
-        attach_env(self.policy, env)
-
-    def predict(
-        self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
-    ) -> tuple[Any, Any]:
-        joint, state = self.policy.predict(observation, state, episode_start, deterministic)
-        self.actions.append([int(u) for u in np.asarray(joint).reshape(-1)])
-        return joint, state
-
-
 def record(policy: Any, config: SearchConfig, episode_seed: int) -> dict[str, Any]:
     """Fly one episode with ``policy`` (deterministic actions) and return it as trajectory data.
 
-    The episode is :func:`sb3_mprs.rollout.run_episode`'s, the loop :func:`~sb3_mprs.evaluate` uses.
+    The episode is :func:`sb3_mprs.rollout.record_episode`'s (the loop :func:`~sb3_mprs.evaluate` uses,
+    keeping the joint actions), here as the JSON data of a run's ``trajectory.json``.
 
     :param policy: a :class:`~sb3_mprs.rollout.Policy` (SB3's ``predict``) or a callable ``local -> actions``
     :param config: the world
@@ -76,10 +58,9 @@ def record(policy: Any, config: SearchConfig, episode_seed: int) -> dict[str, An
     from sb3_mprs.envs.uav_search import UAVSearchEnv
 
     check_int("episode_seed", episode_seed, 0, 2**31 - 1)
-    recorder = _RecordingPolicy(policy)
     env = UAVSearchEnv(config)
     try:
-        run_episode(env, recorder, episode_seed, deterministic=True)
+        episode = record_episode(env, policy, seed=episode_seed, deterministic=True)
         metrics = _metrics(env)
     finally:
         env.close()
@@ -87,7 +68,7 @@ def record(policy: Any, config: SearchConfig, episode_seed: int) -> dict[str, An
         "format": FORMAT,
         "episode_seed": int(episode_seed),
         "config": dataclasses.asdict(config),
-        "actions": recorder.actions,
+        "actions": episode.actions,
         "metrics": metrics,
     }
 
@@ -181,17 +162,14 @@ def render(
     :return: the episode's metrics (as :func:`replay`)
     :raises ReplayMismatch: as :func:`replay`; nothing is written then
     """
-    from sb3_mprs.envs.render import render_frame, save_gif, save_trajectory_png
+    from sb3_mprs.envs.render import render_frame, save_episode
     from sb3_mprs.envs.uav_search import UAVSearchEnv
 
     env = UAVSearchEnv(config_of(trajectory))
     frames: list[np.ndarray] = []
     try:
         metrics = replay(trajectory, env, on_step=(lambda e: frames.append(render_frame(e))) if path_gif else None)
-        if path_gif is not None:
-            save_gif(frames, path_gif, fps=fps or float(env.metadata.get("render_fps", 5)))
-        if path_png is not None:
-            save_trajectory_png(env, path_png)
+        save_episode(env, frames, path_gif=path_gif, path_png=path_png, fps=fps)
     finally:
         env.close()
     return metrics
