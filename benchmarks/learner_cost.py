@@ -4,9 +4,11 @@ Prints, with ``torch.set_num_threads(1)``, for MAPPO (``shaping="none"``) on 4v6
 
 - SB3 training fps (agent-steps/s over a whole ``learn``, PPO updates included) of each learner
   configuration: today's MLP (``legacy``), ``feature_norm``, ``feature_norm`` + ``action_prior``,
-  ``feature_norm`` + the map encoder on the rich observation, and on the paper observation (beside
-  the MLP on the paper observation), best of ``--repeats`` interleaved runs, and each one's cost per
-  agent-step relative to ``legacy`` (``legacy fps / fps``: 2.0 means twice as expensive);
+  ``feature_norm`` + the map encoder on the rich observation, ``feature_norm`` + a warm start from the
+  greedy planner (its recurring cost: the planner's labels and the imitation pass after each update), and
+  the map encoder on the paper observation (beside the MLP on the paper observation), best of
+  ``--repeats`` interleaved runs, and each one's cost per agent-step relative to ``legacy``
+  (``legacy fps / fps``: 2.0 means twice as expensive);
 - the one-off cost of a warm start: the seconds to fly ``--demo-steps`` agent-steps of the greedy planner
   and to clone it (10 epochs), and that time in agent-steps of ``legacy`` training;
 - the median latency of one joint decision of the 4 UAVs by the exported ONNX actor of each configuration
@@ -39,16 +41,21 @@ CONFIGS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "feature_norm": ({"feature_norm": True}, {}),
     "norm + prior": ({"feature_norm": True, "action_prior": 2.0}, {}),
     "norm + map (rich)": ({"feature_norm": True, "features_extractor": "map"}, {}),
+    # the warm start's recurring cost: the planner labels every rollout and one imitation pass follows each update
+    # (its one-off demonstrations are timed separately below; here 2,048 demonstration steps, critic_rollouts=0)
+    "norm + warm start": ({"feature_norm": True, "warm_start": "greedy"}, {}),
     "legacy (paper obs)": ({}, {"local_obs": "paper"}),
     "norm + map (paper obs)": ({"feature_norm": True, "features_extractor": "map"}, {"local_obs": "paper"}),
 }
 
 
 def build(name: str, seed: int) -> MPRSPPO:
-    kwargs, env_overrides = CONFIGS[name]
-    return MPRSPPO(
-        "MlpPolicy", make_vec_env("4v6", n_envs=8, seed=seed, **env_overrides), shaping="none", seed=seed, **kwargs
-    )
+    kwargs, env_overrides = dict(CONFIGS[name][0]), CONFIGS[name][1]
+    if kwargs.get("warm_start") == "greedy":
+        kwargs["warm_start"] = GreedyBeliefPolicy("4v6")
+        kwargs["warm_start_kwargs"] = {"steps": 2048, "epochs": 1, "critic_rollouts": 0, "decay_steps": 10**9}
+    env = make_vec_env("4v6", n_envs=8, seed=seed, **env_overrides)
+    return MPRSPPO("MlpPolicy", env, shaping="none", seed=seed, **kwargs)
 
 
 def fps(name: str, timesteps: int, seed: int) -> float:
