@@ -42,7 +42,7 @@ CONFIGS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
     "norm + prior": ({"feature_norm": True, "action_prior": 2.0}, {}),
     "norm + map (rich)": ({"feature_norm": True, "features_extractor": "map"}, {}),
     # the warm start's recurring cost: the planner labels every rollout and one imitation pass follows each update
-    # (its one-off demonstrations are timed separately below; here 2,048 demonstration steps, critic_rollouts=0)
+    # (its one-off demonstrations are timed separately below; here 1,024 demonstration steps, critic_rollouts=0)
     "norm + warm start": ({"feature_norm": True, "warm_start": "greedy"}, {}),
     "legacy (paper obs)": ({}, {"local_obs": "paper"}),
     "norm + map (paper obs)": ({"feature_norm": True, "features_extractor": "map"}, {"local_obs": "paper"}),
@@ -53,7 +53,7 @@ def build(name: str, seed: int) -> MPRSPPO:
     kwargs, env_overrides = dict(CONFIGS[name][0]), CONFIGS[name][1]
     if kwargs.get("warm_start") == "greedy":
         kwargs["warm_start"] = GreedyBeliefPolicy("4v6")
-        kwargs["warm_start_kwargs"] = {"steps": 2048, "epochs": 1, "critic_rollouts": 0, "decay_steps": 10**9}
+        kwargs["warm_start_kwargs"] = {"steps": 1024, "epochs": 1, "critic_rollouts": 0, "decay_steps": 10**9}
     env = make_vec_env("4v6", n_envs=8, seed=seed, **env_overrides)
     return MPRSPPO("MlpPolicy", env, shaping="none", seed=seed, **kwargs)
 
