@@ -17,7 +17,7 @@ from sb3_mprs.envs.kinematics import N_ACTIONS
 from sb3_mprs.envs.state import LocalLayout, StateLayout
 from sb3_mprs.mprs_ppo import warm_start as warm
 from sb3_mprs.policies import CentralisedCriticPolicy, PopArtValueHead
-from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState, PotentialCache
+from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState, PotentialCache, unnormalized
 from sb3_mprs.shaping.config import ShapingConfig, resolve_preset
 from sb3_mprs.shaping.potentials import FIELDS
 from sb3_mprs.torch_layers import features_extractor_class
@@ -225,7 +225,8 @@ class MPRSPPO(PPO):
         n = buffer.buffer_size * buffer.n_envs
         stored: Any = buffer.observations  # a DictRolloutBuffer's
         observations = {k: v.reshape(n, -1) for k, v in stored.items()}
-        labels = warm.planner_actions(self.warm_start, self._raw_local(observations["local"]))
+        raw_local = unnormalized(self.get_vec_normalize_env(), "local", observations["local"])
+        labels = warm.planner_actions(self.warm_start, raw_local)
         batch = {k: th.as_tensor(v, device=self.device).float() for k, v in observations.items()}
         loss = warm.imitation_step(
             self.policy,
@@ -237,15 +238,6 @@ class MPRSPPO(PPO):
             np.random.default_rng(self.num_timesteps),
         )
         self.logger.record("bc/imitation_loss", loss)
-
-    def _raw_local(self, local: np.ndarray) -> np.ndarray:
-        """Rollout local observations as the env made them (undoing ``VecNormalize``'s, if it normalised them)."""
-        vec_normalize = self.get_vec_normalize_env()
-        keys = getattr(vec_normalize, "norm_obs_keys", None) or ["local"]
-        if vec_normalize is None or not vec_normalize.norm_obs or "local" not in keys:
-            return local
-        rms = vec_normalize.obs_rms["local"]  # type: ignore[index]
-        return local * np.sqrt(rms.var + vec_normalize.epsilon) + rms.mean
 
     def _ppo_update(self) -> None:
         """SB3's PPO update; with value normalisation, on normalised value targets.

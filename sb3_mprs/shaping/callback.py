@@ -31,6 +31,7 @@ import os
 from collections import deque
 from dataclasses import dataclass, field
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 from stable_baselines3.common.buffers import RolloutBuffer
@@ -159,6 +160,21 @@ def state_potentials(
     return potentials_of_sums(sums, no_cell, steepness=shaping.steepness, centre=shaping.centre)
 
 
+def unnormalized(vec_normalize: Any, key: str, values: np.ndarray) -> np.ndarray:
+    """Entry ``key`` of observations as the env made them, from what SB3's ``VecNormalize`` made of them.
+
+    Undone with the wrapper's running statistics, so exact unless a normalised value was clipped at
+    ``clip_obs``; ``values`` as they are when there is no ``VecNormalize`` or it leaves ``key`` alone.
+
+    :param vec_normalize: the model's ``get_vec_normalize_env()`` (``None`` without one)
+    """
+    keys = getattr(vec_normalize, "norm_obs_keys", None) or [key]
+    if vec_normalize is None or not vec_normalize.norm_obs or key not in keys:
+        return values
+    rms = vec_normalize.obs_rms[key]
+    return values * np.sqrt(rms.var + vec_normalize.epsilon) + rms.mean
+
+
 class FusionShapingCallback(BaseCallback):
     """Shapes the rewards of an :class:`~sb3_mprs.MPRSPPO` run and adapts the fusion weights.
 
@@ -257,14 +273,8 @@ class FusionShapingCallback(BaseCallback):
         return obs["state"][:: self.n_agents]  # type: ignore[index]
 
     def _raw_terminal_states(self, finals: np.ndarray) -> np.ndarray:
-        """Terminal observations' states as the env made them: ``VecNormalize`` normalises them in ``infos``,
-        undone here with its statistics (exact unless a normalised value was clipped at ``clip_obs``)."""
-        vec_normalize = self.model.get_vec_normalize_env()
-        keys = getattr(vec_normalize, "norm_obs_keys", None) or ["state"]
-        if vec_normalize is None or not vec_normalize.norm_obs or "state" not in keys:
-            return finals
-        rms = vec_normalize.obs_rms["state"]  # type: ignore[index]
-        return finals * np.sqrt(rms.var + vec_normalize.epsilon) + rms.mean
+        """Terminal observations' states as the env made them (``VecNormalize`` normalises them in ``infos``)."""
+        return unnormalized(self.model.get_vec_normalize_env(), "state", finals)
 
     def _on_training_start(self) -> None:
         # The fused potential of each copy's current state, computed when the state was visited (0
