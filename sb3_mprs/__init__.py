@@ -8,10 +8,9 @@ flight bridge -- load without torch; ``sb3_mprs.MPRSPPO`` imports torch and Stab
 
 from __future__ import annotations
 
-import importlib
-from types import ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from sb3_mprs._lazy import lazy_names
 from sb3_mprs.envs import SCENARIOS, SearchConfig, UAVSearchEnv, parallel_env
 
 if TYPE_CHECKING:
@@ -48,16 +47,4 @@ _LAZY = {
 """Public name -> the module that defines it, imported on first access."""
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # later lookups skip __getattr__
-    return value
-
-
-def __dir__() -> list[str]:
-    """The public names, and the subpackages imported so far."""
-    loaded = {n for n, v in globals().items() if isinstance(v, ModuleType) and v.__name__.startswith(f"{__name__}.")}
-    return sorted(set(__all__) | loaded)
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__, globals())

@@ -17,9 +17,9 @@ a spec's checks are quick; the callbacks, the runner and the reports import them
 
 from __future__ import annotations
 
-import importlib
-from types import ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from sb3_mprs._lazy import lazy_names
 
 if TYPE_CHECKING:
     from sb3_mprs.experiments.callbacks import PeriodicEvalCallback, ProgressBarCallback
@@ -114,16 +114,4 @@ _LAZY = {name: module for module, names in _MODULES.items() for name in names}
 """Public name -> the module that defines it, imported on first access."""
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # later lookups skip __getattr__
-    return value
-
-
-def __dir__() -> list[str]:
-    """The public names, and the submodules imported so far."""
-    loaded = {n for n, v in globals().items() if isinstance(v, ModuleType) and v.__name__.startswith(f"{__name__}.")}
-    return sorted(set(__all__) | loaded)
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, __all__, globals())
