@@ -9,6 +9,7 @@ Without Sphinx and MyST those tests are skipped. The quick-start test needs only
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import html
 import importlib.util
@@ -271,21 +272,20 @@ def test_generated_tables_match_the_code(html_dir: Path) -> None:
         assert f'"{name}"' in algo_page and PRESET_NAMES[name] in algo_page, name
 
 
-def _markdown_table(text: str, first_header: str) -> list[str]:
-    lines = text.splitlines()
-    start = next(i for i, line in enumerate(lines) if line.startswith(f"| {first_header} |"))
-    rows = []
-    for line in lines[start:]:
-        if not line.startswith("|"):
-            break
-        rows.append(line.strip())
-    return rows
-
-
-def test_logged_metrics_table_is_the_readme_one() -> None:
-    readme = _markdown_table((ROOT / "README.md").read_text(encoding="utf-8"), "key")
-    docs = _markdown_table((DOCS / "mprs_ppo.md").read_text(encoding="utf-8"), "key")
-    assert docs == readme
+def test_readme_example_runs_as_written(tmp_path: Path) -> None:
+    """The README's one Python block, run unchanged in a scratch directory: it trains, saves, loads and evaluates."""
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(encoding="utf-8"), re.S)
+    assert len(blocks) == 1
+    script = tmp_path / "readme.py"
+    script.write_text(blocks[0], encoding="utf-8")
+    proc = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, env=_env(), timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert (tmp_path / "mprs_4v6.zip").is_file()
+    lines = proc.stdout.strip().splitlines()
+    assert set(ast.literal_eval(lines[0])) == {"edge", "pmax", "pcov"}  # the fusion weights' dict, as printed
+    assert re.fullmatch(r"\d\.\d{3} \[\d\.\d{3}, \d\.\d{3}\]", lines[-1]), lines[-1]
 
 
 def test_api_page_lists_every_public_name() -> None:
