@@ -400,13 +400,8 @@ class GreedyBeliefPolicy(HeuristicPolicy):
     **Fallback.**  If the coverage map is below ``belief_floor`` everywhere (nothing left to find)
     the UAV flies the :class:`ScanlinePolicy` sweep.
 
-    **Defaults, by measurement** (paired episodes, seeds 1000+, default world): a strong distance
-    discount and blocking only the claimed cell itself work best.  On 4v6 (300 episodes) the
-    detection rate is flat for ``distance_scale`` in [0.75, 2] (0.41), lower at 4-8 (0.39) and
-    much lower without a discount (0.27); blocking a neighbourhood hurts: ``claim_radius`` 1 and 2
-    cost 0.03 and 0.05 against 0 (standard error 0.01); on 6v9 radius 1 costs 0.04.  Hence
-    ``distance_scale = 2`` and ``claim_radius = 0``.  Targets' beliefs spread as wide rings, so
-    two UAVs on one ring are not wasted, while a blocked neighbourhood sends UAVs far away.
+    **Defaults.**  A strong distance discount (``distance_scale = 2``) and blocking only the claimed
+    cell itself (``claim_radius = 0``), chosen by measurement (the baselines page gives the figures).
 
     :param scenario_or_config: scenario name or :class:`SearchConfig`
     :param seed: accepted for a uniform signature; unused

@@ -154,7 +154,7 @@ def transition_matrix(weights: np.ndarray, move_prob: float) -> scipy.sparse.csc
 
 
 def predict_sparse(beliefs: np.ndarray, matrix: scipy.sparse.csc_matrix) -> np.ndarray:
-    """:func:`predict` with a matrix from :func:`transition_matrix` (about 4x faster)."""
+    """:func:`predict` with a matrix from :func:`transition_matrix`: the same prediction, one sparse mat-vec."""
     return (matrix @ beliefs.ravel()).reshape(beliefs.shape)
 
 

@@ -79,9 +79,8 @@ class SearchConfig:
     world), ``"agent_id"`` (followed by the UAV's one-hot) or ``"agent_local"`` (followed by the one-hot and
     the UAV's own ``obs["local"]``: the agent-specific "AS" state of Yu et al. 2022).  ``env.state()`` and
     ``state_space`` stay the global state; :class:`~sb3_mprs.envs.state.StateLayout` decodes either.  The
-    default, ``"agent_local"``, was chosen by measurement (MAPPO, calibrated 4v6, 1M agent-steps, 5 seeds:
-    detection 67.3% against 64.3% with ``"global"`` and 64.7% with ``"agent_id"``; docs/results/calibrated/probes.md);
-    the first default was ``"global"``."""
+    default was chosen by measurement (the env page's observation options give the figures); the first
+    default was ``"global"``."""
     find_reward: float = 50.0
     """Reward for each target a UAV finds."""
     prior_reward_scale: float = 20.0
@@ -236,11 +235,10 @@ HARD_WORLD: dict[str, Any] = {
     "p_min": 0.2,
     "critic_state": "global",
 }
-"""The overrides of the *hard* world, the first default before the calibration of issue 13: the strict outward
-kernel, the confirmation threshold 0.5, the own-cell footprint and the plain global critic input
-(``make_config("4v6", **HARD_WORLD)``, or
-:func:`hard_world`).  In it random and Scanline teams detect 5-8 % of the targets and even the oracle about
-2/3; the reports under ``docs/results/hard_world/`` were made there."""
+"""The overrides of the *hard* world, the first default before the calibration: the strict outward kernel, the
+confirmation threshold 0.5, the own-cell footprint and the plain global critic input
+(``make_config("4v6", **HARD_WORLD)``, or :func:`hard_world`).  The reports under ``docs/results/hard_world/``
+were made there; how the heuristic teams score in it is in the env page's calibration table."""
 
 
 def hard_world(scenario_or_config: str | SearchConfig = "4v6", **overrides: Any) -> SearchConfig:

@@ -26,11 +26,11 @@ order, numpy's pairwise summation where numpy sums a contiguous axis), which the
 **Compiled path.** With numba installed, steps (2)-(6) and the slot observations run as compiled
 kernels (:mod:`sb3_mprs.envs._kernels`) that do the same floating-point operations in the same order,
 so results are bit-identical to the numpy path (``accelerate=False`` or ``SB3_MPRS_NUMBA=0`` forces
-numpy); on a 4v6 world with 8 copies they step about twice as fast.
+numpy).  How fast either path steps is on the env page (``benchmarks/env_throughput.py``).
 
-Memory: one 4v6 copy holds about 140 KiB, nearly all of it the kernel's move probabilities
-(``9 x 6 x 17 x 17`` float64, 122 KiB) and the padded beliefs (``6 x 17 x 17`` float64, 14 KiB); the
-numpy path adds a scratch array the size of the move probabilities.  See :meth:`SearchEngine.nbytes_per_copy`.
+Memory: nearly all of a copy's bytes are the kernel's move probabilities (``9 x n_t x (G+2)^2`` float64)
+and the padded beliefs (``n_t x (G+2)^2`` float64); the numpy path adds a scratch array the size of the
+move probabilities.  :meth:`SearchEngine.nbytes_per_copy` counts them (the env page gives 4v6's).
 """
 
 from __future__ import annotations

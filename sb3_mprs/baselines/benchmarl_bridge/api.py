@@ -53,9 +53,9 @@ def train_benchmarl(
     BenchMARL seeds torch, numpy and ``random`` globally (``seed_everything``).
 
     .. note:: Call ``torch.set_num_threads(1)`` once at the start of the program, as the tests and
-        ``benchmarks/benchmarl_smoke.py`` do. The networks are tiny, so one thread is fastest, and
-        switching the count back and forth within a process (1 for training, then 2 again) was seen
-        to slow the small ops after it 10-100x on a 2-core machine under load (OpenMP thread pool).
+        ``benchmarks/benchmarl_smoke.py`` do: the networks are tiny, and switching the count back and
+        forth within a process slows the small ops after it (OpenMP's thread pool; the baselines page
+        says by how much).
 
     :param algorithm: one of :data:`~sb3_mprs.baselines.benchmarl_bridge.options.BENCHMARL_ALGORITHMS`
     :param scenario_or_config: a scenario name or a :class:`SearchConfig`

@@ -21,9 +21,10 @@ with ``save_dir``, holding the networks and target networks, not the optimisers 
 buffer (resuming from it restarts Adam; :func:`load` reloads the actor); the budget
 (:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.frame_budget`); the off-policy replay buffer no
 larger than the budget; minibatches no larger than a batch. The buffer matters: a frame holds
-observation, state and their successors, about 9.6 / 19.4 / 29.4 KB for 2v3 / 4v6 / 6v9, so
-BenchMARL's default of 10^6 frames would be 10-30 GB, and even a 2M agent-step 4v6 run (500k
-frames) fills ~10 GB; set ``off_policy_memory_size`` for long runs (a buffer that would take more than
+observation, state and their successors
+(:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.replay_frame_bytes`; the baselines page gives the
+sizes), so BenchMARL's default of 10^6 frames does not fit in a common machine's memory; set
+``off_policy_memory_size`` for long runs (a buffer that would take more than
 :data:`~sb3_mprs.baselines.benchmarl_bridge.budget.REPLAY_MEMORY_SHARE` of the machine's memory when full is
 refused before training, :func:`~sb3_mprs.baselines.benchmarl_bridge.budget.check_replay_memory`). Change
 anything else through
