@@ -304,3 +304,13 @@ def test_accelerate_true_without_numba_raises(monkeypatch: pytest.MonkeyPatch) -
     monkeypatch.setattr(builtins, "__import__", real_import)
     monkeypatch.setenv("SB3_MPRS_NUMBA", "0")
     assert not SearchEngine("2v3", 1).accelerated
+
+
+def test_the_engine_module_still_serves_its_old_names() -> None:
+    """``BeliefTracker`` and ``spaces`` moved to their own modules; ``sb3_mprs.envs.engine`` still hands them out."""
+    from sb3_mprs.envs import engine, observations, tracker
+
+    assert engine.BeliefTracker is tracker.BeliefTracker is BeliefTracker
+    assert engine.spaces is observations.spaces
+    world = SearchEngine("2v3", 2)
+    assert world.encoder.tracker is world.tracker  # the encodings read the engine's own filter

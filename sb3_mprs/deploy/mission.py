@@ -2,7 +2,7 @@
 
 A ground station (or the UAV's companion computer) holds one :class:`SearchMission`.  It owns
 what the env owned in training: the Bayesian belief filter (one map per target), the UAVs' grid
-poses and the step counter.  The filter is a :class:`~sb3_mprs.envs.engine.BeliefTracker` of one
+poses and the step counter.  The filter is a :class:`~sb3_mprs.envs.tracker.BeliefTracker` of one
 world, the object :class:`~sb3_mprs.envs.engine.SearchEngine` (and so
 :class:`~sb3_mprs.envs.UAVSearchEnv`) holds: the same initial belief, kernel, prediction, exact
 Bayes update and ``eta_exist`` test, not a copy of them; the moves go through
@@ -51,9 +51,9 @@ from sb3_mprs._arrays import readonly
 from sb3_mprs._validation import check_int, check_real
 from sb3_mprs.envs import belief
 from sb3_mprs.envs.config import SearchConfig, make_config
-from sb3_mprs.envs.engine import BeliefTracker
 from sb3_mprs.envs.kinematics import ACTION_NAMES, ACTION_TURNS, N_HEADINGS, step_uavs
 from sb3_mprs.envs.state import LocalLayout, StateLayout
+from sb3_mprs.envs.tracker import BeliefTracker
 from sb3_mprs.rollout import PolicyLike, as_policy, predict_actions
 
 HEADING_STEP_DEG = 360.0 / N_HEADINGS

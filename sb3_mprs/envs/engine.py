@@ -1,17 +1,20 @@
-"""The search world for ``B`` copies at once: :class:`SearchEngine` and its :class:`BeliefTracker`.
+"""The search world for ``B`` copies at once: :class:`SearchEngine`.
 
 Every rule of the world lives here once; the views read and drive it:
 
 - :class:`~sb3_mprs.envs.UAVSearchEnv` (PettingZoo ``ParallelEnv``) is the ``B = 1`` view;
 - :class:`~sb3_mprs.vec_env.UAVSearchVecEnv` (SB3 ``VecEnv``) steps ``B`` copies, slot
-  ``copy * N + agent``;
-- :class:`BeliefTracker` is the belief filter alone (prediction with the simulator's kernel, the exact
-  Bayes update, confirmed finds), for a caller that brings its own sensor readings.
+  ``copy * N + agent``.
+
+The engine's belief filter is a :class:`~sb3_mprs.envs.tracker.BeliefTracker` (:mod:`sb3_mprs.envs.tracker`,
+also usable alone, for a caller that brings its own sensor readings), and what the views read (the
+spaces, the global states, the local observations and each slot's rows) is encoded by a
+:class:`~sb3_mprs.envs.observations.SlotEncoder` (:mod:`sb3_mprs.envs.observations`).
 
 **Arrays** (``B`` copies, ``N`` UAVs, ``n_t`` targets, ``G x G`` cells): UAV cells ``(B, N, 2)`` and
 headings ``(B, N)``; target starts and cells ``(B, n_t, 2)``, ``active`` / ``found`` / ``escaped``
-``(B, n_t)``; beliefs ``(B, n_t, G, G)`` (stored padded, see :class:`BeliefTracker`); the kernel's
-per-cell move probabilities ``(9, B, n_t, (G+2)^2)``; step counts, returns and false confirmations ``(B,)``.
+``(B, n_t)``; beliefs ``(B, n_t, G, G)`` (stored padded, see the tracker); the kernel's per-cell move
+probabilities ``(9, B, n_t, (G+2)^2)``; step counts, returns and false confirmations ``(B,)``.
 
 **One step** is the env card's: (1) UAVs turn and move; (2) targets move; (3) beliefs are predicted;
 (4) base rewards are read from the prediction; (5) footprint readings and the exact Bayes update;
@@ -39,7 +42,6 @@ import os
 from collections.abc import Sequence
 from typing import Any, cast
 
-import gymnasium
 import numpy as np
 from gymnasium.utils import seeding
 
@@ -47,9 +49,11 @@ from sb3_mprs._validation import check_int
 from sb3_mprs.envs import belief
 from sb3_mprs.envs.config import SearchConfig, make_config
 from sb3_mprs.envs.kinematics import DIRECTIONS, N_ACTIONS, N_HEADINGS, TURN_TABLE, edge_classes
-from sb3_mprs.envs.state import LocalLayout, StateLayout, _local_cache
+from sb3_mprs.envs.observations import SlotEncoder
+from sb3_mprs.envs.observations import spaces as spaces  # the old import path
+from sb3_mprs.envs.tracker import BeliefTracker as BeliefTracker  # the old import path
 
-__all__ = ["BeliefTracker", "SearchEngine", "StepResult", "spaces"]
+__all__ = ["SearchEngine", "StepResult"]
 
 
 def _load_kernels(accelerate: bool | None) -> bool:
@@ -72,140 +76,6 @@ def _compiled() -> Any:
 
 
 _UNIFORM_CUM = np.cumsum(np.full(len(DIRECTIONS), 1.0 / len(DIRECTIONS)))
-
-
-def spaces(config: SearchConfig) -> tuple[gymnasium.spaces.Dict, gymnasium.spaces.Box, gymnasium.spaces.Discrete]:
-    """The observation space (``Dict`` of ``"local"`` and ``"state"``), the state space and the action space
-    of one UAV; every view of the engine uses these.  The ``"state"`` entry is the critic's input (the global
-    state, followed by the agent-specific part of ``config.critic_state``); the state space is the global state."""
-    high = float(max(1, config.n_targets))
-    layout = StateLayout.from_config(config)
-    state_space = gymnasium.spaces.Box(0.0, high, shape=(layout.size,), dtype=np.float32)
-    critic_space = gymnasium.spaces.Box(0.0, high, shape=(layout.critic_size,), dtype=np.float32)
-    local_space = gymnasium.spaces.Box(0.0, high, shape=(LocalLayout.from_config(config).size,), dtype=np.float32)
-    critic = critic_space if layout.agent_size else state_space
-    obs_space = gymnasium.spaces.Dict({"local": local_space, "state": critic})
-    return obs_space, state_space, gymnasium.spaces.Discrete(N_ACTIONS)
-
-
-class BeliefTracker:
-    """The belief filter of ``B`` worlds: one map per target, predicted and updated in place.
-
-    The maps are stored padded by one cell on every side and flattened, ``(B, n_targets, (G+2)^2)``,
-    so that each of the prediction's nine moves is one shift of one contiguous array (mass that
-    leaves the map lands in the padding ring, whose kernel entries are zero, and is never read
-    again).  :attr:`beliefs` is the ``(B, n_targets, G, G)`` view of the map cells; :meth:`cell_index`
-    maps cells to the flat index that :meth:`observe` takes.  The arithmetic is that of
-    :func:`belief.predict_sparse` and :func:`belief.observe`, bit for bit.
-
-    :param config: the world (grid, kernel, sensor probabilities, ``eta_exist``)
-    :param n_copies: number of worlds ``B``
-    """
-
-    def __init__(self, config: SearchConfig, n_copies: int = 1) -> None:
-        self.config = config
-        self.n_copies = b = cast(int, check_int("n_copies", n_copies, 1))
-        g, nt = config.grid_size, config.n_targets
-        self._side = side = g + 2
-        self._maps = np.zeros((b, nt, side * side))
-        self._coefficients = np.zeros((belief.N_MOVES, b, nt, side * side))
-        self._flow: np.ndarray | None = None  # scratch of predict(), the kernel's size, made on first use
-        self._shifts = [(m, dx * side + dy) for m, (dx, dy) in _moves_by_source()]
-        self.found = np.zeros((b, nt), dtype=bool)
-        """``(B, n_targets)`` confirmed finds (their maps are zero and stay zero)."""
-        self.starts = np.zeros((b, nt, 2), dtype=np.int64)
-        """``(B, n_targets, 2)`` known start cells."""
-
-    @property
-    def beliefs(self) -> np.ndarray:
-        """``(B, n_targets, G, G)`` posterior over each target's cell, indexed ``[c, j, x, y]`` (a view)."""
-        side = self._side
-        return self._maps.reshape(self.n_copies, -1, side, side)[:, :, 1:-1, 1:-1]
-
-    def cell_index(self, cells: np.ndarray) -> np.ndarray:
-        """Flat index (in the padded maps) of cells ``(..., 2)`` on the map."""
-        return (cells[..., 0] + 1) * self._side + cells[..., 1] + 1
-
-    def reset(self, starts: np.ndarray, copies: np.ndarray | Sequence[int] | None = None) -> None:
-        """All belief on each target's start cell, kernels for those starts, nothing found.
-
-        :param starts: int ``(len(copies), n_targets, 2)``
-        :param copies: which worlds (default: all)
-        """
-        idx = np.arange(self.n_copies) if copies is None else np.asarray(copies, dtype=np.int64).reshape(-1)
-        cfg = self.config
-        g, nt, side = cfg.grid_size, cfg.n_targets, self._side
-        starts = np.asarray(starts, dtype=np.int64).reshape(len(idx), nt, 2)
-        weights = belief.motion_weights(starts.reshape(-1, 2), g, cfg.outward_bias).reshape(len(idx), nt, -1, g, g)
-        coefficients = self._coefficients.reshape(belief.N_MOVES, self.n_copies, nt, side, side)
-        coefficients[:, idx, :, 1:-1, 1:-1] = np.moveaxis(belief.transition_coefficients(weights, cfg.move_prob), 2, 0)
-        self.starts[idx] = starts
-        self._maps[idx] = 0.0
-        self._maps[idx[:, None], np.arange(nt)[None, :], self.cell_index(starts)] = 1.0
-        self.found[idx] = False
-
-    def predict(self) -> np.ndarray:
-        """One prediction step of every map (mass leaving the map is lost).
-
-        :return: the predicted padded maps ``(B, n_targets, (G+2)^2)`` (also the tracker's new maps)
-        """
-        if self._flow is None:
-            self._flow = np.empty_like(self._coefficients)
-        np.multiply(self._coefficients, self._maps[None], out=self._flow)  # mass leaving each cell by each move
-        out = np.zeros(self._maps.shape)
-        flat = out.reshape(-1)
-        flow = self._flow.reshape(belief.N_MOVES, -1)
-        n = flat.size
-        for m, shift in self._shifts:  # in increasing order of the source cell, as the CSC mat-vec adds
-            if shift >= 0:
-                flat[shift:] += flow[m, : n - shift]
-            else:
-                flat[: n + shift] += flow[m, -shift:]
-        self._maps = out
-        return out
-
-    def observe(self, cells: np.ndarray, valid: np.ndarray, z: np.ndarray, p_detect: np.ndarray) -> np.ndarray:
-        """The exact Bayes update for one step's readings (see :func:`belief.observe_batched`).
-
-        :param cells: int ``(B, R)`` flat index (:meth:`cell_index`) of each reading's cell
-        :param valid: bool ``(B, R)``: which readings were taken
-        :param z: bool ``(B, n_targets, R)``: each target's reading in each cell
-        :param p_detect: ``(R,)`` or ``(B, R)`` detection probability of each reading
-        :return: the posterior at each reading's cell ``(B, n_targets, R)``
-        """
-        self._maps, post_at = belief.observe_batched(
-            self._maps, cells, valid, z, p_detect, self.config.p_fa, ~self.found
-        )
-        return post_at
-
-    def confirmable(self, z: np.ndarray, post_at: np.ndarray) -> np.ndarray:
-        """``(B, n_targets, R)``: readings with ``z = 1`` (``False`` where not taken) whose posterior reaches
-        ``eta_exist``, for targets not found before."""
-        return z & (post_at >= self.config.eta_exist) & ~self.found[:, :, None]
-
-    def mark_found(self, copies: np.ndarray, targets: np.ndarray) -> None:
-        """Confirm finds: the targets drop out and their maps are zeroed."""
-        self.found[copies, targets] = True
-        self._maps[copies, targets] = 0.0
-
-    @property
-    def coverage(self) -> np.ndarray:
-        """``(B, G, G)``: ``C(g) = sum_j b_j(g)``."""
-        return self.beliefs.sum(axis=1)
-
-    def nbytes_per_copy(self) -> int:
-        """Bytes the filter holds per world (maps, kernels, and the kernel-sized scratch once :meth:`predict` ran)."""
-        arrays = [self._maps, self._coefficients, self.found, self.starts]
-        if self._flow is not None:
-            arrays.append(self._flow)
-        return sum(a.nbytes for a in arrays) // self.n_copies
-
-
-def _moves_by_source() -> list[tuple[int, tuple[int, int]]]:
-    """The 9 moves ``(index, (dx, dy))`` (index 0 stays, ``1 + d`` direction ``d``), ordered so that the
-    source ``dst - move`` of a destination increases in flat index (``x`` major)."""
-    moves = [(0, (0, 0))] + [(1 + d, (dx, dy)) for d, (dx, dy) in enumerate(DIRECTIONS.tolist())]
-    return sorted(moves, key=lambda item: (-item[1][0], -item[1][1]))
 
 
 class StepResult:
@@ -245,8 +115,6 @@ class SearchEngine:
         self.n_copies = b = cast(int, check_int("n_copies", n_copies, 1))
         self.track_trajectories = bool(track_trajectories)
         n, nt, g = cfg.n_uavs, cfg.n_targets, cfg.grid_size
-        self.local_layout = LocalLayout.from_config(cfg)
-        self.state_layout = StateLayout.from_config(cfg)
         footprint, footprint_pd = belief.sensor_footprint(cfg.sensor_lambda, cfg.p_max, cfg.p_min)
         self._footprint = footprint
         self._reading_pd = np.tile(footprint_pd, n)  # (R,): reading r = uav r // K, footprint cell r % K
@@ -263,6 +131,11 @@ class SearchEngine:
         self.rng_seeds: list[int | None] = [None] * b
         """The seed each copy's generator was last made from (``None``: fresh entropy)."""
         self.tracker = BeliefTracker(cfg, b)
+        """The worlds' belief filter."""
+        self.encoder = SlotEncoder(cfg, self.tracker, self.accelerated)
+        """The encodings of :meth:`states`, :meth:`local_observations` and :meth:`slot_observations`."""
+        self.local_layout = self.encoder.local_layout
+        self.state_layout = self.encoder.state_layout
         self._shift_move = np.array([m for m, _ in self.tracker._shifts], dtype=np.int64)
         self._shift_offset = np.array([off for _, off in self.tracker._shifts], dtype=np.int64)
         self.uav_positions = np.zeros((b, n, 2), dtype=np.int64)
@@ -545,65 +418,17 @@ class SearchEngine:
     # ------------------------------------------------------------------ encodings and metrics
     def states(self, copies: np.ndarray | None = None) -> np.ndarray:
         """Global states ``(len(copies), state_size)`` float32 (default: every copy)."""
-        idx = slice(None) if copies is None else copies
-        return self.state_layout.encode_batch(
-            self.uav_positions[idx],
-            self.uav_headings[idx],
-            self.steps[idx] / self.config.max_steps,
-            self.tracker.found[idx],
-            self.tracker.beliefs[idx],
-        )
+        return self.encoder.states(self.uav_positions, self.uav_headings, self.steps, copies)
 
     def local_observations(self, copies: np.ndarray | None = None) -> np.ndarray:
         """Local observations ``(len(copies), N, local_size)`` float32 (default: every copy)."""
-        idx = slice(None) if copies is None else copies
-        cfg = self.config
-        return self.local_layout.encode_batch(
-            self.uav_positions[idx],
-            self.uav_headings[idx],
-            self.steps[idx] / cfg.max_steps,
-            1.0 - self.tracker.found[idx].sum(axis=1) / cfg.n_targets,
-            self.tracker.beliefs[idx],
-        )
+        return self.encoder.local_observations(self.uav_positions, self.uav_headings, self.steps, copies)
 
     def slot_observations(self, copies: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Each slot's ``"local"`` and ``"state"`` rows for ``copies`` (default: every copy): row ``k * N + i``
         is UAV ``i`` of ``copies[k]``; float32 ``(len * N, local_size)`` and ``(len * N, critic_size)`` (the
         global state, followed by the slot's agent-specific part of ``config.critic_state``)."""
-        n = self.config.n_uavs
-        if not self.accelerated or self.local_layout.kind != "rich":  # the compiled kernel encodes "rich"
-            local = self.local_observations(copies)
-            if self.state_layout.agent_size == 0:
-                return local.reshape(-1, local.shape[-1]), np.repeat(self.states(copies), n, axis=0)
-            critic = self.state_layout.critic_states(self.states(copies), local)
-            return local.reshape(-1, local.shape[-1]), critic.reshape(-1, critic.shape[-1])
-        idx = np.arange(self.n_copies) if copies is None else np.asarray(copies, dtype=np.int64).reshape(-1)
-        cfg = self.config
-        local = np.empty((len(idx) * n, self.local_layout.size), dtype=np.float32)
-        state = np.empty((len(idx) * n, self.state_layout.size), dtype=np.float32)
-        cache = _local_cache(n, cfg.grid_size)
-        _compiled().encode_kernel(
-            idx,
-            self.uav_positions,
-            self.uav_headings,
-            self.steps,
-            self.tracker.found,
-            self.tracker._maps,
-            cfg.grid_size,
-            self.tracker._side,
-            cfg.max_steps,
-            cfg.share_positions,
-            cache.cell_class,
-            cache.turn_table,
-            DIRECTIONS,
-            cache.gravity,
-            cache.others,
-            local,
-            state,
-        )
-        if self.state_layout.agent_size:
-            state = self.state_layout.critic_states(state[::n], local.reshape(len(idx), n, -1)).reshape(len(state), -1)
-        return local, state
+        return self.encoder.slot_observations(self.uav_positions, self.uav_headings, self.steps, copies)
 
     def episode_metrics(self, copy: int) -> dict[str, Any]:
         """The ``info["search"]`` metrics of copy ``copy``'s episode so far."""

@@ -81,8 +81,9 @@ from pettingzoo import ParallelEnv
 
 from sb3_mprs._arrays import readonly
 from sb3_mprs.envs.config import SearchConfig, make_config
-from sb3_mprs.envs.engine import SearchEngine, spaces
+from sb3_mprs.envs.engine import SearchEngine
 from sb3_mprs.envs.kinematics import N_ACTIONS
+from sb3_mprs.envs.observations import spaces
 
 ObsDict = dict[str, dict[str, np.ndarray]]
 

@@ -34,8 +34,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvObs, VecEnvStepR
 
 from sb3_mprs._validation import check_choice
 from sb3_mprs.envs.config import SearchConfig, make_config
-from sb3_mprs.envs.engine import SearchEngine, spaces
+from sb3_mprs.envs.engine import SearchEngine
 from sb3_mprs.envs.kinematics import N_ACTIONS
+from sb3_mprs.envs.observations import spaces
 from sb3_mprs.envs.uav_search import UAVSearchEnv
 from sb3_mprs.vec_env.base import SlotVecEnv, _check_count, _check_seed
 
