@@ -137,7 +137,7 @@ def test_key_pages_are_built(html_dir: Path) -> None:
         "policies.CentralisedCriticPolicy",
         "shaping.fusion.fusion_update",
         "shaping.potentials.compute_potentials",
-        "baselines.heuristics.GreedyBeliefPolicy",
+        "baselines.heuristics.greedy.GreedyBeliefPolicy",
         "rollout.record_episode",
         "envs.render.save_episode",
         "evaluation.evaluate",

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_mprs.baselines.heuristics import GreedyBeliefPolicy
+from sb3_mprs.baselines.heuristics.greedy import GreedyBeliefPolicy
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.envs.state import DecodedLocal
 
