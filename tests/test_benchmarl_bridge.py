@@ -245,6 +245,36 @@ def test_missing_extra_raises_import_error(monkeypatch: pytest.MonkeyPatch) -> N
             call()
 
 
+BRIDGE_LAYERS = ("availability", "budget", "options", "env", "policy", "backend", "api")
+"""The bridge's modules, bottom to top: each may import only those before it."""
+
+
+def test_bridge_modules_import_only_the_layers_below() -> None:
+    """No two modules of the bridge import each other, not even in a function or under ``TYPE_CHECKING``.
+
+    The backend builds every ``BenchMARLPolicy`` and hands it the function that runs BenchMARL's module,
+    and the option checks read BenchMARL's config classes from BenchMARL itself: neither reaches up to
+    the backend.
+    """
+    import ast
+
+    folder = Path(bb.__file__).parent
+    assert sorted(p.stem for p in folder.glob("*.py") if p.stem != "__init__") == sorted(BRIDGE_LAYERS)
+    prefix = "sb3_mprs.baselines.benchmarl_bridge"
+    for level, name in enumerate(BRIDGE_LAYERS):
+        for node in ast.walk(ast.parse((folder / f"{name}.py").read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module == prefix:
+                imported = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith(prefix + "."):
+                imported = [node.module.removeprefix(prefix + ".").partition(".")[0]]
+            elif isinstance(node, ast.Import):
+                imported = [a.name.removeprefix(prefix + ".") for a in node.names if a.name.startswith(prefix + ".")]
+            else:
+                continue
+            for module in imported:
+                assert module in BRIDGE_LAYERS[:level], f"{name} imports {module} (line {node.lineno}): not below it"
+
+
 def test_import_does_not_import_the_extra() -> None:
     """``import sb3_mprs.baselines.benchmarl_bridge`` (and ``sb3_mprs``) imports neither the backend nor BenchMARL."""
     proc = run_python(

@@ -13,17 +13,19 @@ any other policy::
     policy = train_benchmarl("qmix", "2v3", agent_steps=20_000, seed=0)
     print(evaluate(policy, "2v3", n_episodes=20).row("detection_rate"))
 
-One job per module; only :mod:`~sb3_mprs.baselines.benchmarl_bridge.backend` imports BenchMARL,
-TorchRL and TensorDict, and importing this package does not import it:
+One job per module, each importing only those listed before it; only
+:mod:`~sb3_mprs.baselines.benchmarl_bridge.backend` imports BenchMARL, TorchRL and TensorDict when it
+is imported (the checks of :mod:`~sb3_mprs.baselines.benchmarl_bridge.options` read BenchMARL's config
+classes when they run, with the extra installed), and importing this package does not import it:
 
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.availability`: whether the extra imports, and the install hint;
-- :mod:`~sb3_mprs.baselines.benchmarl_bridge.env`: the local-observation view of the env BenchMARL wraps;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.budget`: agent-steps to frames;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.options`: the algorithms, the override checks and the reward-scale check;
+- :mod:`~sb3_mprs.baselines.benchmarl_bridge.env`: the local-observation view of the env BenchMARL wraps;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.policy`: the trained actor behind SB3's ``predict``;
-- :mod:`~sb3_mprs.baselines.benchmarl_bridge.api`: the entry points (argument checks, then the backend);
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.backend`: the BenchMARL task, the evaluation callback,
-  training and reloading.
+  training and reloading;
+- :mod:`~sb3_mprs.baselines.benchmarl_bridge.api`: the entry points (argument checks, then the backend).
 """
 
 from sb3_mprs.baselines.benchmarl_bridge.api import load_benchmarl, make_torchrl_env, task_for, train_benchmarl

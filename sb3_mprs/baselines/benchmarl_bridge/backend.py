@@ -245,7 +245,7 @@ class PeriodicEvaluation(Callback):
         module.eval()  # as the returned policy is scored (matters for dropout / batch norm only)
         start = time.perf_counter()
         try:
-            self.on_eval(BenchMARLPolicy(module, self.algorithm, self.config, self.budget), agent_steps)
+            self.on_eval(BenchMARLPolicy(module, self.algorithm, self.config, self.budget, act=act), agent_steps)
         finally:
             for m, training in modes:
                 m.training = training
@@ -389,7 +389,7 @@ def train(
             torch.set_num_threads(threads)
         if tmp is not None:
             tmp.cleanup()
-    return BenchMARLPolicy(module, algorithm, config, budget, train_seconds=elapsed, save_dir=exp_folder)
+    return BenchMARLPolicy(module, algorithm, config, budget, train_seconds=elapsed, save_dir=exp_folder, act=act)
 
 
 # --------------------------------------------------------------------------- reloading
@@ -472,4 +472,4 @@ def load(save_dir: Path) -> BenchMARLPolicy:
         n_iters=total_frames // per_batch,
         n_envs=n_envs,
     )
-    return BenchMARLPolicy(module, algorithms[algorithm_config], config, budget, save_dir=folder)
+    return BenchMARLPolicy(module, algorithms[algorithm_config], config, budget, save_dir=folder, act=act)

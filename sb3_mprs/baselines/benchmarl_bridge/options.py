@@ -4,8 +4,11 @@ No BenchMARL import at import time. :func:`check_experiment_overrides`,
 :func:`check_algorithm_overrides` and :func:`check_model_overrides` check field names (and, for the
 algorithm and model, the types of plain ``bool``/``int``/``float``/``str`` fields) against
 BenchMARL's ``ExperimentConfig``, the algorithm's config (``QmixConfig``, ``MasacConfig``,
-``MappoConfig``) and ``MlpConfig`` only when the extra is installed (through
-:mod:`~sb3_mprs.baselines.benchmarl_bridge.backend`); the budget fields are refused everywhere.
+``MappoConfig``) and ``MlpConfig`` only when the extra is installed
+(:func:`~sb3_mprs.baselines.benchmarl_bridge.availability.benchmarl_available`): only then do they
+import those config classes, from BenchMARL itself (not through
+:mod:`~sb3_mprs.baselines.benchmarl_bridge.backend`, which sits above this module). The budget fields
+are refused everywhere.
 
 ``MlpConfig``'s class fields (:data:`MODEL_CLASS_FIELDS`: ``layer_class``, ``activation_class``,
 ``norm_class``) also take the name of a ``torch.nn`` module, e.g. ``"ReLU"``
@@ -73,9 +76,9 @@ def check_experiment_overrides(overrides: Mapping[str, Any] | None) -> dict[str,
             f"agent_steps instead"
         )
     if out and benchmarl_available():
-        from sb3_mprs.baselines.benchmarl_bridge import backend
+        from benchmarl.experiment import ExperimentConfig
 
-        check_fields(backend.ExperimentConfig, out, "ExperimentConfig")
+        check_fields(ExperimentConfig, out, "ExperimentConfig")
     return out
 
 
@@ -126,9 +129,9 @@ def check_model_overrides(overrides: Mapping[str, Any] | None, name: str = "mode
     out = _as_dict(overrides, name)
     resolve_model_overrides(out, name)
     if out and benchmarl_available():
-        from sb3_mprs.baselines.benchmarl_bridge import backend
+        from benchmarl.models.mlp import MlpConfig
 
-        _check_keys_and_types(backend.MlpConfig, out, "MlpConfig", name)
+        _check_keys_and_types(MlpConfig, out, "MlpConfig", name)
     return out
 
 

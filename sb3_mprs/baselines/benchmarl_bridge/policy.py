@@ -1,15 +1,16 @@
 """A trained BenchMARL actor behind SB3's ``predict``, so ``evaluate`` scores it like any other policy.
 
-The class itself imports nothing from BenchMARL; :meth:`BenchMARLPolicy.predict` hands the batch to
-:func:`~sb3_mprs.baselines.benchmarl_bridge.backend.act`, which runs the TensorDict module. A
-``BenchMARLPolicy`` is only ever built by the backend (training, reloading), so the extra is there
-whenever one exists.
+The class imports nothing from BenchMARL, nor from :mod:`~sb3_mprs.baselines.benchmarl_bridge.backend`:
+the backend, which builds every ``BenchMARLPolicy`` (training, reloading), hands it the function that
+runs the TensorDict module (:func:`~sb3_mprs.baselines.benchmarl_bridge.backend.act`), and
+:meth:`BenchMARLPolicy.predict` calls it.  So the extra is there whenever a policy exists, and this
+module sits below the backend.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,9 @@ class BenchMARLPolicy:
     :param budget: the training budget
     :param train_seconds: wall time of the training run (without the ``on_eval`` evaluations)
     :param save_dir: BenchMARL's experiment folder (CSV logs, final checkpoint), if one was kept
+    :param act: runs ``module`` on local observations, ``act(module, teams, deterministic)`` with ``teams``
+        float32 ``(n_teams, n_agents, L)``, returning int64 actions ``(n_teams, n_agents)``
+        (:func:`~sb3_mprs.baselines.benchmarl_bridge.backend.act`, which the backend passes)
     """
 
     def __init__(
@@ -39,6 +43,8 @@ class BenchMARLPolicy:
         budget: FrameBudget,
         train_seconds: float = math.nan,
         save_dir: Path | None = None,
+        *,
+        act: Callable[[Any, np.ndarray, bool], np.ndarray],
     ) -> None:
         self.module = module
         self.algorithm = algorithm
@@ -47,6 +53,7 @@ class BenchMARLPolicy:
         self.train_seconds = train_seconds
         self.save_dir = save_dir
         self.n_agents = config.n_uavs
+        self._act = act
 
     @property
     def agent_steps(self) -> int:
@@ -71,8 +78,6 @@ class BenchMARLPolicy:
         :return: ``(actions (N,) int64, None)``
         :raises ValueError: ``obs`` is not ``(N, L)`` with ``N`` a multiple of ``n_uavs``
         """
-        from sb3_mprs.baselines.benchmarl_bridge.backend import act
-
         local = obs["local"] if isinstance(obs, Mapping) else obs
         local = np.asarray(local, dtype=np.float32)
         if local.ndim == 1:
@@ -83,7 +88,7 @@ class BenchMARLPolicy:
                 f"{local.shape}; pass whole teams, each in agent order"
             )
         teams = local.reshape(-1, self.n_agents, local.shape[-1])
-        return act(self.module, teams, deterministic=deterministic).reshape(-1), None
+        return self._act(self.module, teams, deterministic).reshape(-1), None
 
     def __repr__(self) -> str:
         return (
