@@ -333,3 +333,29 @@ def test_from_dict_reads_a_record_without_critic_state_as_the_global_critic():
     assert SearchConfig().critic_state == "agent_local"
     assert SearchConfig.from_dict(record) == SearchConfig(critic_state="global")
     assert SearchConfig.from_dict(dataclasses.asdict(SearchConfig())) == SearchConfig()  # a full record round-trips
+
+
+def test_the_env_card_writes_no_default_by_hand():
+    """The env card names SearchConfig's fields; their defaults come from the code (the docs' generated table).
+
+    A default written into the card drifts when the code changes (the card once said the critic's default
+    input was ``"global"`` after the default had become ``"agent_local"``), so the card's table may not say
+    "default" nor state a default value that only a hand could have copied (a non-integer, or 10 or more).
+    """
+    import re
+
+    from sb3_mprs.envs import uav_search
+
+    card = uav_search.__doc__ or ""
+    table = card.split("=====================  ")[1:-1]  # the rows, between the table's top and bottom rules
+    rows = "".join(table)
+    assert rows and "default" not in rows.lower(), "the env card's table states a default; name the field instead"
+    values = set()
+    for field in dataclasses.fields(SearchConfig):
+        value = field.default
+        if isinstance(value, float) and not value.is_integer():
+            values.add(f"{value:g}")
+        elif isinstance(value, (int, float)) and not isinstance(value, bool) and value >= 10:
+            values.add(f"{value:g}")
+    written = set(re.findall(r"(?<![\w.])\d+(?:\.\d+)?(?![\w.])", rows)) & values
+    assert not written, f"the env card's table writes SearchConfig defaults by hand: {sorted(written)}"

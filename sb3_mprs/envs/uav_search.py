@@ -3,14 +3,17 @@
 Env card
 --------
 
+The card names the :class:`~sb3_mprs.envs.SearchConfig` fields, not their values: the defaults are the
+config's own (the env page's parameter table is generated from it), so the card cannot drift from them.
+
 =====================  ======================================================================
 Agents                 ``uav_0 .. uav_{n_uavs-1}``, all present until the episode ends
 Action space           ``Discrete(5)``: straight, left 45, left 90, right 45, right 90, then one
                        cell forward (diagonals too); see :mod:`sb3_mprs.envs.kinematics` for the
                        rule at the map's edge
 Observation space      ``Dict({"local": Box, "state": Box})``, float32
-``"local"``            what the UAV's actor may act on (``local_obs``).  ``"rich"`` (default):
-                       own ``(x, y)`` / (G-1), own heading one-hot (8), own index one-hot (N),
+``"local"``            what the UAV's actor may act on (``local_obs``).  ``"rich"``: own
+                       ``(x, y)`` / (G-1), own heading one-hot (8), own index one-hot (N),
                        step / max_steps, fraction of targets not yet found, a per-action
                        lookahead (for each of the 5 actions: the coverage of the cell it leads
                        to and the coverage mass around that cell weighted by 1/(1+d)^2, as a
@@ -21,15 +24,15 @@ Observation space      ``Dict({"local": Box, "state": Box})``, float32
                        (n_targets*G*G), nothing else.  :class:`~sb3_mprs.envs.state.LocalLayout`
                        names the blocks
 ``"state"``            the critic's input (``critic_state``): the global state (below), alone
-                       (``"global"``, default), followed by the UAV's index one-hot
-                       (``"agent_id"``), or by the one-hot and the UAV's own ``"local"``
-                       (``"agent_local"``, the "AS" state of Yu et al. 2022);
+                       (``"global"``), followed by the UAV's index one-hot (``"agent_id"``),
+                       or by the one-hot and the UAV's own ``"local"`` (``"agent_local"``,
+                       the "AS" state of Yu et al. 2022);
                        :class:`~sb3_mprs.envs.state.StateLayout` reads its global part
 Global state           ``env.state()`` / ``state_space``: every UAV's ``(x, y)`` / (G-1) and
                        heading one-hot, step / max_steps, each target's found flag, and every
                        target's belief map (n_targets*G*G)
-Reward (per UAV)       ``find_reward`` (50) per target this UAV finds this step, plus
-                       ``prior_reward_scale * C(q_uav)`` (20 x coverage of the visited cell,
+Reward (per UAV)       ``find_reward`` per target this UAV finds this step, plus
+                       ``prior_reward_scale * C(q_uav)`` (the coverage of the visited cell,
                        read from the predicted belief, *before* this step's Bayes update);
                        with ``shared_reward`` every UAV gets the team sum
 Termination            every target found or escaped
@@ -38,20 +41,19 @@ Info at episode end    ``info[agent]["search"]``: ``detection_rate``, ``global_r
                        all UAVs' base rewards), ``episode_length``, ``first_detection_steps``
                        (step of each target's find, -1 if never found), ``false_confirmations``,
                        ``n_found``, ``n_escaped``
-Target motion          moves a cell with probability ``target_speed / uav_speed`` (1/3), to a
+Target motion          moves a cell with probability ``target_speed / uav_speed``, to a
                        neighbour of the kernel ``(1 - b)/8 + b * outward`` with the outward bias
-                       ``b = outward_bias`` (0.4; 0: the paper's uniform equation, 1: never
-                       towards its start); the belief filter predicts with the same kernel
-Sensor                 ``pD(d) = 0.95 exp(-d / sensor_lambda)`` on the cells with ``pD >= p_min``:
-                       by default the 3 x 3 block (0.95 own cell, 0.35 edge, 0.23 corner
-                       neighbours), false alarms 0.05 in every cell read; a find is confirmed
-                       at posterior ``eta_exist`` (0.1)
+                       ``b = outward_bias`` (0: the paper's uniform equation, 1: never towards
+                       its start); the belief filter predicts with the same kernel
+Sensor                 ``pD(d) = p_max exp(-d / sensor_lambda)``, ``d`` in cells, on the cells
+                       with ``pD >= p_min`` (the footprint), false alarms ``p_fa`` in every
+                       cell read; a find is confirmed at posterior ``eta_exist``
 Calibration            ``outward_bias``, ``eta_exist`` and the footprint, which the paper leaves
                        open, were fitted to its random / Scanline detection and return and its
                        Table 6 episode lengths (``benchmarks/calibrate.py``, the docs' env page);
                        the first, harder world is ``make_config(..., **HARD_WORLD)``
-Parameters             :class:`~sb3_mprs.envs.SearchConfig`; scenarios ``"2v3"``, ``"4v6"``,
-                       ``"6v9"``, ``"field"``
+Parameters             the fields of :class:`~sb3_mprs.envs.SearchConfig`; scenarios ``"2v3"``,
+                       ``"4v6"``, ``"6v9"``, ``"field"``
 =====================  ======================================================================
 
 **One step.** (1) every UAV turns and moves one cell; (2) every active target moves with
