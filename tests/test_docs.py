@@ -143,7 +143,7 @@ def test_key_pages_are_built(html_dir: Path) -> None:
         "envs.render.save_episode",
         "evaluation.evaluate",
         "envs.belief.update_at",
-        "experiments.spec.ExperimentSpec",
+        "experiments.spec.grid.ExperimentSpec",
         "experiments.runner.run_experiment",
         "experiments.metrics.rolling_std",
         "experiments.report.write_report",

@@ -5,7 +5,7 @@
 - ``.. scenario-table::``: the named scenarios of :data:`sb3_mprs.envs.config.SCENARIOS`;
 - ``.. preset-table::``: the shaping presets of :data:`sb3_mprs.shaping.config.PRESETS`;
 - ``.. experiment-table::`` / ``.. budget-table::``: the ready experiments of
-  :data:`sb3_mprs.experiments.spec.EXPERIMENTS` and the budgets ``QUICK`` / ``FULL``;
+  :data:`sb3_mprs.experiments.spec.catalogue.EXPERIMENTS` and the budgets ``QUICK`` / ``FULL``;
 - ``.. cli-commands::`` / ``.. cli-options:: <subcommand>``: the subcommands of ``sb3-mprs`` and the
   options of one, read from the option dataclasses of :mod:`sb3_mprs.cli` (what ``--help`` shows);
 - ``.. results-reports::``: a toctree of the reports ``sb3-mprs reproduce`` wrote to ``docs/results/``
@@ -216,7 +216,7 @@ class ExperimentTable(_TableDirective):
                 ]
             )
         header = ["target", "reproduces", "methods", "scenarios", "cooperative UAVs", "runs (quick)"]
-        return self._parse(_list_table(header, rows, [9, 30, 30, 9, 9, 13]), "sb3_mprs.experiments.spec")
+        return self._parse(_list_table(header, rows, [9, 30, 30, 9, 9, 13]), "sb3_mprs.experiments.spec.catalogue")
 
 
 class BudgetTable(_TableDirective):
@@ -231,7 +231,7 @@ class BudgetTable(_TableDirective):
             final = "the last periodic one" if b.final_eval_episodes is None else f"{b.final_eval_episodes} episodes"
             rows.append(
                 [
-                    f":py:data:`~sb3_mprs.experiments.spec.{key.upper()}` {flags.get(key, '')}".rstrip(),
+                    f":py:data:`~sb3_mprs.experiments.spec.budgets.{key.upper()}` {flags.get(key, '')}".rstrip(),
                     f"{b.budget:,}",
                     f"{b.seeds} (``0..{b.seeds - 1}``)",
                     f"{b.eval_points} (every {b.budget // b.eval_points:,} agent-steps)",
@@ -247,7 +247,7 @@ class BudgetTable(_TableDirective):
             "episodes per evaluation",
             "final evaluation",
         ]
-        return self._parse(_list_table(header, rows), "sb3_mprs.experiments.spec")
+        return self._parse(_list_table(header, rows), "sb3_mprs.experiments.spec.budgets")
 
 
 # --------------------------------------------------------------------------------- CLI
@@ -405,7 +405,7 @@ class ResultsReports(_TableDirective):
                 ]
             )
         lines += _list_table(["target", "reproduces", "report", "command"], rows, [9, 41, 15, 35])
-        return self._parse(lines, "sb3_mprs.experiments.spec")
+        return self._parse(lines, "sb3_mprs.experiments.spec.catalogue")
 
 
 def reread_results(app: Sphinx, env, added, changed, removed) -> list[str]:

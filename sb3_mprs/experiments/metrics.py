@@ -11,7 +11,7 @@ Hong et al. (2025) report "the rolling standard deviation of the return curves" 
 Tables 3 and 5) as the measure of *training uncertainty* ("the variability of the cumulative returns
 during training") without stating the window.  Here it is the sample standard deviation (``ddof=1``,
 as ``pandas.Series.rolling(w).std()``) of the evaluation return curve over the last
-``w = std_window`` evaluation points (default :data:`~sb3_mprs.experiments.spec.STD_WINDOW` = 10),
+``w = std_window`` evaluation points (default :data:`~sb3_mprs.experiments.spec.run.STD_WINDOW` = 10),
 fewer at the start of the curve (the column is empty at the first point):
 
 .. math:: \mathrm{std}_t = \mathrm{sd}\big(R_{t-w+1}, \dots, R_t\big)

@@ -1,4 +1,4 @@
-"""Run experiments: :func:`run_one` (one :class:`~sb3_mprs.experiments.spec.RunSpec`) and :func:`run_experiment`.
+"""Run experiments: :func:`run_one` (one :class:`~sb3_mprs.experiments.spec.run.RunSpec`) and :func:`run_experiment`.
 
 Layout under ``out_dir``::
 

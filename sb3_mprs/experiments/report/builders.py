@@ -353,7 +353,8 @@ def warmup_steps(spec: ExperimentSpec, method: str = "mprs") -> float | None:
 
 
 BUILDERS: dict[str, Builder] = {"table3": table3, "table5": table5, "table6": table6, "fig10": fig10, "fig12": fig12}
-"""Experiment name -> its report builder (the ready experiments of :data:`~sb3_mprs.experiments.spec.EXPERIMENTS`)."""
+"""Experiment name -> its report builder (the ready experiments of
+:data:`~sb3_mprs.experiments.spec.catalogue.EXPERIMENTS`)."""
 
 
 def builder_for(name: str) -> Builder:

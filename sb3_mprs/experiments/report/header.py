@@ -47,7 +47,7 @@ def budget_text(spec: ExperimentSpec) -> str:
     """``- budget ...``: the training budget and evaluation interval, per scenario when the scenarios' differ.
 
     ``- budget 1,000,000 agent-steps per training run, evaluated every 40,000 agent-steps``, or with
-    :attr:`~sb3_mprs.experiments.spec.ExperimentSpec.scenario_budgets` (``fig12``) ``- budget per training run by
+    :attr:`~sb3_mprs.experiments.spec.grid.ExperimentSpec.scenario_budgets` (``fig12``) ``- budget per training run by
     scenario: 2v3 500,000 agent-steps (evaluated every 20,000), 4v6 ...; each evaluation``; the episodes follow.
     """
     budgets = {scenario: spec.budget_of(scenario) for scenario in spec.scenarios}
