@@ -727,11 +727,20 @@ def test_report_lists_unfinished_runs_and_only_current_skips(monkeypatch, tmp_pa
     assert "skipped" not in text
 
 
-def test_report_builders_are_chosen_by_name(local_run, tmp_path):
+def test_report_builders_are_chosen_by_name(local_run, tmp_path, monkeypatch):
+    import dataclasses
+
     from sb3_mprs.experiments.report import builders
 
-    assert set(builders.BUILDERS) == set(EXPERIMENTS)
+    # the catalogue names each ready experiment's builder; the builders are looked up there
+    assert {name: builders.builder_for(name) for name in EXPERIMENTS} == {
+        name: builders.BUILDERS[ready.report] for name, ready in EXPERIMENTS.items()
+    }
     assert builders.builder_for("table5") is builders.table5 and builders.builder_for("mine") is builders.comparison
+    monkeypatch.setitem(EXPERIMENTS, "table5", dataclasses.replace(EXPERIMENTS["table5"], report="nope"))
+    with pytest.raises(ValueError, match="experiment 'table5' names the report builder 'nope', which is not one of"):
+        builders.builder_for("table5")
+    monkeypatch.undo()
     spec, out, result = local_run
     ctx = builders.Context(spec, result.rows, out, tmp_path, trajectories=False)
     section = builders.BUILDERS["table3"](ctx)

@@ -19,7 +19,7 @@ import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import TYPE_CHECKING, Any, Literal, TypeVar
 
 from tyro.conf import Positional
 
@@ -45,7 +45,7 @@ from sb3_mprs.experiments.spec import (
 )
 
 # The choices, spelled out for the type checker and the help; tests/test_cli.py checks that they match
-# SCENARIOS, METHODS, TRAINABLE_METHODS and EXPERIMENTS.
+# SCENARIOS, METHODS and TRAINABLE_METHODS.  The experiments' are the catalogue's names (EXPERIMENTS).
 Scenario = Literal["2v3", "4v6", "6v9", "field"]
 Method = Literal[
     "mprs",
@@ -64,7 +64,10 @@ Method = Literal[
     "oracle",
 ]
 TrainableMethod = Literal["mprs", "no_warmup", "fixed", "edge", "pmax", "pcov", "none", "ippo", "qmix", "masac"]
-ExperimentName = Literal["table3", "table5", "table6", "fig10", "fig12"]
+if TYPE_CHECKING:
+    ExperimentName = str
+else:  # tyro reads the choices from the Literal
+    ExperimentName = Literal[tuple(EXPERIMENTS)]
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 

@@ -1,9 +1,11 @@
-"""One builder per experiment: the sections and figures of its report, chosen by :data:`BUILDERS`.
+"""One builder per experiment: the sections and figures of its report, by name in :data:`BUILDERS`.
 
 A builder takes a :class:`Context` (the spec, its rows and the folders) and returns a
 :class:`Section`: markdown lines and the figures it wrote.  :func:`~sb3_mprs.experiments.report.write_report`
-puts the header above it; an experiment without a builder of its own (a custom
-:class:`~sb3_mprs.experiments.ExperimentSpec`) gets :func:`comparison`, Table 3's layout.
+puts the header above it.  Each ready experiment names its builder in the catalogue (the ``report`` of its
+:class:`~sb3_mprs.experiments.spec.catalogue.ReadyExperiment`, read by :func:`builder_for`); an experiment that
+is not a ready one (a custom :class:`~sb3_mprs.experiments.spec.grid.ExperimentSpec`) gets :func:`comparison`,
+Table 3's layout.
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ from sb3_mprs.experiments.report.tables import (
     trained_methods,
     weights_table,
 )
-from sb3_mprs.experiments.spec import ExperimentSpec
+from sb3_mprs.experiments.spec.catalogue import EXPERIMENTS
+from sb3_mprs.experiments.spec.grid import ExperimentSpec
 
 
 @dataclass(frozen=True)
@@ -352,11 +355,24 @@ def warmup_steps(spec: ExperimentSpec, method: str = "mprs") -> float | None:
     return float(shaping.warmup_rollouts * n_steps * run.n_envs * run.search_config().n_uavs)
 
 
-BUILDERS: dict[str, Builder] = {"table3": table3, "table5": table5, "table6": table6, "fig10": fig10, "fig12": fig12}
-"""Experiment name -> its report builder (the ready experiments of
-:data:`~sb3_mprs.experiments.spec.catalogue.EXPERIMENTS`)."""
+BUILDERS: dict[str, Builder] = {b.__name__: b for b in (comparison, table3, table5, table6, fig10, fig12)}
+"""The builders by name; a ready experiment names its own (the ``report`` of its
+:class:`~sb3_mprs.experiments.spec.catalogue.ReadyExperiment`)."""
 
 
 def builder_for(name: str) -> Builder:
-    """The builder of experiment ``name``: its own, or :func:`comparison` for an experiment without one."""
-    return BUILDERS.get(name, comparison)
+    """The builder of experiment ``name``: the one its entry of the catalogue
+    (:data:`~sb3_mprs.experiments.spec.catalogue.EXPERIMENTS`) names, or :func:`comparison` (Table 3's layout) for
+    an experiment that is not a ready one (a custom :class:`~sb3_mprs.experiments.ExperimentSpec`).
+
+    :raises ValueError: the catalogue names a builder that is not one of :data:`BUILDERS`
+    """
+    ready = EXPERIMENTS.get(name)
+    if ready is None:
+        return comparison
+    if ready.report not in BUILDERS:
+        raise ValueError(
+            f"experiment {name!r} names the report builder {ready.report!r}, which is not one of {sorted(BUILDERS)}; "
+            "fix its entry of sb3_mprs.experiments.spec.catalogue.EXPERIMENTS or add the builder to BUILDERS"
+        )
+    return BUILDERS[ready.report]

@@ -1,6 +1,7 @@
-"""The ready experiments (:data:`EXPERIMENTS`): ``table3``, ``table5``, ``table6``, ``fig10`` and ``fig12``, and
-:func:`experiment`, which turns one into an :class:`.ExperimentSpec` at a
-``quick`` budget (default), the ``full`` or the ``paper`` one (:mod:`~sb3_mprs.experiments.spec.budgets`).
+"""The ready experiments, one registry (:data:`EXPERIMENTS`): each holds its grid (methods, scenarios,
+cooperative counts, budget scaling) and names its report builder; :func:`experiment` turns one into an
+:class:`.ExperimentSpec` at a ``quick`` budget (default), the ``full`` or the ``paper`` one
+(:mod:`~sb3_mprs.experiments.spec.budgets`).
 """
 
 from __future__ import annotations
@@ -16,9 +17,15 @@ from sb3_mprs.experiments.spec.grid import ExperimentSpec
 
 
 @dataclass(frozen=True)
-class _Template:
-    """A ready experiment: its methods, scenarios and report line.
+class ReadyExperiment:
+    """A ready experiment: the grid it runs and the report it gets.
 
+    :param methods: its methods (keys of :data:`~sb3_mprs.experiments.methods.METHODS`)
+    :param scenarios: its scenarios
+    :param description: the line that names it in its report and in the docs
+    :param report: its report builder, by name: a key of :data:`~sb3_mprs.experiments.report.builders.BUILDERS`
+        (:func:`~sb3_mprs.experiments.report.builders.builder_for` looks it up).  A name and not the function
+        because the builders draw with Matplotlib and read the runs, which a spec loads without
     :param cooperative: the cooperative-UAV counts of a cooperation ablation
     :param scale_budgets: an experiment that compares task scales: the budget given is
         :data:`.REFERENCE_SCENARIO`'s and each other scenario gets it scaled by its number of UAVs
@@ -28,38 +35,50 @@ class _Template:
     methods: tuple[str, ...]
     scenarios: tuple[str, ...]
     description: str
+    report: str
     cooperative: tuple[int, ...] = field(default=())
     scale_budgets: bool = False
 
 
-EXPERIMENTS: dict[str, _Template] = {
-    "table3": _Template(
+EXPERIMENTS: dict[str, ReadyExperiment] = {
+    "table3": ReadyExperiment(
         ("mprs", "none", "masac", "qmix", "scanline", "greedy", "oracle"),
         ("4v6",),
         "Table 3 / Figs. 13-14: MPRS-MAPPO vs MAPPO, MASAC, QMIX, Scanline, the greedy belief planner and "
         "the oracle ceiling on 4v6",
+        report="table3",
     ),
-    "table5": _Template(
+    "table5": ReadyExperiment(
         ("mprs", "no_warmup", "fixed", "edge", "pmax", "pcov", "none", "greedy", "oracle"),
         ("4v6",),
         "Table 5 / Fig. 15: the ablations of Table 4 on 4v6, beside the greedy planner and the oracle ceiling",
+        report="table5",
     ),
-    "table6": _Template(
+    "table6": ReadyExperiment(
         ("mprs",),
         ("4v6",),
         "Table 6: cooperative (trained MPRS-MAPPO) vs random UAVs on 4v6",
+        report="table6",
         cooperative=(4, 3, 2, 1),
     ),
-    "fig10": _Template(("mprs",), ("4v6",), "Figs. 9-10: MPRS-MAPPO training curves and fusion weights on 4v6"),
-    "fig12": _Template(
+    "fig10": ReadyExperiment(
+        ("mprs",),
+        ("4v6",),
+        "Figs. 9-10: MPRS-MAPPO training curves and fusion weights on 4v6",
+        report="fig10",
+    ),
+    "fig12": ReadyExperiment(
         ("mprs",),
         ("2v3", "4v6", "6v9"),
         "Fig. 12: MPRS-MAPPO at three task scales, budgets scaled by the number of UAVs (2v3 half of 4v6's, "
         "6v9 1.5 times: the same environment steps)",
+        report="fig12",
         scale_budgets=True,
     ),
 }
-"""The ready experiments; :func:`experiment` turns one into an :class:`.ExperimentSpec`."""
+"""The ready experiments, by name: the one list of them.  :func:`experiment` turns one into an
+:class:`.ExperimentSpec`, the report picks its builder (``report``), and the command line's
+choices (``sb3-mprs reproduce TARGET``, ``bench --experiments``) are its keys."""
 
 
 def experiment(
@@ -89,7 +108,7 @@ def experiment(
     >>> [spec.budget_of(s) for s in spec.scenarios]
     [(2500000, 50000), (5000000, 100000), (7500000, 150000)]
 
-    :param name: ``table3``, ``table5``, ``table6``, ``fig10`` or ``fig12``
+    :param name: a key of :data:`EXPERIMENTS`
     :param quick: :data:`.QUICK` (True) or :data:`.FULL` (False) defaults
     :param budget: agent-steps per run (default: the budget's); for ``fig12``, per 4v6 run
     :param seeds: a count ``n`` (seeds ``0..n-1``) or the seeds themselves
