@@ -144,7 +144,7 @@ def test_key_pages_are_built(html_dir: Path) -> None:
         "evaluation.evaluate",
         "envs.belief.update_at",
         "experiments.spec.grid.ExperimentSpec",
-        "experiments.runner.run_experiment",
+        "experiments.runner.grid.run_experiment",
         "experiments.metrics.rolling_std",
         "experiments.report.write_report",
         "cli.options.Reproduce",

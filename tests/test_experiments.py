@@ -32,7 +32,7 @@ from sb3_mprs.experiments import (
 )
 from sb3_mprs.experiments import report as report_mod
 from sb3_mprs.experiments import runner as runner_mod
-from sb3_mprs.experiments.metrics import ROW_FIELDS
+from sb3_mprs.experiments.metrics import ROW_FIELDS, ROW_TYPES
 from sb3_mprs.experiments.storage import read_rows, write_rows
 
 torch.set_num_threads(1)
@@ -370,12 +370,12 @@ if point == "training":  # during training, at the second evaluation
         return evaluate_now(self)
     callbacks.PeriodicEvalCallback.evaluate_now = patched
 else:  # results.csv written, the marker not yet
-    write_json = runner.atomic_write_json
+    write_json = runner.run.atomic_write_json
     def patched(path, data):
         if os.path.basename(path) == "done.json":
             die()
         return write_json(path, data)
-    runner.atomic_write_json = patched
+    runner.run.atomic_write_json = patched
 runner.run_one(spec, out)
 """
 
@@ -870,11 +870,11 @@ def test_collect_restores_the_whole_grid_after_a_subset_run(tmp_path):
 
     spec = tiny(methods=("scanline", "greedy"), seeds=2)
     run_experiment(spec, tmp_path, workers=0, progress=False)
-    whole = read_rows(tmp_path / spec.name / "results.csv", runner_mod.ROW_TYPES)
+    whole = read_rows(tmp_path / spec.name / "results.csv", ROW_TYPES)
     run_experiment(tiny(methods=("greedy",), seeds=(1,)), tmp_path, workers=0, progress=False)  # same name
-    assert len(read_rows(tmp_path / spec.name / "results.csv", runner_mod.ROW_TYPES)) == 1
+    assert len(read_rows(tmp_path / spec.name / "results.csv", ROW_TYPES)) == 1
     rows = collect(spec, tmp_path)
-    assert rows == whole == read_rows(tmp_path / spec.name / "results.csv", runner_mod.ROW_TYPES)
+    assert rows == whole == read_rows(tmp_path / spec.name / "results.csv", ROW_TYPES)
     info = json.loads((tmp_path / spec.name / "experiment.json").read_text())
     assert info["runs"] == [r.run_id for r in spec.runs()] and info["pending"] == [] and info["failed"] == {}
     # a bigger grid: the runs not done yet are listed as pending, nothing is trained

@@ -19,6 +19,7 @@ from sb3_mprs.experiments import experiment, is_finished, run_dir, run_experimen
 from sb3_mprs.experiments import lock as lock_mod
 from sb3_mprs.experiments import runner as runner_mod
 from sb3_mprs.experiments.lock import Claimed, Owner, RunLock, holder, read_owner, stale_reason
+from sb3_mprs.experiments.metrics import ROW_TYPES
 from sb3_mprs.experiments.storage import read_rows
 
 SB3_MPRS = str(Path(sys.executable).with_name("sb3-mprs"))
@@ -120,7 +121,7 @@ def test_runner_redoes_a_dead_runners_claimed_run(tmp_path):
 
 
 def test_runner_leaves_a_live_runners_run_or_waits_for_it(monkeypatch, tmp_path):
-    monkeypatch.setattr(runner_mod, "POLL_S", 0.05)
+    monkeypatch.setattr(runner_mod.grid, "POLL_S", 0.05)
     spec = _heuristics()
     held, free = spec.runs()
     other = RunLock(runner_mod.lock_path(tmp_path, held), heartbeat=0).acquire()  # a live "other runner"
@@ -196,7 +197,7 @@ def _counts(stdout: str) -> tuple[int, int]:
 
 
 def _rows(out: Path) -> list[dict]:
-    return read_rows(out / "table5" / "results.csv", runner_mod.ROW_TYPES)
+    return read_rows(out / "table5" / "results.csv", ROW_TYPES)
 
 
 @pytest.fixture(scope="module")

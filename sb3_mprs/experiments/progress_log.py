@@ -2,13 +2,13 @@
 
 SB3's CSV logger writes ``progress.csv`` in the run's ``.partial`` folder as it trains, and a resumed
 run's attempts are merged into it (:mod:`~sb3_mprs.experiments.checkpoint`).  When the run has
-finished, :func:`~sb3_mprs.experiments.runner.claim_and_run` replaces it with ``progress.csv.gz``
+finished, :func:`~sb3_mprs.experiments.runner.run.claim_and_run` replaces it with ``progress.csv.gz``
 (:func:`compress`): the same bytes, gzip at level 9, about 0.39 of the size.  The header holds no
 file name and the modification time 0, so a log always compresses to the same file: converting a
 folder twice changes nothing.
 
 A reader names the run folder and gets the log in either form: :func:`find`, :func:`read_text`,
-:func:`read_progress`.  ``sb3-mprs train`` (:func:`~sb3_mprs.experiments.runner.execute`, no run-folder
+:func:`read_progress`.  ``sb3-mprs train`` (:func:`~sb3_mprs.experiments.runner.run.execute`, no run-folder
 protocol) leaves ``progress.csv`` plain.
 
 Nothing records a checksum of the log: ``done.json``'s ``results_sha256`` is that of ``results.csv``,

@@ -1,6 +1,6 @@
 """Reports of the experiments: markdown tables beside the paper's numbers, and Matplotlib (Agg) figures.
 
-:func:`write_report` turns the rows of a finished experiment (:func:`~sb3_mprs.experiments.runner.run_experiment`)
+:func:`write_report` turns the rows of a finished experiment (:func:`~sb3_mprs.experiments.runner.grid.run_experiment`)
 into ``<report_dir>/<name>.md`` and its figures ``<report_dir>/<name>_*.png`` (default ``docs/results/``),
 each written atomically.  One module per job:
 

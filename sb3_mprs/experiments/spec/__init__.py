@@ -1,7 +1,7 @@
 """Declarative experiments: :class:`~sb3_mprs.experiments.spec.run.RunSpec` (one run) and
 :class:`~sb3_mprs.experiments.spec.grid.ExperimentSpec` (a grid of runs).
 
-A run is a pure function of its spec ("train = f(config, seed)"): :func:`~sb3_mprs.experiments.runner.run_one`
+A run is a pure function of its spec ("train = f(config, seed)"): :func:`~sb3_mprs.experiments.runner.run.run_one`
 reads nothing but the :class:`~sb3_mprs.experiments.spec.run.RunSpec` and writes its rows, logs and model under
 ``out_dir/runs/<run_id>/``.  The run id is derived from the spec's content, so two experiments that
 need the same run (Table 3's and Table 5's MPRS-MAPPO seeds, Fig. 10's weights) share it and it is

@@ -1,0 +1,61 @@
+"""The local backend: the runs in a process pool (``spawn`` context), or one after the other in this process."""
+
+from __future__ import annotations
+
+import multiprocessing
+import warnings
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
+
+from sb3_mprs.experiments.runner.run import worker
+from sb3_mprs.experiments.spec import RunSpec
+
+
+def init_worker() -> None:
+    """Set up a pool process: torch on one thread (as every run), its DeprecationWarnings off."""
+    import torch
+
+    torch.set_num_threads(1)
+    # the parent shows the progress; keep the workers' warnings short
+    warnings.filterwarnings("ignore", category=DeprecationWarning)
+
+
+def run_local(
+    runs: Sequence[RunSpec],
+    out_dir: Path,
+    workers: int,
+    tensorboard: bool,
+    on_done: Callable[[str, float, str], None],
+    failures: dict[str, str],
+    checkpoint_every: int | None = None,
+) -> None:
+    """Run ``runs`` in a pool of ``workers`` processes (``0``: in this process, one after the other).
+
+    Each finished run goes to ``on_done`` (``(run_id, seconds, status)``), each exception to ``failures`` by run id;
+    the other runs go on.
+    """
+    if workers == 0:  # in this process, one after the other
+        for run in runs:
+            try:
+                on_done(*worker(run.to_dict(), str(out_dir), tensorboard, checkpoint_every))
+            except Exception as err:  # noqa: BLE001 - reported with the run id, the others go on
+                failures[run.run_id] = f"{type(err).__name__}: {err}"
+        return
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, len(runs)), mp_context=context, initializer=init_worker) as pool:
+        futures: dict[Future, RunSpec] = {
+            pool.submit(worker, run.to_dict(), str(out_dir), tensorboard, checkpoint_every): run for run in runs
+        }
+        pending = set(futures)
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    try:
+                        on_done(*future.result())
+                    except Exception as err:  # noqa: BLE001
+                        failures[futures[future].run_id] = f"{type(err).__name__}: {err}"
+        except BaseException:  # e.g. Ctrl-C: drop the queued runs, do not wait for them
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise

@@ -1,0 +1,102 @@
+"""Resuming an experiment: which of its runs are still to do (:func:`plan`), the rows of those finished
+(:func:`read_experiment`), and its own files, ``<name>/results.csv`` and ``<name>/experiment.json``
+(:func:`write_experiment`, :func:`collect`).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from sb3_mprs.experiments import methods
+from sb3_mprs.experiments.runner.folders import RESULT_FIELDS, RESULTS, is_finished, load_rows
+from sb3_mprs.experiments.spec import ExperimentSpec, RunSpec
+from sb3_mprs.experiments.storage import atomic_write_json, write_rows
+
+
+def plan(spec: ExperimentSpec, out_dir: Path) -> tuple[list[list[RunSpec]], dict[str, str]]:
+    """Phases of runs still to do (training runs, then cooperation runs), and the runs skipped with why."""
+    skipped: dict[str, str] = {}
+    first: dict[str, RunSpec] = {}
+    second: dict[str, RunSpec] = {}
+    unavailable: dict[methods.Kind, str | None] = {}
+    for run in spec.runs():
+        kind = run.method_info.kind
+        if kind not in unavailable:
+            unavailable[kind] = kind.unavailable()
+        reason = unavailable[kind]
+        if reason is not None:
+            skipped[run.run_id] = f"{run.method}: {reason}"
+            continue
+        if run.cooperative is not None:
+            source = run.training_spec()
+            if not is_finished(out_dir, source):
+                first.setdefault(source.run_id, source)
+            if not is_finished(out_dir, run):
+                second.setdefault(run.run_id, run)
+        elif not is_finished(out_dir, run):
+            first.setdefault(run.run_id, run)
+    return [list(first.values()), list(second.values())], skipped
+
+
+def write_experiment(
+    spec: ExperimentSpec,
+    out_dir: Path,
+    rows: list[dict[str, Any]],
+    skipped: dict[str, str],
+    failed: dict[str, str],
+    pending: Sequence[str] = (),
+) -> None:
+    """Write ``<name>/results.csv`` (``rows``) and ``<name>/experiment.json``: the spec, its run ids, the runs
+    skipped, failed and pending, and the command line."""
+    folder = out_dir / spec.name
+    write_rows(folder / RESULTS, rows, RESULT_FIELDS)
+    atomic_write_json(
+        folder / "experiment.json",
+        {
+            "spec": spec.to_dict(),
+            "runs": [run.run_id for run in spec.runs()],
+            "skipped": skipped,
+            "failed": failed,
+            "pending": list(pending),
+            "command": " ".join(sys.argv),
+        },
+    )
+
+
+def collect(spec: ExperimentSpec, out_dir: str | os.PathLike) -> list[dict[str, Any]]:
+    """Rewrite ``<out_dir>/<name>/results.csv`` and ``experiment.json`` from the runs of ``spec`` finished so far.
+
+    Trains nothing. What ``sb3-mprs reproduce --report-only`` does before its report, so the
+    experiment's files describe the whole grid again after sessions that ran parts of it (a run of
+    ``--methods`` / ``--seeds`` writes its subset there). Unfinished runs are listed as
+    ``skipped`` (BenchMARL runs without the extra), ``failed`` (kept from the last
+    ``experiment.json`` while they stay unfinished) or ``pending``.
+
+    :param spec: the experiment
+    :param out_dir: its output folder
+    :return: the rows of the finished runs
+    """
+    out_dir = Path(out_dir).resolve()
+    _, skipped = plan(spec, out_dir)
+    info = out_dir / spec.name / "experiment.json"
+    previous = json.loads(info.read_text()) if info.is_file() else {}
+    unfinished = [run.run_id for run in spec.runs() if not is_finished(out_dir, run)]
+    failed = {k: v for k, v in previous.get("failed", {}).items() if k in unfinished and k not in skipped}
+    pending = [k for k in unfinished if k not in skipped and k not in failed]
+    rows = read_experiment(spec, out_dir)
+    write_experiment(spec, out_dir, rows, {k: v for k, v in skipped.items() if k in unfinished}, failed, pending)
+    return rows
+
+
+def read_experiment(spec: ExperimentSpec, out_dir: str | os.PathLike) -> list[dict[str, Any]]:
+    """Rows of the finished runs of ``spec`` under ``out_dir`` (unfinished runs are left out)."""
+    rows: list[dict[str, Any]] = []
+    for run in spec.runs():
+        if is_finished(out_dir, run):
+            rows.extend(load_rows(out_dir, run))
+    return rows

@@ -1,0 +1,272 @@
+"""One run: its work (:func:`execute`) and the crash-safe folder protocol around it (:func:`claim_and_run`).
+
+:func:`claim_and_run` claims the run (its lock), works in ``runs/<run_id>.partial/`` (kept when it holds a
+checkpoint of the run, which then resumes), writes the results and then the marker there atomically and renames
+the folder to ``runs/<run_id>`` in one step (see :mod:`~sb3_mprs.experiments.runner`).  :func:`worker` is what a
+process of the pool or a Ray task calls.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+from sb3_mprs.experiments import checkpoint, methods, progress_log, trajectory
+from sb3_mprs.experiments.lock import Claimed, RunLock
+from sb3_mprs.experiments.metrics import with_rolling_std
+from sb3_mprs.experiments.runner.folders import (
+    FINAL,
+    MARKER,
+    PARTIAL_SUFFIX,
+    RESULT_FIELDS,
+    RESULTS,
+    SPEC,
+    check_recorded_spec,
+    is_finished,
+    lock_path,
+    read_results,
+    run_dir,
+    spec_differences,
+)
+from sb3_mprs.experiments.spec import RunSpec
+from sb3_mprs.experiments.storage import atomic_write_json, write_rows
+
+POLL_S = 2.0
+"""Seconds between two looks at the runs that other runners hold (``run_experiment(wait=True)``, and a cooperation
+run waiting for its training run)."""
+
+EXECUTED = "executed"
+FINISHED = "finished"
+"""Statuses of a run handed to a worker: it ran the run, or found it finished (by another runner)."""
+
+
+def _write_trajectory(spec: RunSpec, policy: Any, directory: Path) -> None:
+    """Record the run's first evaluation episode (``trajectory.json``) for the report's Fig. 14 panel."""
+    trajectory.write(directory / trajectory.TRAJECTORY, trajectory.record(policy, spec.search_config(), spec.eval_seed))
+
+
+def _cooperation(spec: RunSpec, out_dir: Path) -> list[dict[str, Any]]:
+    """Table 6: the trained model of the run's training spec flies ``cooperative`` UAVs, the rest act randomly."""
+    from sb3_mprs.baselines import MixedTeamPolicy
+
+    if spec.cooperative is None:
+        raise ValueError(f"run {spec.run_id} is not a cooperation run (cooperative is None)")
+    source = spec.training_spec()
+    if not is_finished(out_dir, source):
+        _run_or_wait(source, out_dir)
+    model = source.method_info.kind.load(source, run_dir(out_dir, source))
+    team = MixedTeamPolicy(model, spec.cooperative, spec.search_config(), seed=spec.eval_seed)
+    return methods.evaluate_once(spec, team, int(model.num_timesteps), spec.final_episodes)
+
+
+def execute(
+    spec: RunSpec,
+    directory: str | os.PathLike,
+    out_dir: str | os.PathLike | None = None,
+    tensorboard: bool = False,
+    progress: bool = False,
+    checkpoint_every: int | None = None,
+    keep_checkpoints: bool = False,
+) -> list[dict[str, Any]]:
+    """Do a run's work in ``directory`` (no marker): train and/or evaluate, save model and rows.
+
+    What ``sb3-mprs train`` calls; :func:`run_one` adds the crash-safe folder protocol on top.  A
+    learned run checkpoints in ``directory`` as it trains and resumes from a checkpoint it finds there
+    (:mod:`~sb3_mprs.experiments.checkpoint`): the same call, repeated after a kill, goes on where
+    the killed one stopped.
+
+    :param spec: the run
+    :param directory: where ``spec.json``, ``results.csv``, ``trajectory.json``, the logs and the model go (created)
+    :param out_dir: experiment folder holding the trained source runs of a cooperation run
+        (default: the parent of ``directory``'s parent)
+    :param tensorboard: also write TensorBoard events (needs ``tensorboard``)
+    :param progress: show a tqdm bar over the agent-steps
+    :param checkpoint_every: agent-steps between a learned run's checkpoints (``None``: a twentieth of the
+        budget rounded up to a multiple of ``eval_every``; ``0``: none)
+    :param keep_checkpoints: leave the checkpoints (and the record of the resumes) in ``directory``
+        when the run has finished (default: delete them)
+    :return: the rows written to ``results.csv`` (with ``return_std``): the evaluation points in order of
+        ``timesteps`` then, for a trained run whose spec sets ``final_eval_episodes``, the final evaluation
+        (on that many episodes, at the last point's ``timesteps``, with the last point's ``return_std``,
+        :data:`.FINAL` true)
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(directory / SPEC, spec.record())
+    final: list[dict[str, Any]] = []
+    if spec.cooperative is None:
+        rows, policy = spec.method_info.kind.run(
+            spec, directory, tensorboard, progress, checkpoint_every=checkpoint_every
+        )
+        if spec.method_info.kind.trained:
+            final = methods.final_evaluation(spec, policy, rows)  # [] without final_eval_episodes
+        _write_trajectory(spec, policy, directory)
+    else:
+        rows = _cooperation(spec, Path(out_dir) if out_dir is not None else directory.parent.parent)
+    rows = [{**row, FINAL: None} for row in with_rolling_std(rows, spec.std_window)]
+    # the final evaluation is no point of the return curve: it carries the curve's spread at its end
+    rows += [{**row, "return_std": rows[-1]["return_std"], FINAL: True} for row in final]
+    write_rows(directory / RESULTS, rows, RESULT_FIELDS)
+    if not keep_checkpoints:
+        checkpoint.clear(directory)
+    return rows
+
+
+def _versions() -> dict[str, str]:
+    import numpy
+    import stable_baselines3
+    import torch
+
+    import sb3_mprs
+
+    return {
+        "sb3_mprs": sb3_mprs.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "numpy": numpy.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def _resumable(staging: Path, spec: RunSpec) -> bool:
+    """Whether a ``.partial`` folder left by an earlier attempt holds a checkpoint of this very run."""
+    if checkpoint.latest(staging) is None:
+        return False
+    try:
+        recorded = json.loads((staging / SPEC).read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(recorded, dict) and not spec_differences(recorded, spec)
+
+
+def claim_and_run(
+    spec: RunSpec,
+    out_dir: str | os.PathLike,
+    tensorboard: bool = False,
+    progress: bool = False,
+    checkpoint_every: int | None = None,
+) -> str:
+    """Claim the run (its lock), then do it under the crash-safe folder protocol, unless it has finished.
+
+    The work happens in ``runs/<run_id>.partial/``: a folder a previous attempt left is kept when it
+    holds a checkpoint of the run (the run resumes from it), else deleted first.  The training log is
+    compressed (``progress.csv.gz``), the checkpoints are deleted, the results and then the marker are
+    written there atomically and the folder is renamed
+    to ``runs/<run_id>`` in one step, then the lock is removed (see the module docs).
+
+    :param spec: the run
+    :param out_dir: the experiment output folder
+    :param tensorboard: also write TensorBoard events
+    :param progress: show a tqdm bar over the agent-steps
+    :param checkpoint_every: agent-steps between a learned run's checkpoints (see :func:`execute`)
+    :return: :data:`EXECUTED` (this call ran it) or :data:`FINISHED` (it had finished already)
+    :raises ~sb3_mprs.experiments.lock.Claimed: another live runner holds the run
+    """
+    out_dir = Path(out_dir)
+    final = run_dir(out_dir, spec)
+    if (final / MARKER).is_file():
+        check_recorded_spec(final, spec)
+        return FINISHED
+    with RunLock(lock_path(out_dir, spec)) as lock:  # Claimed if a live runner holds it
+        if (final / MARKER).is_file():  # finished by another runner between the look and the claim
+            return FINISHED
+        staging = final.with_name(final.name + PARTIAL_SUFFIX)
+        # left by a runner that died (its lock was stale) or by an older version: resumed or redone
+        if staging.exists() and not _resumable(staging, spec):
+            shutil.rmtree(staging)
+        staging.mkdir(parents=True, exist_ok=True)
+        start = time.perf_counter()
+        execute(
+            spec,
+            staging,
+            out_dir=out_dir,
+            tensorboard=tensorboard,
+            progress=progress,
+            checkpoint_every=checkpoint_every,
+            keep_checkpoints=True,
+        )
+        results = (staging / RESULTS).read_bytes()
+        # before the checkpoints go: killed here, the next attempt resumes, and its log replaces this one
+        progress_log.compress(staging)
+        resumed_from = checkpoint.resumed_from(staging)
+        checkpoint.clear(staging)
+        atomic_write_json(
+            staging / MARKER,
+            {
+                "run_id": spec.run_id,
+                "seconds": round(time.perf_counter() - start, 3),
+                "n_rows": results.count(b"\n") - 1,
+                "results_sha256": hashlib.sha256(results).hexdigest(),
+                "resumed_from": resumed_from,
+                "versions": _versions(),
+            },
+        )
+        if not lock.owned():
+            raise RuntimeError(
+                f"run {spec.run_id}: another runner took over its lock as stale while it ran (no "
+                f"heartbeat for {lock.stale_after:.0f} s?); this attempt's results are dropped"
+            )
+        if final.exists():  # a folder without marker (not made by this protocol): replace it
+            shutil.rmtree(final)
+        os.rename(staging, final)
+    return EXECUTED
+
+
+def run_one(
+    spec: RunSpec,
+    out_dir: str | os.PathLike,
+    tensorboard: bool = False,
+    progress: bool = False,
+    checkpoint_every: int | None = None,
+) -> list[dict[str, Any]]:
+    """Run one spec under ``out_dir`` (or read its rows if it already finished) and return its rows.
+
+    See :func:`claim_and_run` for the protocol (a lock, then the ``.partial`` folder renamed in one step).
+
+    :param spec: the run
+    :param out_dir: the experiment output folder
+    :param tensorboard: also write TensorBoard events
+    :param progress: show a tqdm bar over the agent-steps
+    :param checkpoint_every: agent-steps between a learned run's checkpoints (see :func:`execute`)
+    :return: the run's rows (:data:`.RESULT_FIELDS`)
+    :raises ~sb3_mprs.experiments.lock.Claimed: another live runner holds the run
+    """
+    claim_and_run(spec, out_dir, tensorboard=tensorboard, progress=progress, checkpoint_every=checkpoint_every)
+    return read_results(run_dir(out_dir, spec) / RESULTS)
+
+
+def _run_or_wait(spec: RunSpec, out_dir: Path, poll: float = POLL_S) -> None:
+    """Run ``spec`` or, while another live runner holds it, wait until it has finished (or can be claimed)."""
+    while True:
+        try:
+            claim_and_run(spec, out_dir)
+            return
+        except Claimed:
+            time.sleep(poll)
+
+
+def worker(
+    spec_dict: dict[str, Any], out_dir: str, tensorboard: bool, checkpoint_every: int | None = None
+) -> tuple[str, float, str]:
+    """Entry point of a pool / Ray worker: claim and run one spec.
+
+    :return: ``(run_id, seconds, status)``, the status :data:`EXECUTED`, :data:`FINISHED` or, when
+        another live runner holds the run, ``"claimed by <owner>"``
+    """
+    spec = RunSpec.from_dict(spec_dict)
+    start = time.perf_counter()
+    try:
+        status = claim_and_run(spec, out_dir, tensorboard=tensorboard, checkpoint_every=checkpoint_every)
+    except Claimed as claimed:
+        who = claimed.owner.describe() if claimed.owner is not None else "another runner"
+        status = f"claimed by {who}"
+    return spec.run_id, time.perf_counter() - start, status
