@@ -415,6 +415,7 @@ def test_killed_run_leaves_no_result_and_is_redone(tmp_path):
     assert is_finished(out, spec) and not final.with_name(final.name + ".partial").exists()
     marker = json.loads((final / "done.json").read_text())
     assert marker["n_rows"] == 3 and marker["run_id"] == spec.run_id
+    assert marker["versions"] == checkpoint.versions()  # one record of the versions, as a checkpoint's
 
 
 def test_failed_run_is_reported_and_resumed(monkeypatch, tmp_path):

@@ -165,7 +165,11 @@ def clear(directory: str | os.PathLike) -> None:
 
 
 def versions() -> dict[str, str]:
-    """The versions a checkpoint must be resumed with (to give the same run)."""
+    """The versions a run depends on: sb3_mprs, Stable-Baselines3, torch, numpy and Python (``major.minor``).
+
+    A checkpoint records them and is resumed only under the same ones (to give the same run); a finished run's
+    ``done.json`` records them too.
+    """
     import stable_baselines3
     import torch
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import platform
 import shutil
 import time
 from pathlib import Path
@@ -121,22 +120,6 @@ def execute(
     return rows
 
 
-def _versions() -> dict[str, str]:
-    import numpy
-    import stable_baselines3
-    import torch
-
-    import sb3_mprs
-
-    return {
-        "sb3_mprs": sb3_mprs.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "torch": torch.__version__,
-        "numpy": numpy.__version__,
-        "python": platform.python_version(),
-    }
-
-
 def _resumable(staging: Path, spec: RunSpec) -> bool:
     """Whether a ``.partial`` folder left by an earlier attempt holds a checkpoint of this very run."""
     if checkpoint.latest(staging) is None:
@@ -207,7 +190,7 @@ def claim_and_run(
                 "n_rows": results.count(b"\n") - 1,
                 "results_sha256": hashlib.sha256(results).hexdigest(),
                 "resumed_from": resumed_from,
-                "versions": _versions(),
+                "versions": checkpoint.versions(),
             },
         )
         if not lock.owned():
