@@ -109,7 +109,7 @@ def _iqm_cell(values: np.ndarray, scale: float, digits: int) -> str:
 
 
 def _trained(method: str) -> bool:
-    return method in methods.METHODS and methods.get(method).kind.trained
+    return method in methods.REGISTRY and methods.get(method).kind.trained
 
 
 def table(records: list[dict[str, Any]], reference: str, iqm: bool | None = None) -> str:

@@ -821,7 +821,7 @@ def test_trajectory_mismatch_is_an_error_and_a_report_note(local_run, tmp_path):
 def test_every_method_of_every_spec_resolves():
     from sb3_mprs.experiments import spec as spec_mod
 
-    assert spec_mod.METHODS == tuple(methods.METHODS)
+    assert spec_mod.METHODS == tuple(methods.REGISTRY)
     for name, template in EXPERIMENTS.items():
         for key in template.methods:
             method = methods.get(key)
@@ -860,7 +860,7 @@ def test_unknown_method_lists_the_known_ones():
         methods.get("foo")
     message = str(info.value)
     assert message.startswith("unknown method 'foo'; choose one of ")
-    assert all(repr(key) in message for key in methods.METHODS)
+    assert all(repr(key) in message for key in methods.REGISTRY)
     with pytest.raises(ValueError, match="unknown method 3"):
         methods.get(3)
 

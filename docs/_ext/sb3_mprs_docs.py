@@ -198,7 +198,8 @@ class ExperimentTable(_TableDirective):
     """``.. experiment-table::``: every ready experiment, its methods, scenarios and run count (quick budget)."""
 
     def run(self) -> list[nodes.Node]:
-        from sb3_mprs.experiments.spec import EXPERIMENTS, METHOD_NAMES, experiment
+        from sb3_mprs.experiments.methods import display_name
+        from sb3_mprs.experiments.spec import EXPERIMENTS, experiment
 
         rows = []
         for name, template in EXPERIMENTS.items():
@@ -209,7 +210,7 @@ class ExperimentTable(_TableDirective):
                 [
                     f"``{name}``",
                     template.description,
-                    ", ".join(f"``{m}`` ({METHOD_NAMES.get(m, m)})" for m in template.methods),
+                    ", ".join(f"``{m}`` ({display_name(m)})" for m in template.methods),
                     ", ".join(f"``{s}``" for s in template.scenarios),
                     ", ".join(map(str, template.cooperative)) or "(all)",
                     f"{len(runs)} ({len(trained)} trained)",

@@ -47,7 +47,6 @@ if TYPE_CHECKING:
         ExperimentSpec,
         RunSpec,
         experiment,
-        method_kind,
     )
 
 __all__ = [
@@ -71,7 +70,6 @@ __all__ = [
     "experiment",
     "is_finished",
     "load_rows",
-    "method_kind",
     "read_experiment",
     "rolling_std",
     "run_dir",
@@ -107,7 +105,6 @@ _MODULES = {
         "ExperimentSpec",
         "RunSpec",
         "experiment",
-        "method_kind",
     ),
 }
 _LAZY = {name: module for module, names in _MODULES.items() for name in names}

@@ -1,4 +1,4 @@
-"""The methods an experiment can run: one registry (:data:`METHODS`) that every caller asks.
+"""The methods an experiment can run: one registry (:data:`REGISTRY`) that every caller asks.
 
 A :class:`Method` is a key (``"mprs"``, ``"qmix"``, ``"greedy"``...), its display names and its
 :class:`Kind`.  The kind says everything that differs between families of methods, so no other module
@@ -281,7 +281,7 @@ BENCHMARL: Kind = _BenchMARL(
 HEURISTIC: Kind = _Heuristic("heuristic", "heuristic", trained=False)
 """Hand-written policies of :mod:`sb3_mprs.baselines`, evaluated, never trained."""
 KINDS: tuple[Kind, ...] = (LEARNED, BENCHMARL, HEURISTIC)
-"""Every kind, in the order of :data:`METHODS`."""
+"""Every kind, in the order of :data:`REGISTRY`."""
 
 
 @dataclass(frozen=True)
@@ -321,7 +321,7 @@ ORACLE_NAME = "Oracle (sees targets; ceiling)"
 
 _LEARNED_NAMES = {**PRESET_NAMES, "none": "MAPPO"}  # Table 3 says "MAPPO"; the preset says "no shaping"
 
-METHODS: dict[str, Method] = {
+REGISTRY: dict[str, Method] = {
     **{
         key: Method(key, LEARNED, _LEARNED_NAMES[key], {"table5": "Baseline (MAPPO)"} if key == "none" else {})
         for key in PRESETS
@@ -345,20 +345,20 @@ CEILINGS: tuple[str, ...] = ("oracle",)
 
 def get(key: Any) -> Method:
     """The method named ``key``; a ``ValueError`` listing the known ones otherwise."""
-    method = METHODS.get(key) if isinstance(key, str) else None
+    method = REGISTRY.get(key) if isinstance(key, str) else None
     if method is None:
-        raise ValueError(f"unknown method {key!r}; choose one of {list(METHODS)}")
+        raise ValueError(f"unknown method {key!r}; choose one of {list(REGISTRY)}")
     return method
 
 
 def keys(*kinds: Kind) -> tuple[str, ...]:
     """Keys of the methods of ``kinds`` (all kinds if none given), in registry order."""
-    return tuple(k for k, m in METHODS.items() if not kinds or m.kind in kinds)
+    return tuple(k for k, m in REGISTRY.items() if not kinds or m.kind in kinds)
 
 
 def display_name(key: str, table: str = "") -> str:
     """The display name of ``key`` in report ``table``; an unknown key is shown as is."""
-    method = METHODS.get(key)
+    method = REGISTRY.get(key)
     return key if method is None else method.display(table)
 
 

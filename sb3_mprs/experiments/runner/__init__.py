@@ -75,7 +75,6 @@ from __future__ import annotations
 from sb3_mprs.experiments.runner.folders import (
     FINAL,
     MARKER,
-    MODEL,
     PARTIAL_SUFFIX,
     RESULT_FIELDS,
     RESULT_TYPES,
@@ -100,7 +99,6 @@ __all__ = [
     "FINAL",
     "FINISHED",
     "MARKER",
-    "MODEL",
     "PARTIAL_SUFFIX",
     "RAY_HINT",
     "RAY_MAX_RETRIES",

@@ -12,7 +12,6 @@ import os
 from pathlib import Path
 from typing import Any
 
-from sb3_mprs.experiments import methods
 from sb3_mprs.experiments.lock import LOCK_SUFFIX
 from sb3_mprs.experiments.metrics import ROW_TYPES
 from sb3_mprs.experiments.spec import RunSpec
@@ -30,7 +29,6 @@ RESULT_TYPES: dict[str, type] = {**ROW_TYPES, FINAL: bool}
 RESULT_FIELDS: tuple[str, ...] = tuple(RESULT_TYPES)
 """Column order of ``results.csv``."""
 MARKER = "done.json"
-MODEL = methods.MODEL
 SPEC = "spec.json"
 PARTIAL_SUFFIX = ".partial"
 

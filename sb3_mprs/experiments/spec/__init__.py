@@ -7,7 +7,7 @@ reads nothing but the :class:`~sb3_mprs.experiments.spec.run.RunSpec` and writes
 need the same run (Table 3's and Table 5's MPRS-MAPPO seeds, Fig. 10's weights) share it and it is
 computed once.
 
-A *method* is an entry of :data:`~sb3_mprs.experiments.methods.METHODS`, of one of three kinds:
+A *method* is an entry of :data:`~sb3_mprs.experiments.methods.REGISTRY`, of one of three kinds:
 
 - learned: a shaping preset of :class:`~sb3_mprs.MPRSPPO` (the paper's Table 4 plus IPPO:
   ``mprs``, ``no_warmup``, ``fixed``, ``edge``, ``pmax``, ``pcov``, ``none`` = MAPPO, ``ippo``),
@@ -42,25 +42,22 @@ No torch or Stable-Baselines3 import: building and checking a spec loads neither
 
 from __future__ import annotations
 
-from sb3_mprs.experiments.overrides import FEATURES_EXTRACTOR_NAMES, WARM_START_PLANNERS, Overrides
+from sb3_mprs.experiments.overrides import FEATURES_EXTRACTOR_NAMES, Overrides
 from sb3_mprs.experiments.spec.budgets import BUDGETS, FULL, PAPER, QUICK, REFERENCE_SCENARIO, Budget, scaled_budgets
-from sb3_mprs.experiments.spec.catalogue import EXPERIMENTS, experiment
+from sb3_mprs.experiments.spec.catalogue import EXPERIMENTS, ReadyExperiment, experiment
 from sb3_mprs.experiments.spec.grid import ExperimentSpec
 from sb3_mprs.experiments.spec.run import (
     BENCHMARL_METHODS,
     EVAL_SEED,
     HEURISTIC_METHODS,
     LATER_FIELDS,
-    LEARNED_METHODS,
     LEGACY_ALGO_VALUES,
-    METHOD_NAMES,
     METHODS,
     RESOLVED,
     STD_WINDOW,
     TRAINABLE_METHODS,
     RunSpec,
     check_final_eval_episodes,
-    method_kind,
 )
 
 __all__ = [
@@ -72,23 +69,20 @@ __all__ = [
     "FULL",
     "HEURISTIC_METHODS",
     "LATER_FIELDS",
-    "LEARNED_METHODS",
     "LEGACY_ALGO_VALUES",
     "METHODS",
-    "METHOD_NAMES",
     "PAPER",
     "QUICK",
     "REFERENCE_SCENARIO",
     "RESOLVED",
     "STD_WINDOW",
     "TRAINABLE_METHODS",
-    "WARM_START_PLANNERS",
     "Budget",
     "ExperimentSpec",
     "Overrides",
+    "ReadyExperiment",
     "RunSpec",
     "check_final_eval_episodes",
     "experiment",
-    "method_kind",
     "scaled_budgets",
 ]

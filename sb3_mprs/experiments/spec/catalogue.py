@@ -20,7 +20,7 @@ from sb3_mprs.experiments.spec.grid import ExperimentSpec
 class ReadyExperiment:
     """A ready experiment: the grid it runs and the report it gets.
 
-    :param methods: its methods (keys of :data:`~sb3_mprs.experiments.methods.METHODS`)
+    :param methods: its methods (keys of :data:`~sb3_mprs.experiments.methods.REGISTRY`)
     :param scenarios: its scenarios
     :param description: the line that names it in its report and in the docs
     :param report: its report builder, by name: a key of :data:`~sb3_mprs.experiments.report.builders.BUILDERS`

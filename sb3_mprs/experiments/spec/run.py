@@ -30,18 +30,14 @@ from sb3_mprs.experiments.overrides import ALGO_FIELDS, Overrides, check_algo_ov
 from sb3_mprs.shaping.config import PRESETS, ShapingConfig
 
 # Views of the registry (sb3_mprs.experiments.methods), for callers that want the keys of one kind
-LEARNED_METHODS: tuple[str, ...] = registry.keys(registry.LEARNED)
-"""Shaping presets of :class:`~sb3_mprs.MPRSPPO` (trained with SB3)."""
 BENCHMARL_METHODS: tuple[str, ...] = registry.keys(registry.BENCHMARL)
 """BenchMARL algorithms (optional extra ``sb3_mprs[benchmarl]``; skipped when it is not installed)."""
 HEURISTIC_METHODS: tuple[str, ...] = registry.keys(registry.HEURISTIC)
 """Hand-written policies of :mod:`sb3_mprs.baselines` (evaluated, never trained)."""
 METHODS: tuple[str, ...] = registry.keys()
-"""Every method name a spec accepts."""
-TRAINABLE_METHODS: tuple[str, ...] = tuple(k for k, m in registry.METHODS.items() if m.kind.trained)
+"""Every method name a spec accepts: the keys of :data:`~sb3_mprs.experiments.methods.REGISTRY`."""
+TRAINABLE_METHODS: tuple[str, ...] = tuple(k for k, m in registry.REGISTRY.items() if m.kind.trained)
 """Methods that are trained (and so have a budget, a model and a learning curve)."""
-METHOD_NAMES: dict[str, str] = {k: m.name for k, m in registry.METHODS.items()}
-"""Display names of the methods, from the registry (per-table names: ``methods.get(key).display(table)``)."""
 
 EVAL_SEED = 10_000
 """First seed of the evaluation episodes (training env copies are seeded ``seed .. seed + n_envs - 1``)."""
@@ -68,11 +64,6 @@ runs keep their ids, and a spec that sets them keeps reproducing them (``algo_ov
 def _is_legacy(name: str, value: Any) -> bool:
     """Whether algorithm argument ``name`` has the value the learner had before it existed (``LEGACY_ALGO_VALUES``)."""
     return name in LEGACY_ALGO_VALUES and value == LEGACY_ALGO_VALUES[name]
-
-
-def method_kind(method: str) -> str:
-    """The name of ``method``'s kind (``"learned"``, ``"benchmarl"``, ``"heuristic"``); ``ValueError`` if unknown."""
-    return registry.get(method).kind.name
 
 
 SEED_MAX = 2**31 - 1
