@@ -817,6 +817,62 @@ def test_trajectory_mismatch_is_an_error_and_a_report_note(local_run, tmp_path):
     assert "table3_trajectories.png" not in text and not (tmp_path / "results" / "table3_trajectories.png").exists()
 
 
+# ------------------------------------------------------------------------------ imports
+def _experiments_imports() -> dict[str, set[str]]:
+    """Module of sb3_mprs.experiments -> the modules of it that it imports (in a function and under
+    ``TYPE_CHECKING`` too); a package is its ``__init__``, and ``from pkg import module`` imports the module."""
+    import ast
+
+    import sb3_mprs.experiments as package
+
+    folder = Path(package.__file__).parent
+    names = {}
+    for path in folder.rglob("*.py"):
+        parts = path.relative_to(folder.parent.parent).with_suffix("").parts
+        names[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    graph: dict[str, set[str]] = {}
+    for module, path in names.items():
+        base = module if path.name == "__init__.py" else module.rpartition(".")[0]
+        found = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                prefix = node.module or ""
+                if node.level:
+                    prefix = ".".join(base.split(".")[: len(base.split(".")) - node.level + 1] + [prefix]).strip(".")
+                targets = [f"{prefix}.{a.name}" if f"{prefix}.{a.name}" in names else prefix for a in node.names]
+            else:
+                continue
+            for target in targets:
+                while target and target not in names:
+                    target = target.rpartition(".")[0]
+                if target and target != module:
+                    found.add(target)
+        graph[module] = found
+    return graph
+
+
+def test_experiments_modules_import_no_cycle():
+    """No module of sb3_mprs.experiments imports itself back through the others: the registry of methods and the
+    checkpoints read a run through protocols (methods.Run, checkpoint.CheckpointedRun), not the specs' class,
+    and a ready experiment names its report builder instead of importing it."""
+    graph = _experiments_imports()
+    assert "sb3_mprs.experiments.spec.run" in graph and "sb3_mprs.experiments.runner.run" in graph
+    done: set[str] = set()
+
+    def visit(module: str, path: tuple[str, ...]) -> None:
+        assert module not in path, "import cycle: " + " -> ".join((*path[path.index(module) :], module))
+        if module in done:
+            return
+        for target in sorted(graph[module]):
+            visit(target, (*path, module))
+        done.add(module)
+
+    for module in sorted(graph):
+        visit(module, ())
+
+
 # ------------------------------------------------------------------------------ the method registry
 def test_every_method_of_every_spec_resolves():
     from sb3_mprs.experiments import spec as spec_mod

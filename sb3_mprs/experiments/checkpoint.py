@@ -63,7 +63,7 @@ import signal
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -77,7 +77,6 @@ if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
 
     from sb3_mprs.experiments.callbacks import PeriodicEvalCallback
-    from sb3_mprs.experiments.spec import RunSpec
     from sb3_mprs.mprs_ppo import MPRSPPO
 
 FOLDER = "checkpoints"
@@ -100,6 +99,23 @@ dies after its first checkpoint, the retry does not (``tests/test_resume.py``)."
 _NAME = re.compile(r"ckpt-(\d{12})\.pkl")
 
 
+class CheckpointedRun(Protocol):
+    """What a checkpoint reads of its run: a :class:`~sb3_mprs.experiments.spec.run.RunSpec` is one (the id and
+    the spec it records, the budget and the evaluation interval its schedule follows).
+
+    A protocol rather than the class: the kinds of :mod:`~sb3_mprs.experiments.methods`, which the specs import,
+    write the checkpoints.
+    """
+
+    @property
+    def run_id(self) -> str: ...
+    @property
+    def budget(self) -> int: ...
+    @property
+    def eval_every(self) -> int: ...
+    def to_dict(self) -> dict[str, Any]: ...
+
+
 @dataclasses.dataclass(frozen=True)
 class Checkpoint:
     """One checkpoint file of a run.
@@ -113,7 +129,7 @@ class Checkpoint:
 
 
 # ------------------------------------------------------------------------------ schedule and files
-def default_every(spec: RunSpec) -> int:
+def default_every(spec: CheckpointedRun) -> int:
     """Default agent-steps between checkpoints: ``budget / PER_RUN``, rounded up to a multiple of ``eval_every``."""
     every = max(1, -(-spec.budget // PER_RUN))
     if spec.eval_every > 0:
@@ -121,7 +137,7 @@ def default_every(spec: RunSpec) -> int:
     return every
 
 
-def resolve_every(spec: RunSpec, every: int | None) -> int:
+def resolve_every(spec: CheckpointedRun, every: int | None) -> int:
     """``every`` checked (agent-steps, ``0``: no checkpoints), or :func:`default_every` for ``None``."""
     if every is None:
         return default_every(spec)
@@ -251,7 +267,7 @@ class CheckpointCallback(BaseCallback):
     def __init__(
         self,
         directory: str | os.PathLike,
-        spec: RunSpec,
+        spec: CheckpointedRun,
         every: int,
         evaluator: PeriodicEvalCallback,
         keep: int = KEEP,
@@ -401,7 +417,7 @@ class Resumed:
         atomic_write_text(checkpointer.directory / PROGRESS, checkpointer.progress_so_far())
 
 
-def _mismatch(state: Any, spec: RunSpec) -> str | None:
+def _mismatch(state: Any, spec: CheckpointedRun) -> str | None:
     """Why a checkpoint's content cannot resume ``spec`` (``None``: it can)."""
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         return f"it is not a checkpoint of format {FORMAT}"
@@ -412,7 +428,7 @@ def _mismatch(state: Any, spec: RunSpec) -> str | None:
     return None
 
 
-def find(directory: str | os.PathLike, spec: RunSpec) -> Resumed | None:
+def find(directory: str | os.PathLike, spec: CheckpointedRun) -> Resumed | None:
     """The newest checkpoint in the run folder ``directory`` that can resume ``spec``, read back (``None``: none).
 
     A checkpoint that cannot be read or records another spec, format or versions is skipped with a

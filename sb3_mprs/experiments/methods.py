@@ -27,14 +27,13 @@ import importlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from sb3_mprs.shaping.config import PRESET_NAMES, PRESETS
 
 if TYPE_CHECKING:
     from sb3_mprs.envs.config import SearchConfig
-    from sb3_mprs.experiments.bench import Throughput
-    from sb3_mprs.experiments.spec import RunSpec
+    from sb3_mprs.shaping.config import ShapingConfig
 
 MODEL = "model.zip"
 """File of a learned run's trained model (in its run folder)."""
@@ -42,6 +41,64 @@ BENCHMARL_DIR = "benchmarl"
 """Folder of a BenchMARL run's experiment (checkpoint and ``config.pkl``) in its run folder."""
 
 Rows = list[dict[str, Any]]
+
+
+class Run(Protocol):
+    """What a kind reads of a run: a :class:`~sb3_mprs.experiments.spec.run.RunSpec` is one.
+
+    A protocol rather than the class, so that the registry imports nothing of the specs (which import it).
+    """
+
+    @property
+    def run_id(self) -> str: ...
+    @property
+    def method(self) -> str: ...
+    @property
+    def method_info(self) -> Method: ...
+    @property
+    def scenario(self) -> str: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def budget(self) -> int: ...
+    @property
+    def eval_every(self) -> int: ...
+    @property
+    def eval_episodes(self) -> int: ...
+    @property
+    def eval_seed(self) -> int: ...
+    @property
+    def n_envs(self) -> int: ...
+    @property
+    def cooperative(self) -> int | None: ...
+    @property
+    def final_eval_episodes(self) -> int | None: ...
+    @property
+    def final_episodes(self) -> int: ...
+    @property
+    def benchmarl_overrides(self) -> Mapping[str, Any]: ...
+    @property
+    def benchmarl_algorithm_overrides(self) -> Mapping[str, Any]: ...
+    @property
+    def benchmarl_model_overrides(self) -> Mapping[str, Any]: ...
+    @property
+    def benchmarl_reward_scale(self) -> float: ...
+    def identity(self) -> dict[str, Any]: ...
+    def search_config(self) -> SearchConfig: ...
+    def shaping_config(self) -> tuple[ShapingConfig, bool]: ...
+    def algo_kwargs(self) -> dict[str, Any]: ...
+    def to_dict(self) -> dict[str, Any]: ...
+
+
+class Speed(Protocol):
+    """What a kind's estimate reads of a measured speed: a :class:`~sb3_mprs.experiments.bench.Throughput` is one."""
+
+    @property
+    def fps(self) -> float: ...
+    @property
+    def eval_s_per_episode(self) -> float: ...
+    @property
+    def heuristic_s_per_episode(self) -> float: ...
 
 
 class Kind:
@@ -73,7 +130,7 @@ class Kind:
         return None
 
     def run(
-        self, spec: RunSpec, directory: Path, tensorboard: bool, progress: bool, checkpoint_every: int | None = None
+        self, spec: Run, directory: Path, tensorboard: bool, progress: bool, checkpoint_every: int | None = None
     ) -> tuple[Rows, Any]:
         """Train and/or evaluate ``spec`` in ``directory`` (saving its model there).
 
@@ -85,16 +142,16 @@ class Kind:
         """
         raise NotImplementedError
 
-    def load(self, spec: RunSpec, directory: Path) -> Any:
+    def load(self, spec: Run, directory: Path) -> Any:
         """The policy of the finished run of ``spec`` whose folder is ``directory``."""
         raise NotImplementedError
 
-    def seconds(self, spec: RunSpec, speed: Throughput) -> float | None:
+    def seconds(self, spec: Run, speed: Speed) -> float | None:
         """Estimated run time of ``spec`` at the measured ``speed`` (``None``: not estimated)."""
         return None
 
 
-def evaluate_once(spec: RunSpec, policy: Any, timesteps: int, n_episodes: int | None = None) -> Rows:
+def evaluate_once(spec: Run, policy: Any, timesteps: int, n_episodes: int | None = None) -> Rows:
     """One evaluation row of ``policy`` at ``timesteps`` agent-steps, on the episodes seeded ``eval_seed ..``.
 
     :param spec: the run
@@ -113,7 +170,7 @@ def evaluate_once(spec: RunSpec, policy: Any, timesteps: int, n_episodes: int | 
     return [evaluation_row(spec.identity(), timesteps, result.summary, result.episodes, weights, updates)]
 
 
-def final_evaluation(spec: RunSpec, policy: Any, rows: Rows) -> Rows:
+def final_evaluation(spec: Run, policy: Any, rows: Rows) -> Rows:
     """The final evaluation of a trained run: ``policy`` (the final model) on ``final_eval_episodes`` episodes.
 
     The row is at the ``timesteps`` of the last periodic row (the end of training), so it comes after
@@ -139,7 +196,7 @@ def final_evaluation(spec: RunSpec, policy: Any, rows: Rows) -> Rows:
 
 class _Learned(Kind):
     def run(
-        self, spec: RunSpec, directory: Path, tensorboard: bool, progress: bool, checkpoint_every: int | None = None
+        self, spec: Run, directory: Path, tensorboard: bool, progress: bool, checkpoint_every: int | None = None
     ) -> tuple[Rows, Any]:
         """Train with :class:`~sb3_mprs.MPRSPPO`, checkpointing in ``directory``; resume from its newest checkpoint."""
         from stable_baselines3.common.logger import configure
@@ -195,10 +252,10 @@ class _Learned(Kind):
             env.close()
         return evaluator.rows, model
 
-    def load(self, spec: RunSpec, directory: Path) -> Any:
+    def load(self, spec: Run, directory: Path) -> Any:
         return load_model(directory / MODEL)
 
-    def seconds(self, spec: RunSpec, speed: Throughput) -> float | None:
+    def seconds(self, spec: Run, speed: Speed) -> float | None:
         points = 2 + (spec.budget // spec.eval_every if spec.eval_every else 0)
         episodes = points * spec.eval_episodes + (spec.final_eval_episodes or 0)
         return spec.budget / speed.fps + episodes * speed.eval_s_per_episode
@@ -213,7 +270,7 @@ class _BenchMARL(Kind):
         return f"BenchMARL is not installed ({benchmarl_bridge.INSTALL_HINT})"
 
     def run(
-        self, spec: RunSpec, directory: Path, tensorboard: bool, progress: bool, checkpoint_every: int | None = None
+        self, spec: Run, directory: Path, tensorboard: bool, progress: bool, checkpoint_every: int | None = None
     ) -> tuple[Rows, Any]:
         """Train with BenchMARL, evaluated on the run's schedule during training as the SB3 runs are.
 
@@ -242,7 +299,7 @@ class _BenchMARL(Kind):
         )
         return rows, policy
 
-    def load(self, spec: RunSpec, directory: Path) -> Any:
+    def load(self, spec: Run, directory: Path) -> Any:
         from sb3_mprs.baselines import benchmarl_bridge
 
         return benchmarl_bridge.load_benchmarl(directory / BENCHMARL_DIR)
@@ -250,15 +307,15 @@ class _BenchMARL(Kind):
 
 class _Heuristic(Kind):
     def run(
-        self, spec: RunSpec, directory: Path, tensorboard: bool, progress: bool, checkpoint_every: int | None = None
+        self, spec: Run, directory: Path, tensorboard: bool, progress: bool, checkpoint_every: int | None = None
     ) -> tuple[Rows, Any]:
         rows = evaluate_once(spec, self.load(spec, directory), 0, spec.final_episodes)
         return rows, self.load(spec, directory)  # a fresh policy: the trajectory starts from its seed too
 
-    def load(self, spec: RunSpec, directory: Path) -> Any:
+    def load(self, spec: Run, directory: Path) -> Any:
         return get(spec.method).make(spec.search_config(), seed=spec.seed)
 
-    def seconds(self, spec: RunSpec, speed: Throughput) -> float | None:
+    def seconds(self, spec: Run, speed: Speed) -> float | None:
         return spec.final_episodes * speed.heuristic_s_per_episode
 
 
