@@ -18,6 +18,7 @@ from sb3_mprs.experiments.spec import RunSpec
 from sb3_mprs.experiments.storage import read_rows
 
 RESULTS = "results.csv"
+"""A run's rows (and, under ``<name>/``, an experiment's): one per evaluation point, then the final evaluation."""
 FINAL = "final"
 """Column of ``results.csv`` that marks a run's final evaluation on ``final_eval_episodes`` episodes (``true``;
 empty on every other row, and absent from the files of runs stored before it): the reports take that row as
@@ -29,8 +30,11 @@ RESULT_TYPES: dict[str, type] = {**ROW_TYPES, FINAL: bool}
 RESULT_FIELDS: tuple[str, ...] = tuple(RESULT_TYPES)
 """Column order of ``results.csv``."""
 MARKER = "done.json"
+"""The marker of a finished run, written last (run time, versions, sha256 of ``results.csv``)."""
 SPEC = "spec.json"
+"""A run's spec and what it resolved to (:meth:`.RunSpec.record`)."""
 PARTIAL_SUFFIX = ".partial"
+"""Suffix of the folder a run works in (``runs/<run_id>.partial``) until it is renamed, finished."""
 
 
 def run_dir(out_dir: str | os.PathLike, spec: RunSpec) -> Path:

@@ -41,8 +41,9 @@ POLL_S = 2.0
 run waiting for its training run)."""
 
 EXECUTED = "executed"
+"""Status of a run handed to a worker that ran it."""
 FINISHED = "finished"
-"""Statuses of a run handed to a worker: it ran the run, or found it finished (by another runner)."""
+"""Status of a run handed to a worker that found it finished (by another runner)."""
 
 
 def _write_trajectory(spec: RunSpec, policy: Any, directory: Path) -> None:
