@@ -159,7 +159,7 @@ BAD = [
     (["train", "--budget", "0"], 2, ["RunSpec.budget", "got 0"]),
     (["train", "--algo", "learning_rate=-1"], 2, ["--algo learning_rate", "(0, inf)", "got -1"]),
     (["train", "--algo", "n_steps=1.5"], 2, ["--algo n_steps", "got 1.5"]),
-    (["train", "--algo", "gamma=2"], 2, ["--algo gamma", "[0, 1]", "got 2"]),
+    (["train", "--algo", "gamma=2"], 2, ["--algo gamma", "(0, 1]", "got 2"]),
     (["train", "--algo", "normalize_advantage=yes"], 2, ["--algo normalize_advantage", "'yes'"]),
     (["train", "--shaping", "eta=abc"], 2, ["eta", "'abc'"]),
     (["evaluate", "scanline", "--env", "grid_size=abc"], 2, ["grid_size", "'abc'"]),

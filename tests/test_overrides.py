@@ -43,7 +43,7 @@ def test_the_table_names_the_algorithm_arguments():
 @pytest.mark.parametrize(
     ("overrides", "error", "pieces"),
     [
-        ({"gamma": 2.0}, ValueError, ["RunSpec.algo_overrides['gamma']", "[0, 1]", "got 2.0"]),
+        ({"gamma": 2.0}, ValueError, ["RunSpec.algo_overrides['gamma']", "(0, 1]", "got 2.0"]),
         ({"learning_rate": 0}, ValueError, ["RunSpec.algo_overrides['learning_rate']", "(0, inf)", "got 0"]),
         ({"batch_size": 1}, ValueError, ["RunSpec.algo_overrides['batch_size']", "[2, inf)", "got 1"]),
         ({"n_steps": 1.5}, TypeError, ["RunSpec.algo_overrides['n_steps']", "an int", "got 1.5"]),
@@ -60,7 +60,7 @@ def test_run_spec_checks_the_algorithm_values(overrides, error, pieces):
 
 
 def test_experiment_spec_checks_the_algorithm_values_of_its_learned_runs():
-    with pytest.raises(ValueError, match=r"RunSpec.algo_overrides\['gamma'\] must be a finite number in \[0, 1\]"):
+    with pytest.raises(ValueError, match=r"RunSpec.algo_overrides\['gamma'\] must be a finite number in \(0, 1\]"):
         experiment("table5", algo_overrides={"gamma": 1.5})
     assert isinstance(experiment("table5", algo_overrides={"gamma": 0.95}), ExperimentSpec)
 
@@ -68,5 +68,5 @@ def test_experiment_spec_checks_the_algorithm_values_of_its_learned_runs():
 def test_command_line_and_spec_share_the_checks():
     given = {"gamma": 0.9, "warm_start": None}
     assert check_algo_overrides(given, "--algo {key}") == given
-    with pytest.raises(ValueError, match=r"^--algo gamma must be a finite number in \[0, 1\], got 2$"):
+    with pytest.raises(ValueError, match=r"^--algo gamma must be a finite number in \(0, 1\], got 2$"):
         check_algo_overrides({"gamma": 2}, "--algo {key}")

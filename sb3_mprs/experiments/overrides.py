@@ -7,14 +7,15 @@
   values read as JSON;
 - :data:`ALGO_CHECKS`: the one table of checks of the :class:`~sb3_mprs.MPRSPPO` arguments a spec may set
   (its keys are the allowed ``algo_overrides`` keys), which :func:`check_algo_overrides` applies for the
-  specs and the command line alike.
+  specs and the command line alike; its PPO part is the algorithm's own table
+  (:data:`sb3_mprs.mprs_ppo.arguments.PPO_CHECKS`), which ``MPRSPPO`` checks its arguments with.
 
 >>> parse_overrides(["grid_size=6", "motion=uniform"], "--env")
 {'grid_size': 6, 'motion': 'uniform'}
 >>> check_algo_overrides({"gamma": 2.0}, "RunSpec.algo_overrides[{key!r}]")
 Traceback (most recent call last):
 ...
-ValueError: RunSpec.algo_overrides['gamma'] must be a finite number in [0, 1], got 2.0
+ValueError: RunSpec.algo_overrides['gamma'] must be a finite number in (0, 1], got 2.0
 
 No torch or Stable-Baselines3 import: the command line parses and checks its options before it loads them.
 """
@@ -27,6 +28,7 @@ from typing import Any
 
 from sb3_mprs._validation import check_bool, check_choice, check_int, check_real
 from sb3_mprs.baselines.benchmarl_bridge.options import check_algorithm_overrides
+from sb3_mprs.mprs_ppo.arguments import PPO_CHECKS
 
 
 class Overrides(Mapping[str, Any]):
@@ -201,19 +203,7 @@ def _json_object(name: str, value: Any) -> None:
 
 
 ALGO_CHECKS: dict[str, Callable[[str, Any], object]] = {
-    "learning_rate": lambda n, v: check_real(n, v, 0, low_open=True),
-    "n_steps": lambda n, v: check_int(n, v, 1),
-    "batch_size": lambda n, v: check_int(n, v, 2),
-    "n_epochs": lambda n, v: check_int(n, v, 1),
-    "ent_coef": lambda n, v: check_real(n, v, 0),
-    "vf_coef": lambda n, v: check_real(n, v, 0),
-    "gamma": lambda n, v: check_real(n, v, 0, 1),
-    "gae_lambda": lambda n, v: check_real(n, v, 0, 1),
-    "clip_range": lambda n, v: check_real(n, v, 0, low_open=True),
-    "clip_range_vf": lambda n, v: check_real(n, v, 0, low_open=True, allow_none=True),
-    "max_grad_norm": lambda n, v: check_real(n, v, 0, low_open=True),
-    "target_kl": lambda n, v: check_real(n, v, 0, low_open=True, allow_none=True),
-    "normalize_advantage": check_bool,
+    **PPO_CHECKS,  # the algorithm's own table: MPRSPPO checks its arguments with it
     "value_norm": check_bool,
     "feature_norm": check_bool,
     "action_prior": lambda n, v: check_real(n, v, 0),
@@ -224,7 +214,9 @@ ALGO_CHECKS: dict[str, Callable[[str, Any], object]] = {
 }
 """The :class:`~sb3_mprs.MPRSPPO` (and SB3 ``PPO``) arguments a spec may set (``algo_overrides``), each with the
 check of its value: ``check(name, value)`` raises ``TypeError`` for a wrong type, ``ValueError`` outside the range.
-The other arguments (env, policy, seed, shaping, ...) belong to the runner."""
+The PPO arguments are :data:`~sb3_mprs.mprs_ppo.arguments.PPO_CHECKS` (the checks ``MPRSPPO`` itself applies);
+the others are MPRSPPO's options as a spec gives them (a planner by name, JSON objects).  The other arguments
+(env, policy, seed, shaping, ...) belong to the runner."""
 
 ALGO_FIELDS: frozenset[str] = frozenset(ALGO_CHECKS)
 """The keys ``algo_overrides`` takes (those of :data:`ALGO_CHECKS`)."""

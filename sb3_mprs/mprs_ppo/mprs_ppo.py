@@ -15,6 +15,7 @@ from sb3_mprs._validation import check_bool, check_real
 from sb3_mprs.envs.config import SCENARIOS, SearchConfig
 from sb3_mprs.envs.kinematics import N_ACTIONS
 from sb3_mprs.envs.state import LocalLayout, StateLayout
+from sb3_mprs.mprs_ppo import arguments
 from sb3_mprs.mprs_ppo import warm_start as warm
 from sb3_mprs.policies import CentralisedCriticPolicy, PopArtValueHead
 from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState, PotentialCache, unnormalized
@@ -99,6 +100,16 @@ class MPRSPPO(PPO):
         _init_setup_model: bool = True,
         **kwargs: Any,
     ) -> None:
+        arguments.check_ppo_arguments(
+            dict(
+                kwargs,
+                learning_rate=learning_rate,
+                n_steps=n_steps,
+                batch_size=batch_size,
+                n_epochs=n_epochs,
+                ent_coef=ent_coef,
+            )
+        )
         self.shaping, preset_critic = resolve_preset(shaping)
         if centralised_critic is None:
             centralised_critic = True if preset_critic is None else preset_critic
@@ -290,7 +301,11 @@ class MPRSPPO(PPO):
         The callback gets its collaborators here: the shaping config, the fusion state (adapted in
         place), the env's state layout and UAV slots, and the potentials the last ``learn()`` ended with;
         the potentials this one ends with are kept for the next (:meth:`potential_cache`).
+
+        :raises TypeError: ``total_timesteps`` is not an int
+        :raises ValueError: ``total_timesteps < 1`` (SB3 would return at once, having trained nothing)
         """
+        total_timesteps = arguments.check_total_timesteps(total_timesteps)
         shaping = self._new_shaping_callback()
         callbacks: list[BaseCallback] = [shaping]
         if isinstance(callback, list):

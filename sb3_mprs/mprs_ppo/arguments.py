@@ -1,0 +1,95 @@
+"""The checks of the PPO arguments of :class:`~sb3_mprs.MPRSPPO`: one table, for the Python API and the specs alike.
+
+:data:`PPO_CHECKS` maps each numeric (and flag) argument that :class:`~sb3_mprs.MPRSPPO` hands to SB3's
+``PPO`` to its check; :func:`check_ppo_arguments` applies it.  ``MPRSPPO.__init__`` checks its arguments with
+it, and :data:`sb3_mprs.experiments.overrides.ALGO_CHECKS` (``RunSpec.algo_overrides``, ``sb3-mprs train
+--algo``) is this table plus the spec's own keys, so a value is refused in the same words wherever it is given:
+
+>>> check_ppo_arguments({"gamma": 2.0})
+Traceback (most recent call last):
+...
+ValueError: gamma must be a finite number in (0, 1], got 2.0
+
+SB3 itself checks little of these (``clip_range=nan`` or ``ent_coef=nan`` train on, and the loss turns NaN
+inside torch).  No torch or Stable-Baselines3 import: the command line checks ``--algo`` before it loads them.
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Callable, Mapping
+from typing import Any, cast
+
+from sb3_mprs._validation import check_bool, check_int, check_real, interval
+
+SCHEDULE = "a schedule (a callable of the remaining progress, 1 -> 0)"
+"""How the messages name SB3's alternative to a constant ``learning_rate`` / ``clip_range``."""
+
+
+def check_rate(name: str, value: Any, *, allow_none: bool = False) -> Any:
+    """``value`` if it is a finite number in ``(0, inf)`` or a schedule (SB3's ``Schedule``: a callable).
+
+    :param name: the argument as the caller knows it
+    :param value: what was passed
+    :param allow_none: accept ``None`` (``clip_range_vf``: no value clipping)
+    :return: the value, a number as a ``float``
+    :raises TypeError: neither a real number (``bool`` excluded) nor a callable
+    :raises ValueError: NaN, infinite or not positive
+    """
+    if value is None and allow_none:
+        return None
+    if callable(value) and not isinstance(value, numbers.Number):
+        return value
+    rule = f"{'None, ' if allow_none else ''}a finite number in {interval(0, None, low_open=True)} or {SCHEDULE}"
+    try:
+        return check_real(name, value, 0, low_open=True)
+    except TypeError:
+        raise TypeError(f"{name} must be {rule}, got {value!r} ({type(value).__name__})") from None
+    except ValueError:
+        raise ValueError(f"{name} must be {rule}, got {value!r}") from None
+
+
+PPO_CHECKS: dict[str, Callable[[str, Any], object]] = {
+    "learning_rate": check_rate,
+    "n_steps": lambda n, v: check_int(n, v, 1),
+    # SB3 normalises the advantages over each minibatch: one sample has no spread (its own assert)
+    "batch_size": lambda n, v: check_int(n, v, 2),
+    "n_epochs": lambda n, v: check_int(n, v, 1),
+    "gamma": lambda n, v: check_real(n, v, 0, 1, low_open=True),
+    "gae_lambda": lambda n, v: check_real(n, v, 0, 1),
+    "clip_range": check_rate,
+    "clip_range_vf": lambda n, v: check_rate(n, v, allow_none=True),
+    "normalize_advantage": check_bool,
+    "ent_coef": lambda n, v: check_real(n, v, 0),
+    "vf_coef": lambda n, v: check_real(n, v, 0),
+    "max_grad_norm": lambda n, v: check_real(n, v, 0, low_open=True),
+    "target_kl": lambda n, v: check_real(n, v, 0, low_open=True, allow_none=True),
+}
+"""SB3 ``PPO`` argument -> ``check(name, value)``, which raises ``TypeError`` for a wrong type and ``ValueError``
+outside the range, naming the argument, the rule and the value: ``gamma`` in ``(0, 1]``, ``gae_lambda`` in
+``[0, 1]``, ``learning_rate`` / ``clip_range`` > 0 and finite or a schedule, ``clip_range_vf`` the same or
+``None``, ``ent_coef`` / ``vf_coef`` finite and >= 0, ``max_grad_norm`` > 0, ``target_kl`` ``None`` or > 0,
+``n_steps`` / ``n_epochs`` ints >= 1, ``batch_size`` an int >= 2, ``normalize_advantage`` a bool."""
+
+
+def check_ppo_arguments(arguments: Mapping[str, Any], name: str = "{key}") -> None:
+    """Check the values of ``arguments`` that :data:`PPO_CHECKS` knows (the other keys are left to their owner).
+
+    :param arguments: argument -> value
+    :param name: how a message names one argument, a format string of ``key`` (``"{key}"``, ``"--algo {key}"``)
+    :raises TypeError: a value of the wrong type
+    :raises ValueError: a value outside its range
+    """
+    for key, value in arguments.items():
+        check = PPO_CHECKS.get(key)
+        if check is not None:
+            check(name.format(key=key), value)
+
+
+def check_total_timesteps(value: Any) -> int:
+    """``learn``'s budget as an int >= 1 (SB3 returns at once from ``learn(0)`` or a negative budget).
+
+    :raises TypeError: not an int (``1e5`` included: pass ``100_000``)
+    :raises ValueError: below 1
+    """
+    return cast(int, check_int("total_timesteps", value, 1))

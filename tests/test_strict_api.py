@@ -1,0 +1,96 @@
+"""The Python API is as strict as the command line.
+
+- ``MPRSPPO``'s PPO arguments are checked by the table the specs and ``--algo`` use; ``learn`` needs a budget.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch as th
+
+from sb3_mprs import MPRSPPO, make_vec_env
+from sb3_mprs.experiments.overrides import ALGO_CHECKS, check_algo_overrides
+from sb3_mprs.experiments.spec import RunSpec
+from sb3_mprs.mprs_ppo.arguments import PPO_CHECKS, check_ppo_arguments
+
+th.set_num_threads(1)
+
+TINY = dict(n_steps=16, batch_size=32, n_epochs=1)
+WORLD = dict(grid_size=6, max_steps=20)
+
+
+def tiny_env(n_envs: int = 1):
+    return make_vec_env("2v3", n_envs=n_envs, seed=0, **WORLD)
+
+
+def tiny_model(**kwargs) -> MPRSPPO:
+    return MPRSPPO("MlpPolicy", tiny_env(), shaping="none", seed=0, device="cpu", **{**TINY, **kwargs})
+
+
+# ------------------------------------------------------------------------------ the algorithm's arguments
+BAD_ARGUMENTS = [
+    ({"gamma": 2.0}, ValueError, "gamma must be a finite number in (0, 1], got 2.0"),
+    ({"gamma": 0.0}, ValueError, "gamma must be a finite number in (0, 1], got 0.0"),
+    ({"gae_lambda": 1.5}, ValueError, "gae_lambda must be a finite number in [0, 1], got 1.5"),
+    ({"clip_range": math.nan}, ValueError, "clip_range must be a finite number in (0, inf) or a schedule"),
+    ({"clip_range": 0}, ValueError, "clip_range must be a finite number in (0, inf) or a schedule"),
+    ({"clip_range_vf": -1.0}, ValueError, "clip_range_vf must be None, a finite number in (0, inf) or a schedule"),
+    ({"ent_coef": math.nan}, ValueError, "ent_coef must be a finite number in [0, inf), got nan"),
+    ({"ent_coef": -0.1}, ValueError, "ent_coef must be a finite number in [0, inf), got -0.1"),
+    ({"vf_coef": math.inf}, ValueError, "vf_coef must be a finite number in [0, inf), got inf"),
+    ({"learning_rate": 0.0}, ValueError, "learning_rate must be a finite number in (0, inf) or a schedule"),
+    ({"learning_rate": "fast"}, TypeError, "learning_rate must be a finite number in (0, inf) or a schedule"),
+    ({"n_steps": 0}, ValueError, "n_steps must be an int in [1, inf), got 0"),
+    ({"batch_size": 1}, ValueError, "batch_size must be an int in [2, inf), got 1"),
+    ({"n_epochs": 2.5}, TypeError, "n_epochs must be an int in [1, inf), got 2.5 (float)"),
+    ({"max_grad_norm": 0.0}, ValueError, "max_grad_norm must be a finite number in (0, inf), got 0.0"),
+    ({"target_kl": 0.0}, ValueError, "target_kl must be None or a finite number in (0, inf), got 0.0"),
+    ({"normalize_advantage": 1}, TypeError, "normalize_advantage must be a bool, got 1 (int)"),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "error", "message"), BAD_ARGUMENTS, ids=[str(k) for k, _, _ in BAD_ARGUMENTS])
+def test_mprsppo_refuses_what_the_command_line_refuses(kwargs, error, message):
+    with pytest.raises(error) as caught:
+        MPRSPPO("MlpPolicy", tiny_env(), shaping="none", **kwargs)
+    assert str(caught.value).startswith(message), str(caught.value)
+    # the same check, in the same words, for a spec and for --algo
+    (key, value), *_ = kwargs.items()
+    if isinstance(value, float) and not math.isfinite(value):
+        return  # a spec holds JSON, which has no NaN or infinity (refused by Overrides itself)
+    with pytest.raises(error) as spec_error:
+        RunSpec("none", "2v3", 0, 1000, 0, 1, algo_overrides=kwargs)
+    assert str(spec_error.value) == f"RunSpec.algo_overrides[{key!r}] {str(caught.value).partition(' ')[2]}"
+
+
+def test_the_arguments_are_checked_before_any_env_is_built(monkeypatch):
+    import sb3_mprs.vec_env
+
+    def never(*args, **kwargs):
+        raise AssertionError("an env was built for a model that cannot be made")
+
+    monkeypatch.setattr(sb3_mprs.vec_env, "make_vec_env", never)
+    with pytest.raises(ValueError, match="gamma"):
+        MPRSPPO("MlpPolicy", "2v3", gamma=2.0)
+
+
+def test_one_table_for_the_api_the_specs_and_the_command_line():
+    assert all(ALGO_CHECKS[key] is check for key, check in PPO_CHECKS.items())
+    with pytest.raises(ValueError, match=r"^--algo clip_range must be a finite number in \(0, inf\)"):
+        check_algo_overrides({"clip_range": -0.2}, "--algo {key}")
+
+
+def test_schedules_and_the_range_ends_are_accepted():
+    model = tiny_model(learning_rate=lambda progress: 1e-3 * progress, clip_range=lambda progress: 0.2, gamma=1.0)
+    assert model.gamma == 1.0 and model.lr_schedule(1.0) == pytest.approx(1e-3)
+    check_ppo_arguments({"gae_lambda": 0, "ent_coef": 0, "target_kl": None, "clip_range_vf": None, "seed": "other"})
+
+
+@pytest.mark.parametrize(("total", "error"), [(0, ValueError), (-64, ValueError), (1e5, TypeError), (True, TypeError)])
+def test_learn_needs_a_positive_int_budget(total, error):
+    model = tiny_model()
+    with pytest.raises(error, match=r"total_timesteps must be an int in \[1, inf\)"):
+        model.learn(total)
+    assert model.num_timesteps == 0
