@@ -1,19 +1,25 @@
 """The Python API is as strict as the command line.
 
-- ``MPRSPPO``'s PPO arguments are checked by the table the specs and ``--algo`` use; ``learn`` needs a budget.
+- ``MPRSPPO``'s PPO arguments are checked by the table the specs and ``--algo`` use; ``learn`` needs a budget;
+- ``make_vec_env`` refuses, before allocating, copies that would hold more than ``max_memory_bytes``.
 """
 
 from __future__ import annotations
 
 import math
+import time
+import tracemalloc
 
+import numpy as np
 import pytest
 import torch as th
 
 from sb3_mprs import MPRSPPO, make_vec_env
+from sb3_mprs.envs import make_config
 from sb3_mprs.experiments.overrides import ALGO_CHECKS, check_algo_overrides
 from sb3_mprs.experiments.spec import RunSpec
 from sb3_mprs.mprs_ppo.arguments import PPO_CHECKS, check_ppo_arguments
+from sb3_mprs.vec_env.memory import DEFAULT_MAX_MEMORY_BYTES, estimate_nbytes
 
 th.set_num_threads(1)
 
@@ -94,3 +100,52 @@ def test_learn_needs_a_positive_int_budget(total, error):
     with pytest.raises(error, match=r"total_timesteps must be an int in \[1, inf\)"):
         model.learn(total)
     assert model.num_timesteps == 0
+
+
+# ------------------------------------------------------------------------------ make_vec_env's memory
+def test_make_vec_env_refuses_a_billion_copies_before_allocating():
+    tracemalloc.start()
+    start = time.perf_counter()
+    try:
+        with pytest.raises(ValueError) as caught:
+            make_vec_env("4v6", n_envs=10**9)
+        seconds = time.perf_counter() - start
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert seconds < 5 and peak < 50 * 2**20  # no copy was made
+    message = str(caught.value)
+    for piece in ["n_envs=1000000000", "TiB", "a copy", f"max_memory_bytes={DEFAULT_MAX_MEMORY_BYTES}", "(4.0 GiB)"]:
+        assert piece in message, (piece, message)
+    with pytest.raises(ValueError, match="max_memory_bytes"):
+        make_vec_env("4v6", n_envs=10**9, backend="supersuit")  # refused before SuperSuit makes a copy
+
+
+def test_the_memory_limit_is_overridable():
+    per_copy = estimate_nbytes(make_config("2v3", **WORLD), 1)
+    with pytest.raises(ValueError, match=r"use at most 2 copies"):
+        make_vec_env("2v3", n_envs=3, max_memory_bytes=2 * per_copy, **WORLD)
+    assert make_vec_env("2v3", n_envs=2, max_memory_bytes=2 * per_copy, **WORLD).num_envs == 4
+    assert make_vec_env("2v3", n_envs=3, max_memory_bytes=None, **WORLD).num_envs == 6
+    with pytest.raises(TypeError, match="max_memory_bytes must be None or an int"):
+        make_vec_env("2v3", n_envs=1, max_memory_bytes=4.0e9)
+
+
+def test_the_estimate_is_what_the_copies_hold():
+    """Per copy, what the VecEnv allocates once reset and stepped (measured) is the estimate, within 25%."""
+
+    def held(n_envs: int) -> int:
+        tracemalloc.start()
+        try:
+            venv = make_vec_env("4v6", n_envs=n_envs, seed=0)
+            venv.reset()
+            for _ in range(3):
+                venv.step(np.zeros(venv.num_envs, dtype=np.int64))
+            return tracemalloc.get_traced_memory()[0]
+        finally:
+            tracemalloc.stop()
+
+    held(2)  # one-time allocations (caches, compiled kernels) out of the way
+    measured = (held(40) - held(8)) / 32
+    estimate = estimate_nbytes(make_config("4v6"), 1)
+    assert 0.8 < measured / estimate < 1.25, (measured, estimate)

@@ -182,15 +182,20 @@ class SearchEngine:
             raise RuntimeError("this SearchEngine does not track trajectories (track_trajectories=False)")
         return self._trail[copy, : int(self.steps[copy]) + 1].astype(np.int64)
 
-    def nbytes_per_copy(self) -> int:
-        """Bytes of world state one copy holds (arrays with a leading copy axis)."""
+    def nbytes_per_copy(self, stepped: bool = False) -> int:
+        """Bytes of world state one copy holds (arrays with a leading copy axis).
+
+        :param stepped: count what the first :meth:`step` adds too (the numpy path's prediction scratch), so that
+            an engine not yet stepped reports what it will hold (:func:`~sb3_mprs.vec_env.memory.estimate_nbytes`)
+        """
         arrays = [
             self.uav_positions, self.uav_headings, self.target_positions, self.active, self.escaped,
             self.first_detection, self.steps, self.global_return, self.false_confirmations, self.running,
         ]  # fmt: skip
         if self._trail is not None:
             arrays.append(self._trail)
-        return self.tracker.nbytes_per_copy() + sum(a.nbytes for a in arrays) // self.n_copies
+        scratch = stepped and not self.accelerated  # the compiled kernels predict without the scratch
+        return self.tracker.nbytes_per_copy(with_scratch=scratch) + sum(a.nbytes for a in arrays) // self.n_copies
 
     # ------------------------------------------------------------------ seeding and reset
     def seed(self, copies: Sequence[int], seeds: Sequence[int | None]) -> None:

@@ -130,11 +130,16 @@ class BeliefTracker:
         """``(B, G, G)``: ``C(g) = sum_j b_j(g)``."""
         return self.beliefs.sum(axis=1)
 
-    def nbytes_per_copy(self) -> int:
-        """Bytes the filter holds per world (maps, kernels, and the kernel-sized scratch once :meth:`predict` ran)."""
+    def nbytes_per_copy(self, with_scratch: bool = False) -> int:
+        """Bytes the filter holds per world (maps, kernels, and the kernel-sized scratch once :meth:`predict` ran).
+
+        :param with_scratch: count the scratch even before :meth:`predict` made it (what the filter will hold)
+        """
         arrays = [self._maps, self._coefficients, self.found, self.starts]
         if self._flow is not None:
             arrays.append(self._flow)
+        elif with_scratch:
+            arrays.append(self._coefficients)  # the scratch is the kernel's size
         return sum(a.nbytes for a in arrays) // self.n_copies
 
 

@@ -11,6 +11,7 @@ One module per job, as SB3's ``common/vec_env``:
 - :mod:`sb3_mprs.vec_env.base`: :class:`~sb3_mprs.vec_env.SlotVecEnv`, the slot layout
   (``copy * n_agents + agent``), seeding and attribute access both backends share;
 - :mod:`sb3_mprs.vec_env.batched`: the default backend, over :class:`~sb3_mprs.envs.engine.SearchEngine`;
+- :mod:`sb3_mprs.vec_env.memory`: what ``n_envs`` copies hold, and the limit :func:`make_vec_env` applies;
 - :mod:`sb3_mprs.vec_env.supersuit`: the SuperSuit path, the only module that imports SuperSuit.  It is
   imported on first use of ``backend="supersuit"``, :func:`pettingzoo_to_vec_env` or
   :class:`PettingZooVecEnv` (both importable from here), so the default backend runs without SuperSuit.
@@ -30,6 +31,7 @@ from sb3_mprs.envs.config import SearchConfig, make_config
 from sb3_mprs.envs.uav_search import UAVSearchEnv
 from sb3_mprs.vec_env.base import SlotVecEnv, _check_count
 from sb3_mprs.vec_env.batched import UAVSearchVecEnv
+from sb3_mprs.vec_env.memory import DEFAULT_MAX_MEMORY_BYTES, check_memory
 
 if TYPE_CHECKING:
     from sb3_mprs.vec_env.supersuit import PettingZooVecEnv, pettingzoo_to_vec_env
@@ -51,6 +53,7 @@ def make_vec_env(
     *,
     render_mode: str | None = None,
     backend: str = "batched",
+    max_memory_bytes: int | None = DEFAULT_MAX_MEMORY_BYTES,
     **overrides: Any,
 ) -> UAVSearchVecEnv | PettingZooVecEnv:
     """SB3 ``VecEnv`` of ``n_envs`` copies of the search world, one slot per UAV.
@@ -79,11 +82,16 @@ def make_vec_env(
         backend runs in one process and takes only 1
     :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``, passed to every copy
     :param backend: ``"batched"`` or ``"supersuit"``
+    :param max_memory_bytes: refuse ``n_envs`` copies that would hold more than this many bytes
+        (:func:`~sb3_mprs.vec_env.memory.estimate_nbytes`: the worlds' arrays and the observations), before
+        allocating any; default 4 GiB, ``None``: no limit
     :param overrides: :class:`~sb3_mprs.envs.SearchConfig` fields
     :return: a VecEnv whose ``config`` is the resolved config
+    :raises ValueError: above ``max_memory_bytes``, with the estimate (and the other values out of range)
     """
     check_choice("backend", backend, BACKENDS)
     config = make_config(scenario_or_config, **overrides)
+    check_memory(config, _check_count("n_envs", n_envs), max_memory_bytes)
     if backend == "batched":
         num_cpus = _check_count("num_cpus", num_cpus)
         if num_cpus != 1:
