@@ -1,18 +1,24 @@
-"""The Python API is as strict as the command line.
+"""The Python API is as strict as the command line, and model files cannot silently rot.
 
+- model saves are atomic (a save that fails part-way leaves the previous file whole, and no temporary file);
 - ``MPRSPPO``'s PPO arguments are checked by the table the specs and ``--algo`` use; ``learn`` needs a budget;
 - ``make_vec_env`` refuses, before allocating, copies that would hold more than ``max_memory_bytes``.
 """
 
 from __future__ import annotations
 
+import errno
+import io
 import math
+import os
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3.common import save_util
 
 from sb3_mprs import MPRSPPO, make_vec_env
 from sb3_mprs.envs import make_config
@@ -33,6 +39,94 @@ def tiny_env(n_envs: int = 1):
 
 def tiny_model(**kwargs) -> MPRSPPO:
     return MPRSPPO("MlpPolicy", tiny_env(), shaping="none", seed=0, device="cpu", **{**TINY, **kwargs})
+
+
+# ------------------------------------------------------------------------------ atomic saves
+def _fail_midway(monkeypatch, error: BaseException) -> None:
+    """Make SB3's save write part of the zip, then fail (as a full disk or a kill does)."""
+
+    def partial(obj, file, *args, **kwargs):
+        file.write(b"\0" * 4096)
+        raise error
+
+    monkeypatch.setattr(save_util.th, "save", partial)
+
+
+@pytest.mark.parametrize(
+    "error", [OSError(errno.ENOSPC, "No space left on device"), KeyboardInterrupt()], ids=["disk-full", "interrupt"]
+)
+@pytest.mark.parametrize("name", ["model.zip", "model"])  # SB3 appends ".zip" to a name without a suffix
+def test_a_failed_save_leaves_the_previous_model_whole(tmp_path, monkeypatch, error, name):
+    model = tiny_model()
+    model.save(tmp_path / name)
+    target = tmp_path / "model.zip"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.zip"]
+    before = target.read_bytes()
+    model.learn(32)  # the model changes: a save that went through would write other bytes
+    with monkeypatch.context() as patch:
+        _fail_midway(patch, error)
+        with pytest.raises(type(error)):
+            model.save(tmp_path / name)
+    assert target.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.zip"]  # no temporary file behind
+    assert MPRSPPO.load(target, device="cpu").num_timesteps == 0  # the previous model, whole
+    model.save(tmp_path / name)
+    assert MPRSPPO.load(target, device="cpu").num_timesteps == model.num_timesteps
+
+
+def test_a_save_is_fsynced_then_renamed_onto_its_name(tmp_path, monkeypatch):
+    import sb3_mprs._files as files
+
+    events: list[str] = []
+    fsync, replace = os.fsync, os.replace
+    monkeypatch.setattr(files.os, "fsync", lambda fd: (events.append("fsync"), fsync(fd))[1])
+    monkeypatch.setattr(files.os, "replace", lambda a, b: (events.append(f"replace {Path(b).name}"), replace(a, b))[1])
+    tiny_model().save(tmp_path / "deep" / "er" / "model")  # missing folders are created, as SB3 does
+    assert events == ["fsync", "replace model.zip"]
+    assert sorted(p.name for p in (tmp_path / "deep" / "er").iterdir()) == ["model.zip"]
+
+
+def test_a_save_into_a_file_object_is_sb3s(tmp_path):
+    """The checkpoints keep the model in memory (then write the checkpoint atomically): unchanged."""
+    model = tiny_model()
+    buffer = io.BytesIO()
+    model.save(buffer)
+    buffer.seek(0)
+    assert MPRSPPO.load(buffer, device="cpu").n_steps == TINY["n_steps"]
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root writes into read-only folders")
+def test_a_save_into_a_read_only_folder_leaves_the_old_file(tmp_path):
+    model = tiny_model()
+    model.save(tmp_path / "model.zip")
+    before = (tmp_path / "model.zip").read_bytes()
+    tmp_path.chmod(0o555)
+    try:
+        with pytest.raises(PermissionError):
+            model.save(tmp_path / "model.zip")
+    finally:
+        tmp_path.chmod(0o755)
+    assert (tmp_path / "model.zip").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.zip"]
+
+
+def test_a_failed_export_leaves_the_previous_actor_whole(tmp_path, monkeypatch):
+    from sb3_mprs.deploy import export, export_actor, load_actor
+
+    model = tiny_model()
+    path = export_actor(model, tmp_path / "actor.pt")
+    before = path.read_bytes()
+
+    def partial(module, file, **kwargs):
+        Path(file).write_bytes(b"\0" * 4096)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(export.th.jit, "save", partial)
+    with pytest.raises(OSError, match="No space"):
+        export_actor(model, path)
+    assert path.read_bytes() == before and load_actor(path).format == "torchscript"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["actor.pt"]
 
 
 # ------------------------------------------------------------------------------ the algorithm's arguments

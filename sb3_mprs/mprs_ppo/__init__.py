@@ -1,5 +1,5 @@
 """The algorithm: :class:`~sb3_mprs.MPRSPPO` (``mprs_ppo``), its policy aliases (``policies``), the checks of its
-arguments (``arguments``) and its warm start (``warm_start``).
+arguments (``arguments``), its warm start (``warm_start``) and its model files (``saving``).
 
 ``MPRSPPO`` and ``MlpPolicy`` are imported on first access (PEP 562), so that the torch-free modules
 (:mod:`~sb3_mprs.mprs_ppo.arguments`, which the command line checks ``--algo`` with before it loads torch)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import io
+import pathlib
+from collections.abc import Iterable
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -15,7 +18,7 @@ from sb3_mprs._validation import check_bool, check_real
 from sb3_mprs.envs.config import SCENARIOS, SearchConfig
 from sb3_mprs.envs.kinematics import N_ACTIONS
 from sb3_mprs.envs.state import LocalLayout, StateLayout
-from sb3_mprs.mprs_ppo import arguments
+from sb3_mprs.mprs_ppo import arguments, saving
 from sb3_mprs.mprs_ppo import warm_start as warm
 from sb3_mprs.policies import CentralisedCriticPolicy, PopArtValueHead
 from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState, PotentialCache, unnormalized
@@ -375,6 +378,25 @@ class MPRSPPO(PPO):
     def _excluded_save_params(self) -> list[str]:
         # the shaping callback's potentials of the current states belong to _last_obs, which load() discards
         return [*super()._excluded_save_params(), "_shaping_cache", "_shaping_callback"]
+
+    def save(
+        self,
+        path: str | pathlib.Path | io.BufferedIOBase,
+        exclude: Iterable[str] | None = None,
+        include: Iterable[str] | None = None,
+    ) -> None:
+        """SB3's ``save``; to a file path, atomically (:func:`~sb3_mprs.mprs_ppo.saving.save_zip`).
+
+        The zip is written to a temporary file beside the target, fsynced and moved onto it in one rename, so a
+        save that fails part-way (a full disk, a kill) leaves the previous file whole and no temporary file.
+        As with SB3, ``".zip"`` is appended to a path without a suffix and missing folders are created.
+
+        :param path: a file path, or a binary file object (written into, as SB3 does)
+        :param exclude: attributes not to save, beside SB3's and MPRSPPO's own exclusions
+        :param include: attributes to save even though excluded
+        """
+        save = super().save
+        saving.save_zip(lambda target: save(target, exclude=exclude, include=include), path)
 
     def fusion_weights(self) -> dict[str, float]:
         """Current fusion weights of the three fields (0 for a field not fused)."""
