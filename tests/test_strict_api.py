@@ -1,6 +1,8 @@
 """The Python API is as strict as the command line, and model files cannot silently rot.
 
 - model saves are atomic (a save that fails part-way leaves the previous file whole, and no temporary file);
+- a zip of another algorithm (a plain SB3 ``PPO`` trained on the same world) or of another policy is refused
+  on load, in one line, before anything is unpickled or scored;
 - ``MPRSPPO``'s PPO arguments are checked by the table the specs and ``--algo`` use; ``learn`` needs a budget;
 - ``make_vec_env`` refuses, before allocating, copies that would hold more than ``max_memory_bytes``.
 """
@@ -18,10 +20,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3 import PPO
 from stable_baselines3.common import save_util
+from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 
 from sb3_mprs import MPRSPPO, make_vec_env
+from sb3_mprs.cli import main
 from sb3_mprs.envs import make_config
+from sb3_mprs.experiments import methods
+from sb3_mprs.experiments.model_file import ModelFileError
 from sb3_mprs.experiments.overrides import ALGO_CHECKS, check_algo_overrides
 from sb3_mprs.experiments.spec import RunSpec
 from sb3_mprs.mprs_ppo.arguments import PPO_CHECKS, check_ppo_arguments
@@ -39,6 +46,21 @@ def tiny_env(n_envs: int = 1):
 
 def tiny_model(**kwargs) -> MPRSPPO:
     return MPRSPPO("MlpPolicy", tiny_env(), shaping="none", seed=0, device="cpu", **{**TINY, **kwargs})
+
+
+@pytest.fixture(scope="module")
+def zips(tmp_path_factory) -> dict[str, Path]:
+    """A tiny MPRSPPO zip, a plain SB3 PPO zip trained on the same world, and an MPRSPPO zip of another policy."""
+    root = tmp_path_factory.mktemp("zips")
+    model = tiny_model()
+    model.learn(32)
+    model.save(root / "mprs.zip")
+    ppo = PPO("MultiInputPolicy", tiny_env(), seed=0, device="cpu", **TINY)
+    ppo.learn(32)
+    ppo.save(root / "ppo.zip")
+    other = MPRSPPO(MultiInputActorCriticPolicy, tiny_env(), shaping="none", seed=0, device="cpu", **TINY)
+    other.save(root / "other_policy.zip")
+    return {"mprs": root / "mprs.zip", "ppo": root / "ppo.zip", "other_policy": root / "other_policy.zip"}
 
 
 # ------------------------------------------------------------------------------ atomic saves
@@ -127,6 +149,55 @@ def test_a_failed_export_leaves_the_previous_actor_whole(tmp_path, monkeypatch):
         export_actor(model, path)
     assert path.read_bytes() == before and load_actor(path).format == "torchscript"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["actor.pt"]
+
+
+# ------------------------------------------------------------------------------ algorithm and policy on load
+def test_mprsppo_load_refuses_a_plain_ppo_zip(zips):
+    for given in (zips["ppo"], str(zips["ppo"]).removesuffix(".zip")):  # SB3 finds "<name>.zip" too
+        with pytest.raises(ValueError) as caught:
+            MPRSPPO.load(given, device="cpu")
+        message = str(caught.value)
+        assert "\n" not in message
+        for piece in [str(zips["ppo"]), "was not saved by MPRSPPO", "PPO", "MultiInputActorCriticPolicy", "'shaping'"]:
+            assert piece in message, (piece, message)
+    with pytest.raises(ValueError, match="the BytesIO given was not saved by MPRSPPO"):
+        MPRSPPO.load(io.BytesIO(zips["ppo"].read_bytes()), device="cpu")
+
+
+def test_mprsppo_load_reads_its_own_zips_from_paths_and_file_objects(zips):
+    assert MPRSPPO.load(zips["mprs"], device="cpu").num_timesteps == 32
+    buffer = io.BytesIO(zips["mprs"].read_bytes())
+    assert MPRSPPO.load(buffer, device="cpu").num_timesteps == 32  # the check leaves the buffer where it was
+    # MPRSPPO takes any policy class: its own zip with another policy loads
+    assert MPRSPPO.load(zips["other_policy"], device="cpu").policy_class is MultiInputActorCriticPolicy
+
+
+def test_load_model_refuses_another_algorithm_or_policy_before_unpickling_the_model(zips, monkeypatch):
+    def never(*args, **kwargs):
+        raise AssertionError("MPRSPPO.load was called: the check came too late")
+
+    monkeypatch.setattr(MPRSPPO, "load", never)
+    config = make_config("2v3", **WORLD)
+    with pytest.raises(ModelFileError) as caught:
+        methods.load_model(zips["ppo"], config)
+    message = str(caught.value)
+    for piece in [str(zips["ppo"]), "is not an MPRSPPO model", "PPO", "MultiInputActorCriticPolicy", "expected"]:
+        assert piece in message, (piece, message)
+    with pytest.raises(ModelFileError) as caught:
+        methods.load_model(zips["other_policy"], config)
+    message = str(caught.value)
+    for piece in ["policy MultiInputActorCriticPolicy", "not a CentralisedCriticPolicy", "MPRSPPO('MlpPolicy'"]:
+        assert piece in message, (piece, message)
+
+
+def test_evaluate_refuses_a_plain_ppo_zip_in_one_line(zips, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code = main(["evaluate", str(zips["ppo"]), "--scenario", "2v3", "--env", "grid_size=6", "max_steps=20"])
+    captured = capsys.readouterr()
+    assert code == 2
+    assert "Traceback" not in captured.err and "is not an MPRSPPO model" in captured.err
+    assert len(captured.err.strip().splitlines()) == 1, captured.err
+    assert "detection" not in captured.out  # nothing was scored
 
 
 # ------------------------------------------------------------------------------ the algorithm's arguments

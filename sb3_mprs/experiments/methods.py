@@ -423,7 +423,8 @@ def load_model(path: str | Path, config: SearchConfig | None = None, world: str 
     """A saved :class:`~sb3_mprs.MPRSPPO` model (``model.zip``) on the CPU, checked first.
 
     The file is checked before it is unpickled (:func:`~sb3_mprs.experiments.model_file.check_model`): a
-    truncated or foreign zip, or (given ``config``) a model of another world, is a
+    truncated or foreign zip, a model of another algorithm (a plain SB3 ``PPO``) or policy, or (given
+    ``config``) a model of another world, is a
     :class:`~sb3_mprs.experiments.model_file.ModelFileError` that says what it holds and what to do, and so is
     a file that passes the checks but that Stable-Baselines3 cannot load.
 

@@ -1,18 +1,23 @@
 """Checks of a saved model file before it is loaded: that it reads, and that it fits the world it is to fly.
 
 :func:`~sb3_mprs.experiments.methods.load_model` calls :func:`check_model` first, so a truncated or foreign
-``model.zip``, or a model trained on another scenario, is a :class:`ModelFileError` that says what is wrong
-and what to do rather than an error deep inside Stable-Baselines3:
+``model.zip``, a model of another algorithm or policy, or a model trained on another scenario, is a
+:class:`ModelFileError` that says what is wrong and what to do rather than an error deep inside
+Stable-Baselines3 (or, worse, no error and figures that mean nothing):
 
 - a file that is not a complete zip archive (a partly copied model), a zip that is not an SB3 model, an entry
   that fails its checksum, a ``data`` entry without a readable observation/action space;
+- an SB3 model that MPRSPPO did not save (a plain ``PPO`` trained on the same world: SB3 loads it as an
+  MPRSPPO without a word), or an MPRSPPO model whose policy is not a
+  :class:`~sb3_mprs.policies.CentralisedCriticPolicy` (the evaluations fly a model on ``obs["local"]`` with
+  ``obs["state"]`` zeroed, which only that policy's actor is made for);
 - a model whose observation or action space differs from the world's, named with what it was trained on: the
   ``spec.json`` beside it (``sb3-mprs train`` and ``reproduce`` write one), else the scenarios whose sizes
   match its saved observation space.
 
-Only the ``data`` entry is read, and of it the spaces; they are cloudpickled, so reading them unpickles
-them, as loading does (check only files you trust).  The command line (:mod:`sb3_mprs.cli`) reports a
-:class:`ModelFileError` as a usage error.
+Only the ``data`` entry is read (its spaces, its policy class, which attributes it holds); it is
+cloudpickled, so reading it unpickles it, as loading does (check only files you trust).  The command line
+(:mod:`sb3_mprs.cli`) reports a :class:`ModelFileError` as a usage error.
 """
 
 from __future__ import annotations
@@ -52,6 +57,16 @@ def read_model_spaces(path: Path) -> tuple[Any, Any]:
     :param path: the model zip
     :return: ``(observation_space, action_space)``
     """
+    saved = read_model_data(path)
+    return saved["observation_space"], saved["action_space"]
+
+
+def read_model_data(path: Path) -> dict[str, Any]:
+    """The ``data`` entry of an SB3 model zip, decoded, with its spaces (:class:`ModelFileError` for a bad file).
+
+    :param path: the model zip
+    :return: the saved attributes (``observation_space``, ``action_space``, ``policy_class``...)
+    """
     try:
         with zipfile.ZipFile(path) as archive:
             names = archive.namelist()
@@ -77,7 +92,9 @@ def read_model_spaces(path: Path) -> tuple[Any, Any]:
 
     try:
         saved = json_to_data(data)
-        return saved["observation_space"], saved["action_space"]
+        if not {"observation_space", "action_space"} <= saved.keys():
+            raise KeyError("no 'observation_space' and 'action_space'")
+        return saved
     except Exception as err:  # noqa: BLE001 - a corrupt or foreign 'data' entry
         raise ModelFileError(
             f"{path} has no readable observation/action space ({type(err).__name__}: {err}); give the "
@@ -115,15 +132,47 @@ def _matching_worlds(local: Any, state: Any) -> list[str]:
     return found
 
 
+def check_algorithm(path: Path, saved: dict[str, Any]) -> None:
+    """:class:`ModelFileError` unless the decoded ``data`` of the zip at ``path`` is an MPRSPPO model with a
+    :class:`~sb3_mprs.policies.CentralisedCriticPolicy` (or a subclass): what the evaluations fly.
+
+    :param path: the model zip, for the message
+    :param saved: its ``data`` (:func:`read_model_data`)
+    """
+    from sb3_mprs.mprs_ppo import saving
+    from sb3_mprs.policies import CentralisedCriticPolicy
+
+    policy = saved.get("policy_class")
+    name = policy.__qualname__ if isinstance(policy, type) else "none readable"
+    what = saving.not_mprs_ppo(saved, name)
+    if what is not None:
+        raise ModelFileError(
+            f"{path} is not an MPRSPPO model: it is {what}; expected an MPRSPPO model with a CentralisedCriticPolicy "
+            f"(what sb3-mprs train writes): train one, or score this one with the class that saved it"
+        )
+    if not (isinstance(policy, type) and issubclass(policy, CentralisedCriticPolicy)):
+        module = policy.__module__ if isinstance(policy, type) else "?"
+        raise ModelFileError(
+            f"{path} is an MPRSPPO model with policy {name} (module {module}), not a CentralisedCriticPolicy: the "
+            f"evaluations give a model the UAVs' local observations alone (obs['state'] zeroed), which only a "
+            f"CentralisedCriticPolicy's actor is made for; train it with MPRSPPO('MlpPolicy', ...) as sb3-mprs "
+            f"train does"
+        )
+
+
 def check_model(path: str | Path, config: SearchConfig | None = None, world: str = "the given config") -> None:
-    """:class:`ModelFileError` unless the SB3 model at ``path`` reads and (given ``config``) fits the world ``config``.
+    """:class:`ModelFileError` unless the SB3 model at ``path`` reads, is an MPRSPPO model with a
+    :class:`~sb3_mprs.policies.CentralisedCriticPolicy` (:func:`check_algorithm`) and (given ``config``) fits
+    the world ``config``.
 
     :param path: the model zip
     :param config: the world it is to fly in (``None``: check only that the file reads)
     :param world: how the message names that world (the command line: ``"scenario 2v3 --env grid_size=6"``)
     """
     path = Path(path)
-    obs_space, action_space = read_model_spaces(path)
+    saved = read_model_data(path)
+    check_algorithm(path, saved)
+    obs_space, action_space = saved["observation_space"], saved["action_space"]
     if config is None:
         return
     want_obs, want_action = model_spaces(config)

@@ -398,6 +398,35 @@ class MPRSPPO(PPO):
         save = super().save
         saving.save_zip(lambda target: save(target, exclude=exclude, include=include), path)
 
+    @classmethod
+    def load(
+        cls: type[SelfMPRSPPO],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfMPRSPPO:
+        """SB3's ``load``, for a zip that MPRSPPO saved (:func:`~sb3_mprs.mprs_ppo.saving.check_saved_by_mprs_ppo`).
+
+        A zip of another algorithm (e.g. a plain SB3 ``PPO`` trained on the same world, which SB3 would load
+        as an MPRSPPO without a word) is refused before anything in it is unpickled.
+
+        :raises ValueError: the zip was saved by another algorithm, naming the file, what it holds and what to do
+        """
+        saving.check_saved_by_mprs_ppo(path)
+        return super().load(
+            path,
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
+
     def fusion_weights(self) -> dict[str, float]:
         """Current fusion weights of the three fields (0 for a field not fused)."""
         weights = dict.fromkeys(FIELDS, 0.0)

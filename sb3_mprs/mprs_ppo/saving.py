@@ -1,22 +1,32 @@
-"""The model files of :class:`~sb3_mprs.MPRSPPO`, saved atomically.
+"""The model files of :class:`~sb3_mprs.MPRSPPO`: saved atomically, and told apart from other SB3 models on load.
 
 - :func:`save_zip`: ``MPRSPPO.save`` to a path writes a temporary file beside the target, fsyncs it and moves it
   onto the target in one ``os.replace`` (:func:`~sb3_mprs._files.atomic_write`): a save that fails part-way (a
   full disk, a kill) leaves the previous file as it was and no temporary file behind.  The target is named
   as SB3 names it (:func:`zip_path`: ``".zip"`` appended to a name without a suffix).
+- :func:`check_saved_by_mprs_ppo`: ``MPRSPPO.load`` refuses, in one line, a zip that SB3 could load but that
+  another algorithm saved (a plain ``PPO`` trained on the same world loads without an error, and would fly
+  as an MPRSPPO).  An MPRSPPO zip is told by what only MPRSPPO saves, :data:`MPRSPPO_KEYS`, read from the
+  JSON of the zip's ``data`` entry without unpickling anything.
 
-No torch or Stable-Baselines3 import.
+No torch import; Stable-Baselines3's ``json_to_data`` only to name the policy class of a refused zip.
 """
 
 from __future__ import annotations
 
 import io
+import json
 import pathlib
 import warnings
+import zipfile
 from collections.abc import Callable
 from typing import Any
 
 from sb3_mprs._files import atomic_write
+
+MPRSPPO_KEYS = ("shaping", "fusion_state")
+"""Attributes every MPRSPPO zip holds in its ``data`` (the shaping config and the fusion weights' state), and no
+other algorithm's: how :func:`check_saved_by_mprs_ppo` tells an MPRSPPO zip."""
 
 PathOrFile = str | pathlib.Path | io.BufferedIOBase
 
@@ -48,3 +58,103 @@ def save_zip(save: Callable[[Any], None], path: PathOrFile) -> None:
         atomic_write(zip_path(path), save)
     else:
         save(path)
+
+
+def _load_path(path: str | pathlib.Path) -> pathlib.Path:
+    """The file SB3's ``load(path)`` reads: ``path``, else ``path + ".zip"`` when only that exists."""
+    target = pathlib.Path(path)
+    with_suffix = pathlib.Path(f"{target}.zip")
+    return with_suffix if not target.exists() and with_suffix.exists() else target
+
+
+def read_data_json(path: PathOrFile) -> dict[str, Any] | None:
+    """The JSON object of an SB3 zip's ``data`` entry, nothing unpickled; ``None`` when there is none to read.
+
+    A file object is read from where it stands and left there.
+
+    :param path: the zip (a path, as SB3's ``load`` takes it, or a binary file object)
+    :return: the top-level mapping (pickled values stay base64 text), or ``None`` for a file that is not a zip,
+        has no ``data`` entry or whose ``data`` is not a JSON object (SB3's own load then says what is wrong)
+    """
+    try:
+        if isinstance(path, (str, pathlib.Path)):
+            with zipfile.ZipFile(_load_path(path)) as archive:
+                text = archive.read("data")
+        else:
+            start = path.tell()
+            try:
+                with zipfile.ZipFile(path) as archive:
+                    text = archive.read("data")
+            finally:
+                path.seek(start)
+        data = json.loads(text)
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def policy_name(data: dict[str, Any]) -> str:
+    """The policy class a zip's ``data`` JSON names (``"MultiInputActorCriticPolicy"``), unpickled to name it.
+
+    :param data: from :func:`read_data_json`
+    :return: the class's name, or its module and ``"(does not import here)"`` when it cannot be unpickled
+    """
+    entry = data.get("policy_class")
+    if not isinstance(entry, dict):
+        return "none recorded"
+    from stable_baselines3.common.save_util import json_to_data
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # SB3 warns for an object it cannot unpickle
+            policy = json_to_data(json.dumps({"policy_class": entry})).get("policy_class")
+    except Exception:  # noqa: BLE001 - a class that no longer imports, a damaged pickle
+        policy = None
+    if isinstance(policy, type):
+        return policy.__qualname__
+    return f"a class of module {entry.get('__module__', '?')!r} (does not import here)"
+
+
+def algorithm_guess(data: dict[str, Any]) -> str:
+    """Which SB3 algorithm saved a zip, judged by the attributes only it saves (SB3 records no algorithm name)."""
+    if all(key in data for key in MPRSPPO_KEYS):
+        return "MPRSPPO"
+    if "clip_range" in data:
+        return "PPO"
+    if "buffer_size" in data or "replay_buffer_class" in data:
+        return "an off-policy algorithm (DQN, SAC, TD3, ...)"
+    if "n_steps" in data:
+        return "A2C"
+    return "another algorithm"
+
+
+def not_mprs_ppo(data: dict[str, Any], policy: str | None = None) -> str | None:
+    """What a zip whose ``data`` is ``data`` is, when MPRSPPO did not save it (``None`` when it did).
+
+    :param data: the zip's ``data``, as JSON (:func:`read_data_json`) or decoded (its keys are the same)
+    :param policy: the policy class's name (default: :func:`policy_name` of the JSON)
+    """
+    if all(key in data for key in MPRSPPO_KEYS):
+        return None
+    return (
+        f"a Stable-Baselines3 model of {algorithm_guess(data)} with policy {policy or policy_name(data)} (its "
+        f"data has no {' or '.join(repr(k) for k in MPRSPPO_KEYS)}, which every MPRSPPO model saves)"
+    )
+
+
+def check_saved_by_mprs_ppo(path: PathOrFile) -> None:
+    """``ValueError`` unless the SB3 zip at ``path`` was saved by MPRSPPO (a file SB3 cannot read passes: its
+    ``load`` says why).
+
+    :param path: the zip, as ``MPRSPPO.load`` takes it
+    :raises ValueError: in one line: the file, what it is, what was expected and what to do
+    """
+    data = read_data_json(path)
+    what = None if data is None else not_mprs_ppo(data)
+    if what is None:
+        return
+    name = str(_load_path(path)) if isinstance(path, (str, pathlib.Path)) else f"the {type(path).__name__} given"
+    raise ValueError(
+        f"{name} was not saved by MPRSPPO: it is {what}; MPRSPPO.load expects a zip that MPRSPPO.save wrote. "
+        f"Load it with the class that saved it (e.g. stable_baselines3.PPO.load), or train an MPRSPPO model"
+    )
