@@ -3,6 +3,9 @@ the warm start from a planner, and SB3's VecNormalize beside the shaping."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch as th
@@ -11,14 +14,17 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_mprs import MPRSPPO, make_vec_env
 from sb3_mprs.baselines import GreedyBeliefPolicy
+from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.envs.kinematics import N_ACTIONS
 from sb3_mprs.envs.state import LocalLayout
 from sb3_mprs.experiments import RunSpec
+from sb3_mprs.mprs_ppo.defaults import DEFAULT_ACTION_PRIOR, LEGACY, learner_defaults
 from sb3_mprs.mprs_ppo.warm_start import WarmStartConfig, behaviour_clone, collect_demonstrations
 from sb3_mprs.torch_layers import MapEncoderExtractor, RunningNormalizer, prior_scores
 
 th.set_num_threads(1)
 
+ROOT = Path(__file__).resolve().parents[1]
 TINY = dict(n_steps=16, batch_size=64, n_epochs=2)
 
 
@@ -88,7 +94,7 @@ def test_feature_norm_statistics_follow_every_rollout_and_survive_save_load(tmp_
 
 def test_feature_norm_off_builds_the_legacy_policy_exactly():
     env = tiny_env()
-    model = MPRSPPO("MlpPolicy", env, shaping="none", seed=0, **TINY)
+    model = MPRSPPO("MlpPolicy", env, shaping="none", seed=0, **LEGACY, **TINY)
     assert model.policy.pi_features_extractor.normalizer is None
     assert not any("normalizer" in k for k in model.policy.state_dict())
 
@@ -227,8 +233,9 @@ def test_critic_only_updates_leave_the_actor_unchanged():
     rollout = 16 * env.num_envs
     state: dict[str, dict[str, th.Tensor]] = {}
 
-    def actor_state():
-        return {k: v.clone() for k, v in model.policy.state_dict().items() if "value" not in k and "vf_" not in k}
+    def actor_state():  # the actor's weights (its input statistics, buffers, follow the data as in any update)
+        params = model.policy.named_parameters()
+        return {k: v.detach().clone() for k, v in params if "value" not in k and "vf_" not in k}
 
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -284,14 +291,42 @@ def test_behaviour_clone_reports_accuracy_on_its_demonstrations():
 
 
 # ------------------------------------------------------------------ run ids
-def test_new_learner_options_at_their_legacy_values_keep_run_ids():
-    base = RunSpec("none", "4v6", 0, 1000, 0, 1)
-    legacy = dict(feature_norm=False, features_extractor="flatten", action_prior=0.0, warm_start=None)
-    explicit = RunSpec("none", "4v6", 0, 1000, 0, 1, algo_overrides=legacy)
-    assert explicit.resolved() == base.resolved()
-    assert explicit.run_id == base.run_id  # the legacy learner spelled out names the runs made before it
-    assert RunSpec.from_dict(explicit.to_dict()) == explicit  # while spec.json keeps what was asked
-    assert RunSpec("none", "4v6", 0, 1000, 0, 1, algo_overrides={"feature_norm": True}).run_id != base.run_id
+def test_the_legacy_learner_spelled_out_names_the_runs_made_before_the_new_defaults():
+    folder = ROOT / "results" / "calibrated_3m" / "runs" / "none-4v6-s0-0a739ff3f0"  # a finished MAPPO run
+    stored = json.loads((folder / "spec.json").read_text(encoding="utf-8"))
+    stored.pop("resolved")
+    assert RunSpec.from_dict(stored).run_id != folder.name  # today's defaults are another learner
+    legacy = dict(LEGACY, features_extractor="flatten", warm_start=None)
+    spec = RunSpec.from_dict({**stored, "algo_overrides": legacy})
+    assert spec.run_id == folder.name
+    assert RunSpec.from_dict(spec.to_dict()) == spec  # spec.json keeps what was asked
+
+
+def test_defaults_follow_the_observation_and_are_recorded_in_the_spec():
+    rich, paper = SearchConfig(), SearchConfig(local_obs="paper")
+    assert learner_defaults(None, None, "flatten", rich) == (True, DEFAULT_ACTION_PRIOR)
+    assert learner_defaults(None, None, "flatten", paper) == (False, 0.0)  # the flat MLP over maps: no norm
+    assert learner_defaults(None, None, "map", paper) == (True, 0.0)
+    assert learner_defaults(None, None, "flatten", None) == (True, 0.0)  # a foreign env: no lookahead to read
+    assert learner_defaults(False, 0.5, "flatten", rich) == (False, 0.5)  # given values win
+    with pytest.raises(TypeError, match="feature_norm"):
+        learner_defaults(1, None, "flatten", rich)
+    with pytest.raises(ValueError, match="action_prior"):
+        learner_defaults(None, -1.0, "flatten", rich)
+    algo = RunSpec("none", "4v6", 0, 1000, 0, 1).resolved()["algo_kwargs"]
+    assert (algo["feature_norm"], algo["action_prior"]) == (True, DEFAULT_ACTION_PRIOR)
+    paper_algo = RunSpec("none", "4v6", 0, 1000, 0, 1, env_overrides={"local_obs": "paper"}).resolved()["algo_kwargs"]
+    assert "feature_norm" not in paper_algo and "action_prior" not in paper_algo  # the legacy values: not hashed
+
+
+def test_default_model_is_the_normalised_prior_learner_and_a_custom_policy_keeps_the_options_off():
+    model = MPRSPPO("MlpPolicy", tiny_env(), shaping="none", seed=0, **TINY)
+    assert (model.feature_norm, model.action_prior) == (True, DEFAULT_ACTION_PRIOR)
+    assert model.policy.pi_features_extractor.normalizer is not None
+    assert model.policy.action_prior == DEFAULT_ACTION_PRIOR
+    paper = MPRSPPO("MlpPolicy", tiny_env(local_obs="paper"), shaping="none", seed=0, **TINY)
+    assert (paper.feature_norm, paper.action_prior) == (False, 0.0)
+    assert paper.policy.pi_features_extractor.normalizer is None
 
 
 # ------------------------------------------------------------------ VecNormalize

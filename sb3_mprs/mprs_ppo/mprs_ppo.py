@@ -14,12 +14,13 @@ from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
-from sb3_mprs._validation import check_bool, check_real
+from sb3_mprs._validation import check_bool
 from sb3_mprs.envs.config import SCENARIOS, SearchConfig
 from sb3_mprs.envs.kinematics import N_ACTIONS
 from sb3_mprs.envs.state import LocalLayout, StateLayout
 from sb3_mprs.mprs_ppo import arguments, saving
 from sb3_mprs.mprs_ppo import warm_start as warm
+from sb3_mprs.mprs_ppo.defaults import LEGACY, learner_defaults
 from sb3_mprs.policies import CentralisedCriticPolicy, PopArtValueHead
 from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState, PotentialCache, unnormalized
 from sb3_mprs.shaping.config import ShapingConfig, resolve_preset
@@ -59,14 +60,16 @@ class MPRSPPO(PPO):
         reference MAPPO's value normalisation); sets the policy's ``value_normalization``
     :param feature_norm: normalise the actor's and the critic's inputs per feature by running statistics
         kept in the policy (saved with it, exported with the actor), updated with each rollout after the
-        PPO update; sets the policy's ``feature_norm``
+        PPO update; sets the policy's ``feature_norm``. ``None``: on, except for the flat MLP over
+        ``local_obs="paper"`` (:func:`~sb3_mprs.mprs_ppo.defaults.learner_defaults`)
     :param features_extractor: the actor's reader of ``obs["local"]``: ``"flatten"`` (an MLP over the
         flat vector) or ``"map"`` (:class:`~sb3_mprs.torch_layers.MapEncoderExtractor`: a CNN over the
         observation's maps in an egocentric window, beside the vector part; its layout is read from the
         env's ``SearchConfig``, or given in ``policy_kwargs["features_extractor_kwargs"]``)
     :param action_prior: ``beta`` of a residual prior on the logits (0: none): ``beta`` x the z-scores of
         the lookahead's coverage mass around the cell each action leads to (a one-step rule), with the
-        network's head starting at zero (:class:`~sb3_mprs.policies.ResidualPriorHead`); needs ``local_obs="rich"``
+        network's head starting at zero (:class:`~sb3_mprs.policies.ResidualPriorHead`); needs ``local_obs="rich"``.
+        ``None``: 2.0 where the env's observation has the lookahead (``local_obs="rich"``), else 0
     :param warm_start: ``None``, or a planner (a :class:`~sb3_mprs.rollout.Policy` over raw local
         observations, e.g. ``GreedyBeliefPolicy(config)``) to start from: behaviour cloning before the
         first rollout, the critic trained alone for a few updates, then a decaying imitation term
@@ -95,9 +98,9 @@ class MPRSPPO(PPO):
         n_epochs: int = 5,
         ent_coef: float = 0.01,
         value_norm: bool = False,
-        feature_norm: bool = False,
+        feature_norm: bool | None = None,
         features_extractor: str = "flatten",
-        action_prior: float = 0.0,
+        action_prior: float | None = None,
         warm_start: Any = None,
         warm_start_kwargs: dict[str, Any] | None = None,
         _init_setup_model: bool = True,
@@ -124,17 +127,22 @@ class MPRSPPO(PPO):
             env = make_vec_env(env, n_envs=8, seed=kwargs.get("seed"))
         policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
         policy_class = self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
-        self.feature_norm = check_bool("feature_norm", feature_norm)
         extractor = features_extractor_class(features_extractor)
         self.features_extractor = features_extractor
-        self.action_prior: float = check_real("action_prior", action_prior, 0.0)  # type: ignore[assignment]
-        if isinstance(policy_class, type) and issubclass(policy_class, CentralisedCriticPolicy):
+        custom_policy = not (isinstance(policy_class, type) and issubclass(policy_class, CentralisedCriticPolicy))
+        if custom_policy or not _init_setup_model:
+            # the options need a CentralisedCriticPolicy (their default is off without one); on load, a zip saved
+            # before they existed is the learner without them, and a newer zip restores its own values
+            feature_norm = LEGACY["feature_norm"] if feature_norm is None else feature_norm
+            action_prior = LEGACY["action_prior"] if action_prior is None else action_prior
+        config = getattr(env, "config", None) if _init_setup_model else None
+        self.feature_norm, self.action_prior = learner_defaults(feature_norm, action_prior, features_extractor, config)
+        if not custom_policy:
             policy_kwargs.setdefault("critic_key", "state" if centralised_critic else "local")
             policy_kwargs.setdefault("value_normalization", value_norm)
             policy_kwargs.setdefault("feature_norm", self.feature_norm)
             policy_kwargs.setdefault("action_prior", self.action_prior)
             if features_extractor != "flatten" or self.action_prior:
-                config = getattr(env, "config", None) if _init_setup_model else None
                 _layout_kwargs(policy_kwargs, extractor, features_extractor, self.action_prior, config)
         else:
             for name, value, default in (

@@ -299,8 +299,9 @@ class RunSpec:
         shaping presets, ``shaping_config`` (every :class:`~sb3_mprs.ShapingConfig` field of
         :meth:`shaping_config`) and ``centralised_critic``; for learned methods, ``algo_kwargs``: every
         argument a spec may set (``algo_overrides``) with :class:`~sb3_mprs.MPRSPPO`'s default, or SB3
-        ``PPO``'s where MPRSPPO passes it on, and the overrides applied.  BenchMARL's own defaults are
-        its package's and not resolved here (its version is in each run's ``done.json``).
+        ``PPO``'s where MPRSPPO passes it on, and the overrides applied; ``feature_norm`` and ``action_prior``
+        as :func:`~sb3_mprs.mprs_ppo.defaults.learner_defaults` resolves them for the run's world.  BenchMARL's
+        own defaults are its package's and not resolved here (its version is in each run's ``done.json``).
         """
         out: dict[str, Any] = {"search_config": dataclasses.asdict(self.search_config())}
         if self.method in PRESETS:
@@ -308,7 +309,12 @@ class RunSpec:
             out["shaping_config"] = dataclasses.asdict(shaping)
             out["centralised_critic"] = critic
         if self.method_info.kind is registry.LEARNED:
+            from sb3_mprs.mprs_ppo.defaults import learner_defaults  # loads the algorithm (torch), as the defaults do
+
             algo = {**_algo_defaults(), **self.algo_kwargs()}
+            algo["feature_norm"], algo["action_prior"] = learner_defaults(
+                algo["feature_norm"], algo["action_prior"], algo["features_extractor"], self.search_config()
+            )
             out["algo_kwargs"] = {k: v for k, v in algo.items() if not _is_legacy(k, v)}
         return out
 
