@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from sb3_mprs.shaping import PRESETS, ShapingConfig
     from sb3_mprs.vec_env import make_vec_env
 
-__version__ = "0.2.0.dev0"
+from sb3_mprs._version import __version__
 
 __all__ = [
     "MPRSPPO",

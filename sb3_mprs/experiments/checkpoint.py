@@ -189,10 +189,10 @@ def versions() -> dict[str, str]:
     import stable_baselines3
     import torch
 
-    import sb3_mprs
+    from sb3_mprs._version import __version__
 
     return {
-        "sb3_mprs": sb3_mprs.__version__,
+        "sb3_mprs": __version__,
         "stable_baselines3": stable_baselines3.__version__,
         "torch": torch.__version__,
         "numpy": np.__version__,

@@ -51,7 +51,7 @@ budget"); the measured run times are the ``compute:`` lines of the reports in ``
 FULL = Budget(budget=3_000_000, seeds=10, eval_points=50, eval_episodes=50)
 """Full budget: 3M agent-steps, 10 seeds as in the paper (which does not state its training length)."""
 PAPER = Budget(budget=5_000_000, seeds=10, eval_points=50, eval_episodes=50, final_eval_episodes=200)
-"""The paper-scale budget of issue 15: 5M agent-steps, 10 seeds, an evaluation every 100k agent-steps (2% of the
+"""The paper-scale budget: 5M agent-steps, 10 seeds, an evaluation every 100k agent-steps (2% of the
 budget) on 50 episodes and the final one on 200."""
 BUDGETS: dict[str, Budget] = {"quick": QUICK, "full": FULL, "paper": PAPER}
 """The budgets by name (``experiment(..., scale=name)``, ``sb3-mprs reproduce --full`` / ``--paper``)."""
