@@ -102,13 +102,16 @@ def test_onnx_holds_the_actor_alone_with_either_exporter(model: MPRSPPO, exporte
 
     actor = LocalActor.from_model(model)
     n_params = sum(p.numel() for p in actor.parameters())
+    n_state = sum(t.numel() for t in actor.state_dict().values())  # + its buffers (input statistics, prior)
+    n_critic = sum(p.numel() for n, p in model.policy.named_parameters() if "value" in n or "vf_" in n)
+    assert n_state - n_params < n_critic  # so a graph within [n_params, n_state] holds no critic weights
     legacy = export_actor(model, tmp_path / "legacy.onnx", "onnx", dynamo=False)  # the exporter without onnxscript
     local = np.random.default_rng(3).random((64, 123), dtype=np.float32)
     for path in (exported["onnx"], legacy):
         graph = onnx.load(str(path)).graph
         assert [i.name for i in graph.input] == ["local"] and [o.name for o in graph.output] == ["logits"]
         assert graph.input[0].type.tensor_type.shape.dim[0].dim_param  # a named, dynamic batch axis
-        assert sum(int(np.prod(t.dims)) for t in graph.initializer) == n_params  # no critic weights
+        assert n_params <= sum(int(np.prod(t.dims)) for t in graph.initializer) <= n_state  # no critic weights
         np.testing.assert_allclose(load_actor(path).logits(local), actor(th.from_numpy(local)).numpy(), atol=1e-5)
     assert set(th.jit.load(str(exported["torchscript"])).state_dict()) == set(actor.state_dict())
     # one self-contained file each (no external-data file, no temporary left behind)

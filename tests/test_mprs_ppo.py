@@ -14,6 +14,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from sb3_mprs import MPRSPPO, PRESETS, CentralisedCriticPolicy, ShapingConfig, make_vec_env
 from sb3_mprs.envs.state import StateLayout
+from sb3_mprs.mprs_ppo.defaults import LEGACY
 from sb3_mprs.shaping.fusion import dirichlet_mean, fused_potential, fusion_update, shaping_reward
 from sb3_mprs.shaping.potentials import compute_potentials
 
@@ -92,7 +93,8 @@ def test_decentralised_execution_state_never_changes_actions(critic_state):
 
 def test_none_preset_reproduces_plain_ppo():
     kwargs = dict(seed=3, **TINY, learning_rate=5e-4, ent_coef=0.01)
-    ours = MPRSPPO("MlpPolicy", tiny_env(seed=3), shaping="none", value_norm=False, **kwargs)  # PopArt off: plain PPO
+    # PopArt, the input statistics and the prior off: what MPRSPPO adds to SB3's PPO
+    ours = MPRSPPO("MlpPolicy", tiny_env(seed=3), shaping="none", value_norm=False, **LEGACY, **kwargs)
     ours.learn(96)
     plain = PPO(CentralisedCriticPolicy, tiny_env(seed=3), **kwargs)
     plain.learn(96)
