@@ -48,7 +48,9 @@ from __future__ import annotations
 
 import sys
 import traceback
+import warnings
 from collections.abc import Sequence
+from typing import Any
 
 from sb3_mprs.cli.commands import HANDLERS, TRAIN_LOCK, UsageError
 from sb3_mprs.cli.options import SUBCOMMANDS, Bench, Evaluate, Render, Reproduce, Train
@@ -77,6 +79,21 @@ def _fail(message: str, code: int, debug: bool) -> int:
     return code
 
 
+def _one_line_warnings() -> None:
+    """Show a :class:`~sb3_mprs.experiments.runner.folders.DamagedRunWarning` as one line on stderr."""
+    from sb3_mprs.experiments.runner.folders import DamagedRunWarning
+
+    show = warnings.showwarning
+
+    def showwarning(message: Any, category: type[Warning], *args: Any, **kwargs: Any) -> None:
+        if issubclass(category, DamagedRunWarning):
+            print(f"sb3-mprs: {message}", file=sys.stderr)
+        else:
+            show(message, category, *args, **kwargs)
+
+    warnings.showwarning = showwarning
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``sb3-mprs``.
 
@@ -91,6 +108,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     args, code = parse_args(argv)
     if code is not None:
         return code
+    with warnings.catch_warnings():  # restores warnings.showwarning on the way out
+        _one_line_warnings()
+        return _handle(args, argv, debug)
+
+
+def _handle(args: Any, argv: list[str], debug: bool) -> int:
+    """Run the subcommand's handler and turn every error into one line and an exit status (see :func:`main`)."""
     from sb3_mprs.experiments.model_file import ModelFileError
     from sb3_mprs.experiments.runner import ExperimentError
 

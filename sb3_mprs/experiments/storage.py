@@ -19,7 +19,15 @@ from typing import Any
 
 from sb3_mprs._files import atomic_write
 
-__all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_json", "atomic_write_text", "read_rows", "write_rows"]
+__all__ = [
+    "DamagedFileError",
+    "atomic_write",
+    "atomic_write_bytes",
+    "atomic_write_json",
+    "atomic_write_text",
+    "read_rows",
+    "write_rows",
+]
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
@@ -71,17 +79,54 @@ def write_rows(path: str | os.PathLike, rows: Sequence[Mapping[str, Any]], field
     return atomic_write_text(path, rows_to_csv(rows, fields))
 
 
+class DamagedFileError(ValueError):
+    """A file the package wrote cannot be read back as written (cut short, edited): the message names the
+    file, what is wrong and what to do.
+
+    :param path: the file
+    :param problem: what is wrong with it (``"row 5 is cut short ..."``)
+    :param todo: what to do about it
+    """
+
+    def __init__(self, path: str | os.PathLike, problem: str, todo: str = "delete the file or its run folder") -> None:
+        self.path = Path(path)
+        self.problem = problem
+        super().__init__(f"{self.path}: {problem}; {todo}")
+
+
 def read_rows(path: str | os.PathLike, types: Mapping[str, type]) -> list[dict[str, Any]]:
     """Read a CSV of :func:`write_rows` back, converting each column with ``types`` (empty cell -> ``None``).
 
     :param path: the CSV file, gzip-compressed if its name ends in ``.gz``
     :param types: column -> ``int``, ``float``, ``bool`` or ``str``; columns not listed stay strings
     :return: one dict per row
+    :raises DamagedFileError: a row has fewer or more cells than the header (a file cut mid-row, or
+        edited), or a cell does not parse as its column's type (the row is counted from 1 after the header)
     """
     opener = gzip.open if Path(path).suffix == ".gz" else open
+    rows: list[dict[str, Any]] = []
     with opener(path, "rt", newline="", encoding="utf-8") as fh:
-        reader = csv.DictReader(fh)
-        return [{k: _parse(v, types.get(k, str)) for k, v in row.items()} for row in reader]
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None:
+            raise DamagedFileError(path, "is empty (no header row)")
+        for n, cells in enumerate(reader, start=1):
+            if not cells:  # a blank line, which csv.DictReader skips too
+                continue
+            if len(cells) != len(header):
+                how = "cut short" if len(cells) < len(header) else "has extra cells"
+                raise DamagedFileError(
+                    path, f"row {n} {how} ({len(cells)} of {len(header)} cells: the file was truncated or edited?)"
+                )
+            row: dict[str, Any] = {}
+            for key, text in zip(header, cells, strict=True):
+                kind = types.get(key, str)
+                try:
+                    row[key] = _parse(text, kind)
+                except ValueError:
+                    raise DamagedFileError(path, f"row {n}, column {key}: {text!r} is not a {kind.__name__}") from None
+            rows.append(row)
+    return rows
 
 
 def _parse(text: str, kind: type) -> Any:

@@ -10,7 +10,9 @@ Layout under ``out_dir``::
                                   progress.csv while it trains), and TensorBoard events with tensorboard=True
     runs/<run_id>/model.zip       the trained model (learned methods; benchmarl/ for BenchMARL's), not in git
     runs/<run_id>/trajectory.json one evaluation episode's actions and metrics (trajectory.py), for Fig. 14
-    runs/<run_id>/done.json       the marker: written last; run time, versions, sha256 of results.csv
+    runs/<run_id>/done.json       the marker: written last; run time, versions, the row count of results.csv and
+                                  the sha256 of results.csv, spec.json and trajectory.json (folders.checksums)
+    runs/<run_id>.damaged-<time>/ a finished run whose files no longer matched its done.json, kept aside when redone
     <experiment>/results.csv      the rows of every run of the experiment
     <experiment>/experiment.json  the ExperimentSpec, its run ids, what was skipped and why
 
@@ -21,6 +23,14 @@ is compressed (:func:`~sb3_mprs.experiments.progress_log.compress`), then ``done
 last), then the whole folder is renamed to ``runs/<run_id>`` (one atomic
 ``rename``).  So ``runs/<run_id>/done.json`` exists exactly when the run finished, and a run killed
 at any point leaves only a ``.partial`` folder.  :func:`.run_experiment` skips every finished run.
+
+A run is finished when its ``done.json`` exists *and* the files it records match
+(:func:`~sb3_mprs.experiments.runner.folders.damage`; a ``done.json`` written before a checksum was recorded
+is checked on those it has).  A folder whose ``results.csv`` lost rows (a partial copy) or whose
+``spec.json`` was edited is damaged: it is reported in one line
+(:class:`~sb3_mprs.experiments.runner.folders.DamagedRunWarning`, naming the folder, the file and what is
+wrong), left out of every collection of rows and report, and redone by the next run of the experiment, which
+first renames it to ``runs/<run_id>.damaged-<time>`` (nothing is deleted).
 
 A learned run also writes checkpoints into its ``.partial`` folder as it trains
 (:mod:`~sb3_mprs.experiments.checkpoint`, every ``checkpoint_every`` agent-steps).  The next attempt
@@ -73,6 +83,7 @@ One module per job, their public names importable from here:
 from __future__ import annotations
 
 from sb3_mprs.experiments.runner.folders import (
+    DAMAGED_SUFFIX,
     FINAL,
     MARKER,
     PARTIAL_SUFFIX,
@@ -80,12 +91,17 @@ from sb3_mprs.experiments.runner.folders import (
     RESULT_TYPES,
     RESULTS,
     SPEC,
+    DamagedRunWarning,
     check_recorded_spec,
+    checksums,
+    damage,
+    finished_rows,
     is_finished,
     load_rows,
     lock_path,
     read_results,
     run_dir,
+    set_aside,
     spec_differences,
 )
 from sb3_mprs.experiments.runner.grid import BACKENDS, ExperimentError, ExperimentResult, run_experiment
@@ -95,6 +111,7 @@ from sb3_mprs.experiments.runner.run import EXECUTED, FINISHED, claim_and_run, e
 
 __all__ = [
     "BACKENDS",
+    "DAMAGED_SUFFIX",
     "EXECUTED",
     "FINAL",
     "FINISHED",
@@ -106,12 +123,16 @@ __all__ = [
     "RESULT_FIELDS",
     "RESULT_TYPES",
     "SPEC",
+    "DamagedRunWarning",
     "ExperimentError",
     "ExperimentResult",
     "check_recorded_spec",
+    "checksums",
     "claim_and_run",
     "collect",
+    "damage",
     "execute",
+    "finished_rows",
     "is_finished",
     "load_rows",
     "lock_path",
@@ -120,5 +141,6 @@ __all__ = [
     "run_dir",
     "run_experiment",
     "run_one",
+    "set_aside",
     "spec_differences",
 ]

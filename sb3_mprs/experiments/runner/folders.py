@@ -1,21 +1,28 @@
 """The run folders: the layout of ``out_dir`` (see :mod:`~sb3_mprs.experiments.runner`), the paths of a run, and
 the rows of the finished ones.
 
-A run is finished exactly when ``runs/<run_id>/done.json`` (:data:`MARKER`) exists; its rows are that folder's
-``results.csv`` (:data:`RESULT_FIELDS`).
+A run is finished exactly when ``runs/<run_id>/done.json`` (:data:`MARKER`) exists and the files it records
+(:data:`CHECKED`: the row count and sha256 of ``results.csv``, the sha256 of ``spec.json`` and ``trajectory.json``)
+match the folder (:func:`damage`); its rows are that folder's ``results.csv`` (:data:`RESULT_FIELDS`).  A folder
+whose marker exists but whose files do not match is *damaged*: reported in one line (:class:`DamagedRunWarning`)
+and taken as not finished, so ``reproduce`` redoes it (keeping the damaged folder aside, :func:`set_aside`) and
+no table reads its rows.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import time
+import warnings
 from pathlib import Path
 from typing import Any
 
 from sb3_mprs.experiments.lock import LOCK_SUFFIX
 from sb3_mprs.experiments.metrics import ROW_TYPES
 from sb3_mprs.experiments.spec import RunSpec
-from sb3_mprs.experiments.storage import read_rows
+from sb3_mprs.experiments.storage import DamagedFileError, read_rows
 
 RESULTS = "results.csv"
 """A run's rows (and, under ``<name>/``, an experiment's): one per evaluation point, then the final evaluation."""
@@ -35,6 +42,17 @@ SPEC = "spec.json"
 """A run's spec and what it resolved to (:meth:`.RunSpec.record`)."""
 PARTIAL_SUFFIX = ".partial"
 """Suffix of the folder a run works in (``runs/<run_id>.partial``) until it is renamed, finished."""
+DAMAGED_SUFFIX = ".damaged-"
+"""A damaged finished run is moved to ``runs/<run_id>.damaged-<UTC time>`` before it is redone (:func:`set_aside`)."""
+TRAJECTORY = "trajectory.json"
+"""A run's recorded evaluation episode (:mod:`~sb3_mprs.experiments.trajectory`)."""
+CHECKED: dict[str, str] = {RESULTS: "results_sha256", SPEC: "spec_sha256", TRAJECTORY: "trajectory_sha256"}
+"""The files of a run whose sha256 ``done.json`` records (file -> key; with ``n_rows``, the rows of
+``results.csv``).  A ``done.json`` written before a key existed is checked on the keys it has."""
+
+
+class DamagedRunWarning(UserWarning):
+    """A run folder has its marker but its files do not match what the marker records: it is not finished."""
 
 
 def run_dir(out_dir: str | os.PathLike, spec: RunSpec) -> Path:
@@ -79,9 +97,96 @@ def check_recorded_spec(directory: str | os.PathLike, spec: RunSpec) -> None:
         )
 
 
+def checksums(directory: str | os.PathLike) -> dict[str, Any]:
+    """What ``done.json`` records of a run's files: ``n_rows`` and one sha256 per file of :data:`CHECKED` present."""
+    directory = Path(directory)
+    record: dict[str, Any] = {}
+    for name, key in CHECKED.items():
+        path = directory / name
+        if path.is_file():
+            data = path.read_bytes()
+            record[key] = hashlib.sha256(data).hexdigest()
+            if name == RESULTS:
+                record["n_rows"] = _n_rows(data)
+    return record
+
+
+def _n_rows(data: bytes) -> int:
+    """Rows of a ``results.csv`` counted as :func:`checksums` counts them (a row cut mid-line counts as missing)."""
+    return data.count(b"\n") - 1
+
+
+def damage(directory: str | os.PathLike) -> str | None:
+    """What is wrong with a finished run folder: ``None`` when its files match its ``done.json`` (or it has none).
+
+    Checks the keys the marker has (:data:`CHECKED`, ``n_rows``); a marker written before a key existed is
+    checked on the others.
+
+    :return: ``"<file> <what is wrong>"``, e.g. ``"results.csv has 9 rows, done.json records 12 (cut short)"``
+    """
+    directory = Path(directory)
+    marker = directory / MARKER
+    if not marker.is_file():
+        return None
+    try:
+        recorded = json.loads(marker.read_bytes())
+    except (OSError, ValueError) as err:
+        return f"{MARKER} is not readable JSON ({err})"
+    if not isinstance(recorded, dict):
+        return f"{MARKER} is not a JSON object"
+    for name, key in CHECKED.items():
+        if key not in recorded and not (name == RESULTS and "n_rows" in recorded):
+            continue
+        path = directory / name
+        try:
+            data = path.read_bytes()
+        except OSError as err:
+            return f"{name} is missing or unreadable ({err.strerror or err}), {MARKER} records it"
+        if name == RESULTS and "n_rows" in recorded and _n_rows(data) != recorded["n_rows"]:
+            found = _n_rows(data)
+            how = "cut short" if found < recorded["n_rows"] else "rows added"
+            return f"{name} has {found} rows, {MARKER} records {recorded['n_rows']} ({how})"
+        if key in recorded and hashlib.sha256(data).hexdigest() != recorded[key]:
+            return f"{name} does not match the sha256 {MARKER} records (edited or damaged)"
+    return None
+
+
+def damaged_line(directory: str | os.PathLike, problem: str) -> str:
+    """The one line that reports a damaged run folder (see :class:`DamagedRunWarning`)."""
+    directory = Path(directory)
+    return (
+        f"damaged run {directory}: {problem}; not taken as finished (reproduce redoes it, keeping this folder "
+        f"as {directory.name}{DAMAGED_SUFFIX}<time>)"
+    )
+
+
+def set_aside(directory: str | os.PathLike) -> Path:
+    """Rename a damaged run folder to ``<run_id>.damaged-<UTC time>`` (nothing is deleted); return the new path."""
+    directory = Path(directory)
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    target = directory.with_name(f"{directory.name}{DAMAGED_SUFFIX}{stamp}")
+    n = 1
+    while target.exists():
+        n += 1
+        target = directory.with_name(f"{directory.name}{DAMAGED_SUFFIX}{stamp}-{n}")
+    os.rename(directory, target)
+    return target
+
+
 def is_finished(out_dir: str | os.PathLike, spec: RunSpec) -> bool:
-    """Whether the run's marker exists (the run completed and its results are whole)."""
-    return (run_dir(out_dir, spec) / MARKER).is_file()
+    """Whether the run's marker exists and its files match it (the run completed and its files are whole).
+
+    A damaged folder (:func:`damage`) is not finished: a :class:`DamagedRunWarning` reports it in one line
+    (issued from one place, so Python's default filter shows it once however many callers ask).
+    """
+    folder = run_dir(out_dir, spec)
+    if not (folder / MARKER).is_file():
+        return False
+    problem = damage(folder)
+    if problem is not None:
+        warnings.warn(damaged_line(folder, problem), DamagedRunWarning, stacklevel=1)
+        return False
+    return True
 
 
 def load_rows(out_dir: str | os.PathLike, spec: RunSpec) -> list[dict[str, Any]]:
@@ -92,5 +197,23 @@ def load_rows(out_dir: str | os.PathLike, spec: RunSpec) -> list[dict[str, Any]]
 
 
 def read_results(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """The rows of a ``results.csv`` (:data:`RESULT_TYPES`); a file written before :data:`FINAL` gets it empty."""
+    """The rows of a ``results.csv`` (:data:`RESULT_TYPES`); a file written before :data:`FINAL` gets it empty.
+
+    :raises ~sb3_mprs.experiments.storage.DamagedFileError: a row is cut short or a cell does not parse
+    """
     return [{**row, FINAL: row.get(FINAL)} for row in read_rows(path, RESULT_TYPES)]
+
+
+def finished_rows(out_dir: str | os.PathLike, spec: RunSpec) -> list[dict[str, Any]] | None:
+    """Rows of a finished run, or ``None`` (reported in one :class:`DamagedRunWarning` line) when they cannot be read.
+
+    What the collections of an experiment's rows use, so one damaged run does not stop the others.
+    """
+    if not is_finished(out_dir, spec):
+        return None
+    try:
+        return load_rows(out_dir, spec)
+    except DamagedFileError as err:
+        problem = f"{Path(err.path).name} {err.problem}"
+        warnings.warn(damaged_line(run_dir(out_dir, spec), problem), DamagedRunWarning, stacklevel=1)
+        return None

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_mprs.experiments import methods
-from sb3_mprs.experiments.runner.folders import RESULT_FIELDS, RESULTS, is_finished, load_rows
+from sb3_mprs.experiments.runner.folders import RESULT_FIELDS, RESULTS, finished_rows, is_finished
 from sb3_mprs.experiments.spec import ExperimentSpec, RunSpec
 from sb3_mprs.experiments.storage import atomic_write_json, write_rows
 
@@ -94,9 +94,11 @@ def collect(spec: ExperimentSpec, out_dir: str | os.PathLike) -> list[dict[str, 
 
 
 def read_experiment(spec: ExperimentSpec, out_dir: str | os.PathLike) -> list[dict[str, Any]]:
-    """Rows of the finished runs of ``spec`` under ``out_dir`` (unfinished runs are left out)."""
+    """Rows of the finished runs of ``spec`` under ``out_dir`` (unfinished runs are left out, and so are damaged
+    ones, each reported in one :class:`~sb3_mprs.experiments.runner.folders.DamagedRunWarning` line)."""
     rows: list[dict[str, Any]] = []
     for run in spec.runs():
-        if is_finished(out_dir, run):
-            rows.extend(load_rows(out_dir, run))
+        run_rows = finished_rows(out_dir, run)
+        if run_rows is not None:
+            rows.extend(run_rows)
     return rows

@@ -8,7 +8,6 @@ process of the pool or a Ray task calls.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -27,10 +26,13 @@ from sb3_mprs.experiments.runner.folders import (
     RESULTS,
     SPEC,
     check_recorded_spec,
+    checksums,
+    damage,
     is_finished,
     lock_path,
     read_results,
     run_dir,
+    set_aside,
     spec_differences,
 )
 from sb3_mprs.experiments.spec import RunSpec
@@ -145,7 +147,9 @@ def claim_and_run(
     holds a checkpoint of the run (the run resumes from it), else deleted first.  The training log is
     compressed (``progress.csv.gz``), the checkpoints are deleted, the results and then the marker are
     written there atomically and the folder is renamed
-    to ``runs/<run_id>`` in one step, then the lock is removed (see the module docs).
+    to ``runs/<run_id>`` in one step, then the lock is removed (see the module docs).  A ``runs/<run_id>``
+    whose files do not match its ``done.json`` (:func:`~sb3_mprs.experiments.runner.folders.damage`) is not
+    finished: it is renamed to ``runs/<run_id>.damaged-<time>`` (kept) and the run is redone.
 
     :param spec: the run
     :param out_dir: the experiment output folder
@@ -157,12 +161,14 @@ def claim_and_run(
     """
     out_dir = Path(out_dir)
     final = run_dir(out_dir, spec)
-    if (final / MARKER).is_file():
+    if (final / MARKER).is_file() and damage(final) is None:
         check_recorded_spec(final, spec)
         return FINISHED
     with RunLock(lock_path(out_dir, spec)) as lock:  # Claimed if a live runner holds it
-        if (final / MARKER).is_file():  # finished by another runner between the look and the claim
-            return FINISHED
+        if (final / MARKER).is_file():
+            if damage(final) is None:  # finished by another runner between the look and the claim
+                return FINISHED
+            set_aside(final)  # damaged (reported by is_finished): kept aside, and the run is redone
         staging = final.with_name(final.name + PARTIAL_SUFFIX)
         # left by a runner that died (its lock was stale) or by an older version: resumed or redone
         if staging.exists() and not _resumable(staging, spec):
@@ -178,7 +184,6 @@ def claim_and_run(
             checkpoint_every=checkpoint_every,
             keep_checkpoints=True,
         )
-        results = (staging / RESULTS).read_bytes()
         # before the checkpoints go: killed here, the next attempt resumes, and its log replaces this one
         progress_log.compress(staging)
         resumed_from = checkpoint.resumed_from(staging)
@@ -188,8 +193,7 @@ def claim_and_run(
             {
                 "run_id": spec.run_id,
                 "seconds": round(time.perf_counter() - start, 3),
-                "n_rows": results.count(b"\n") - 1,
-                "results_sha256": hashlib.sha256(results).hexdigest(),
+                **checksums(staging),  # n_rows and the sha256 of results.csv, spec.json, trajectory.json
                 "resumed_from": resumed_from,
                 "versions": checkpoint.versions(),
             },
