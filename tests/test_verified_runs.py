@@ -1,0 +1,183 @@
+"""Verified run folders: a run is finished only when its ``done.json`` matches its files.
+
+The files are damaged the way a crash or a partial copy damages them: the last rows of ``results.csv`` lost,
+a row cut mid-line, a ``spec.json`` edited by hand inside a finished run.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import warnings
+from pathlib import Path
+
+import pytest
+
+from sb3_mprs.experiments import experiment
+from sb3_mprs.experiments.runner import (
+    DAMAGED_SUFFIX,
+    MARKER,
+    RESULTS,
+    SPEC,
+    DamagedRunWarning,
+    collect,
+    damage,
+    finished_rows,
+    is_finished,
+    read_experiment,
+    read_results,
+    run_dir,
+    run_experiment,
+)
+from sb3_mprs.experiments.storage import DamagedFileError
+
+TINY = {
+    "methods": ("scanline",),
+    "seeds": 2,
+    "budget": 2048,
+    "eval_every": 1024,
+    "eval_episodes": 2,
+    "n_envs": 2,
+    "scenarios": ("2v3",),
+    "env_overrides": {"grid_size": 6},
+}
+"""Two heuristic runs on a tiny world (one row each): whole run folders without training."""
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory):
+    """An experiment of two finished runs, made once: (spec, out_dir, the rows of each run)."""
+    spec = experiment("table3", **TINY)
+    out = tmp_path_factory.mktemp("made")
+    result = run_experiment(spec, out, workers=0, progress=False)
+    by_run = {run.run_id: [r for r in result.rows if r["run_id"] == run.run_id] for run in spec.runs()}
+    assert all(len(rows) >= 1 for rows in by_run.values())
+    return spec, out, by_run
+
+
+@pytest.fixture
+def finished(made, tmp_path):
+    """A copy of :func:`made` under ``tmp_path``, for a test to damage."""
+    spec, out, by_run = made
+    shutil.copytree(out, tmp_path / "out")
+    return spec, tmp_path / "out", by_run
+
+
+def cut_last_rows(path: Path, n: int) -> None:
+    """Drop the last ``n`` whole rows (a copy that stopped at a line boundary)."""
+    lines = path.read_bytes().splitlines(keepends=True)
+    path.write_bytes(b"".join(lines[:-n]))
+
+
+def cut_mid_row(path: Path) -> None:
+    """Cut the file in the middle of its last row (a crash or a partial copy mid-write)."""
+    data = path.read_bytes()
+    last = data.rstrip(b"\n").rfind(b"\n") + 1
+    path.write_bytes(data[: last + (len(data) - last) // 3])
+
+
+def damaged_lines(record) -> list[str]:
+    return [str(w.message) for w in record if issubclass(w.category, DamagedRunWarning)]
+
+
+def test_a_new_marker_records_the_checksums_of_every_file_a_report_reads(finished):
+    spec, out, _ = finished
+    for run in spec.runs():
+        marker = json.loads((run_dir(out, run) / MARKER).read_text())
+        assert {"n_rows", "results_sha256", "spec_sha256", "trajectory_sha256"} <= set(marker)
+        assert damage(run_dir(out, run)) is None and is_finished(out, run)
+
+
+def test_an_older_marker_is_checked_on_what_it_records(finished):
+    spec, out, _ = finished
+    run = spec.runs()[0]
+    marker = run_dir(out, run) / MARKER
+    recorded = json.loads(marker.read_text())
+    for key in ("spec_sha256", "trajectory_sha256"):  # as done.json was written before them
+        del recorded[key]
+    marker.write_text(json.dumps(recorded))
+    (run_dir(out, run) / SPEC).write_text((run_dir(out, run) / SPEC).read_text() + "\n")  # not checked
+    assert is_finished(out, run)
+    marker.write_text("{}")  # nothing recorded: a marker only
+    assert is_finished(out, run)
+
+
+def test_results_that_lost_their_last_rows_are_reported_and_left_out_of_the_collection(finished):
+    spec, out, by_run = finished
+    damaged, whole = spec.runs()
+    folder = run_dir(out, damaged)
+    n = len(by_run[damaged.run_id])
+    cut_last_rows(folder / RESULTS, 1)
+    expected = (
+        f"damaged run {folder}: {RESULTS} has {n - 1} rows, {MARKER} records {n} (cut short); not taken as "
+        f"finished (reproduce redoes it, keeping this folder as {folder.name}{DAMAGED_SUFFIX}<time>)"
+    )
+    assert damage(folder) == f"{RESULTS} has {n - 1} rows, {MARKER} records {n} (cut short)"
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("default")
+        rows = collect(spec, out)  # what --report-only does
+    assert damaged_lines(record) == [expected]  # once, however many times the run is looked at
+    assert "\n" not in expected
+    assert rows == by_run[whole.run_id]  # the damaged run's rows are in no table
+    assert read_results(out / spec.name / RESULTS) == by_run[whole.run_id]
+    info = json.loads((out / spec.name / "experiment.json").read_text())
+    assert info["pending"] == [damaged.run_id]
+
+
+def test_a_row_cut_mid_line_names_the_file_and_the_row(finished):
+    spec, out, by_run = finished
+    damaged, whole = spec.runs()
+    path = run_dir(out, damaged) / RESULTS
+    cut_mid_row(path)
+    n = len(by_run[damaged.run_id])
+    with pytest.raises(DamagedFileError, match=rf"{path}: row {n} cut short \(\d+ of \d+ cells"):
+        read_results(path)
+    with pytest.warns(DamagedRunWarning, match=rf"{RESULTS} has {n - 1} rows, {MARKER} records {n} \(cut short\)"):
+        assert not is_finished(out, damaged)
+    # a marker that records no row count or checksum: the row that cannot be read is reported and skipped
+    (run_dir(out, damaged) / MARKER).write_text("{}")
+    with pytest.warns(DamagedRunWarning, match=rf"damaged run {run_dir(out, damaged)}: {RESULTS} row {n} cut short"):
+        assert finished_rows(out, damaged) is None
+    with pytest.warns(DamagedRunWarning):
+        assert read_experiment(spec, out) == by_run[whole.run_id]  # the other run is still collected
+
+
+def test_a_cell_that_does_not_parse_names_the_file_the_row_and_the_column(tmp_path):
+    path = tmp_path / RESULTS
+    path.write_text("timesteps,detection_rate\n0,0.5\n1024,0.x\n")
+    with pytest.raises(DamagedFileError, match=r"results.csv: row 2, column detection_rate: '0.x' is not a float"):
+        read_results(path)
+    path.write_text("")
+    with pytest.raises(DamagedFileError, match="is empty"):
+        read_results(path)
+
+
+def test_a_hand_edited_spec_is_set_aside_and_the_run_redone(finished):
+    spec, out, by_run = finished
+    damaged, whole = spec.runs()
+    folder = run_dir(out, damaged)
+    recorded = json.loads((folder / SPEC).read_text())
+    recorded["eval_episodes"] = 99
+    (folder / SPEC).write_text(json.dumps(recorded))
+    edited = (folder / SPEC).read_bytes()
+    with pytest.warns(DamagedRunWarning, match=f"{SPEC} does not match the sha256 {MARKER} records"):
+        result = run_experiment(spec, out, workers=0, progress=False)
+    assert result.executed == [damaged.run_id]  # the whole run is not redone
+    (aside,) = folder.parent.glob(f"{folder.name}{DAMAGED_SUFFIX}*")
+    assert (aside / SPEC).read_bytes() == edited  # nothing is lost
+    assert damage(folder) is None and is_finished(out, damaged)
+    assert result.rows == [*by_run[damaged.run_id], *by_run[whole.run_id]]  # the same rows again
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DamagedRunWarning)
+        assert collect(spec, out) == result.rows  # the folder set aside is no run of the experiment
+
+
+def test_the_cli_shows_a_damaged_run_in_one_line(capsys):
+    from sb3_mprs.cli import _one_line_warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        _one_line_warnings()
+        warnings.warn("damaged run runs/x: results.csv has 1 rows, done.json records 3 (cut short)", DamagedRunWarning)
+    err = capsys.readouterr().err
+    assert err == "sb3-mprs: damaged run runs/x: results.csv has 1 rows, done.json records 3 (cut short)\n"
