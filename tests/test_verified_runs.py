@@ -172,12 +172,14 @@ def test_a_hand_edited_spec_is_set_aside_and_the_run_redone(finished):
         assert collect(spec, out) == result.rows  # the folder set aside is no run of the experiment
 
 
+LINE = "damaged run runs/x: results.csv has 1 rows, done.json records 3 (cut short)"
+
+
 def test_the_cli_shows_a_damaged_run_in_one_line(capsys):
     from sb3_mprs.cli import _one_line_warnings
 
     with warnings.catch_warnings():
         warnings.simplefilter("default")
         _one_line_warnings()
-        warnings.warn("damaged run runs/x: results.csv has 1 rows, done.json records 3 (cut short)", DamagedRunWarning)
-    err = capsys.readouterr().err
-    assert err == "sb3-mprs: damaged run runs/x: results.csv has 1 rows, done.json records 3 (cut short)\n"
+        warnings.warn(LINE, DamagedRunWarning, stacklevel=1)
+    assert capsys.readouterr().err == f"sb3-mprs: {LINE}\n"
