@@ -811,6 +811,13 @@ def test_trajectory_mismatch_is_an_error_and_a_report_note(local_run, tmp_path):
         trajectory.config_of({**recorded, "config": {**recorded["config"], "old_field": 1}})
     trajectory.write(file, wrong)
     (run_dir(copy, seed0["scanline"]) / trajectory.TRAJECTORY).unlink()
+    # files the runs wrote so (the world changed since; a run from before trajectory.json), not damaged ones:
+    # their markers record them as they are
+    for run in (seed0["none"], seed0["scanline"]):
+        marker = run_dir(copy, run) / runner_mod.MARKER
+        recorded = json.loads(marker.read_text())
+        recorded.pop("trajectory_sha256")
+        marker.write_text(json.dumps({**recorded, **runner_mod.checksums(marker.parent)}))
     text = report_mod.write_report(spec, copy, tmp_path / "results").read_text()
     assert "- trajectories: MAPPO: its recorded episode no longer replays (the replay ended with n_found" in text
     assert "- trajectories: Scanline: its run has no trajectory.json" in text
