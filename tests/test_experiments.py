@@ -949,7 +949,7 @@ def test_collect_restores_the_whole_grid_after_a_subset_run(tmp_path):
     assert not any(runner_mod.is_finished(tmp_path, r) for r in bigger.runs() if r.seed == 2)
 
 
-def test_a_finished_run_whose_spec_json_differs_is_an_error(tmp_path):
+def test_a_finished_run_whose_spec_json_differs_is_an_error_or_redone(tmp_path):
     spec = RunSpec(
         method="scanline",
         scenario="2v3",
@@ -963,8 +963,18 @@ def test_a_finished_run_whose_spec_json_differs_is_an_error(tmp_path):
     recorded = run_dir(tmp_path, spec) / "spec.json"
     data = json.loads(recorded.read_text())
     recorded.write_text(json.dumps({**data, "eval_episodes": 5}))
+    # as another version of sb3_mprs would have made the folder: its done.json records that spec.json
+    marker = recorded.parent / runner_mod.MARKER
+    marker.write_text(json.dumps({**json.loads(marker.read_text()), **runner_mod.checksums(recorded.parent)}))
     with pytest.raises(ValueError, match=r"records another spec than this run's \(eval_episodes: 5 -> 1\)"):
         run_one(spec, tmp_path)
+    # edited by hand after the run (done.json records another spec.json): a damaged run, set aside and redone
+    recorded.write_text(json.dumps({**data, "eval_episodes": 3}))
+    with pytest.warns(runner_mod.DamagedRunWarning, match="spec.json does not match the sha256 done.json records"):
+        assert not runner_mod.is_finished(tmp_path, spec)
+    rows = run_one(spec, tmp_path)
+    assert json.loads(recorded.read_text()) == data and runner_mod.is_finished(tmp_path, spec)
+    assert rows == runner_mod.read_results(next(tmp_path.glob("runs/*.damaged-*")) / "results.csv")
 
 
 # ------------------------------------------------------------------------------ run ids follow the defaults
