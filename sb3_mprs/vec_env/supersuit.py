@@ -125,6 +125,10 @@ class PettingZooVecEnv(SlotVecEnv):
         """The env built by ``env_fn`` in this process (never stepped; the copies are clones of it)."""
         self.config = config
         """The :class:`~sb3_mprs.envs.SearchConfig` of the copies (``None`` for a generic env)."""
+        self.state_size: int | None = getattr(template, "state_size", None) if config is None else None
+        """Width of the global state at the front of ``obs["state"]`` (a foreign env's
+        :class:`~sb3_mprs.vec_env.centralise.CentralisedObservations`; ``None``: not known, or the search world,
+        whose :class:`~sb3_mprs.envs.state.StateLayout` knows it)."""
         markov = supersuit.pettingzoo_env_to_vec_env_v1(_FinalObsGuard(template))
         self.venv: ConcatVecEnv | ProcConcatVec = supersuit.concat_vec_envs_v1(
             markov, n_envs, num_cpus=num_cpus, base_class="gymnasium"
