@@ -488,7 +488,7 @@ def test_state_potentials_reject_bad_states(compiled, spoil, match) -> None:
 
 
 def test_sb3_mprs_numba_0_turns_the_callback_kernel_off(monkeypatch: pytest.MonkeyPatch) -> None:
-    from sb3_mprs.shaping.callback import _field_kernel
+    from sb3_mprs.shaping.fields import field_kernel as _field_kernel
 
     monkeypatch.setenv("SB3_MPRS_NUMBA", "0")
     assert _field_kernel() is None

@@ -183,12 +183,20 @@ class MPRSPPO(PPO):
             **kwargs,
         )
         # (on load, SB3 builds the model with the default preset before restoring the saved one)
-        needs_config = _init_setup_model and self.env is not None and self.shaping.enabled
+        needs_config = _init_setup_model and self.env is not None and self.shaping.enabled and self.shaping.fields
         if needs_config and getattr(self.env, "config", None) is None:
             raise ValueError(
-                "MPRSPPO with shaping needs the env from sb3_mprs.make_vec_env (it decodes the global "
-                "state with env.config); pass shaping='none' for other envs"
+                f"the search fields {list(self.shaping.fields)} read the search world's global "
+                f"state (an env from sb3_mprs.make_vec_env of a scenario or SearchConfig); on another env fuse "
+                f"potentials of your own, shaping=ShapingConfig(potentials=[Potential(name, fn), ...]), or pass "
+                f"shaping='none' (MAPPO)"
             )
+
+    def _setup_model(self) -> None:
+        """SB3's set-up; the policy is told that MPRSPPO trains it (a plain PPO training it warns)."""
+        super()._setup_model()
+        if isinstance(self.policy, CentralisedCriticPolicy):
+            self.policy.trained_by_mprs_ppo = True
 
     def _setup_learn(self, *args: Any, **kwargs: Any) -> tuple[int, BaseCallback]:
         """SB3's set-up, then the warm start once, on a fresh model with a planner (``warm_start``)."""
@@ -349,6 +357,7 @@ class MPRSPPO(PPO):
             gamma=self.gamma,
             layout=StateLayout.from_config(config) if config is not None else None,
             n_agents=int(getattr(self.env, "n_agents", 1)),
+            state_size=getattr(self.env, "state_size", None),
             cache=self._shaping_cache,
             verbose=self.verbose,
         )
@@ -436,8 +445,10 @@ class MPRSPPO(PPO):
         )
 
     def fusion_weights(self) -> dict[str, float]:
-        """Current fusion weights of the three fields (0 for a field not fused)."""
-        weights = dict.fromkeys(FIELDS, 0.0)
+        """Current fusion weights by potential name: the fused ones, and the three search fields (0 if not fused)
+        unless the model fuses user potentials only."""
+        searched = bool(self.shaping.fields) or not self.shaping.potentials
+        weights = dict.fromkeys(FIELDS, 0.0) if searched else {}
         for name, w in zip(self.fusion_state.fields, self.fusion_state.weights, strict=True):
             weights[name] = float(w)
         return weights

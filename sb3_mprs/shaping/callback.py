@@ -27,10 +27,8 @@ It knows nothing of :class:`~sb3_mprs.MPRSPPO`; the model reads the potentials b
 from __future__ import annotations
 
 import copy
-import os
 from collections import deque
 from dataclasses import dataclass, field
-from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -40,33 +38,18 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_mprs.envs.state import StateLayout
 from sb3_mprs.shaping import fusion
 from sb3_mprs.shaping.config import ShapingConfig
-from sb3_mprs.shaping.potentials import (
-    FIELDS,
-    check_belief_range,
-    compute_potentials,
-    potentials_of_sums,
-    sum_coefficient,
-)
+from sb3_mprs.shaping.fields import Potential, field_kernel, search_potentials, state_potentials
+
+__all__ = ["FusionShapingCallback", "FusionState", "PotentialCache", "state_potentials", "unnormalized"]
 
 SEARCH_METRICS = ("detection_rate", "global_return", "episode_length", "false_confirmations")
-
-
-def _field_kernel() -> ModuleType | None:
-    """The compiled field-distance kernel, or ``None`` (numba missing, or ``SB3_MPRS_NUMBA=0``)."""
-    if os.environ.get("SB3_MPRS_NUMBA", "1") == "0":
-        return None
-    try:
-        from sb3_mprs.shaping import _kernels
-    except ImportError:
-        return None
-    return _kernels
 
 
 @dataclass
 class FusionState:
     """Everything the adaptive fusion has learned; saved and loaded with the model.
 
-    :param fields: the fused fields, in order
+    :param fields: the names of the fused potentials, in order (``ShapingConfig.names``)
     :param alpha: Dirichlet parameters, one per field
     :param rollouts: rollouts collected so far (warm-up ones included)
     :param updates: rollouts whose correlations moved the weights (not those with every rho <= 0)
@@ -81,9 +64,9 @@ class FusionState:
 
     @classmethod
     def initial(cls, config: ShapingConfig) -> FusionState:
-        """The state before any rollout: ``alpha_init`` for every field of ``config``."""
-        n = len(config.fields)
-        return cls(fields=config.fields, alpha=np.full(n, float(config.alpha_init)), last_rho=np.zeros(n))
+        """The state before any rollout: ``alpha_init`` for every potential of ``config``."""
+        n = len(config.names)
+        return cls(fields=config.names, alpha=np.full(n, float(config.alpha_init)), last_rho=np.zeros(n))
 
     @property
     def weights(self) -> np.ndarray:
@@ -120,46 +103,6 @@ class PotentialCache:
         return self.fused if obs is self.obs else None
 
 
-def state_potentials(
-    states: np.ndarray, layout: StateLayout, shaping: ShapingConfig, kernel: ModuleType | None = None
-) -> np.ndarray:
-    """The three fields' potentials ``(B, 3)`` (:data:`~sb3_mprs.shaping.potentials.FIELDS` order) of state vectors.
-
-    :param states: ``(B, size)`` global states or ``(B, critic_size)`` critic states of ``layout`` (or one
-        state, returned with ``B = 1``)
-    :param layout: the env's state layout
-    :param shaping: the potentials' parameters (``c0``, ``steepness``, ``centre``, ``support_threshold``)
-    :param kernel: the compiled kernel module (:func:`_field_kernel`), which reads the states without
-        decoding them, bit-identically; ``None``: decode and :func:`~sb3_mprs.shaping.potentials.compute_potentials`
-    :raises ValueError: a state of another width, a UAV off the grid, beliefs outside ``[0, 1]`` or NaN
-    """
-    if kernel is None:
-        decoded = layout.decode(states)
-        return compute_potentials(
-            decoded.uav_positions,
-            decoded.beliefs,
-            c0=shaping.c0,
-            steepness=shaping.steepness,
-            centre=shaping.centre,
-            support_threshold=shaping.support_threshold,
-        )
-    states = layout.split(states)[0]  # checks the width
-    if states.ndim == 1:  # one state, as StateLayout.decode takes it
-        states = states[None]
-    if states.ndim != 2:
-        raise ValueError(f"states must be (B, {layout.size}) or ({layout.size},), got shape {states.shape}")
-    sums, no_cell, lo, hi = kernel.field_sums(
-        np.ascontiguousarray(states, dtype=np.float32),
-        layout.n_uavs,
-        layout.n_targets,
-        layout.grid_size,
-        float(shaping.support_threshold),
-        sum_coefficient(shaping.c0, shaping.steepness, layout.n_uavs),
-    )
-    check_belief_range(lo, hi)
-    return potentials_of_sums(sums, no_cell, steepness=shaping.steepness, centre=shaping.centre)
-
-
 def unnormalized(vec_normalize: Any, key: str, values: np.ndarray) -> np.ndarray:
     """Entry ``key`` of observations as the env made them, from what SB3's ``VecNormalize`` made of them.
 
@@ -181,16 +124,18 @@ class FusionShapingCallback(BaseCallback):
     :meth:`sb3_mprs.MPRSPPO.learn` builds it with the model's collaborators and installs it before the
     user's callbacks.  The model must hold ``state`` as its ``fusion_state`` (it saves it with itself).
 
-    :param shaping: the shaping configuration (fields, warm-up, scale, adaptation)
+    :param shaping: the shaping configuration (potentials, warm-up, scale, adaptation)
     :param state: the fusion state to adapt, in place (the model's ``fusion_state``)
     :param gamma: the discount of the shaping term (the model's ``gamma``)
-    :param layout: the env's state layout, to decode the global states (``None``: an env not built by
-        :func:`~sb3_mprs.make_vec_env`, accepted only without shaping)
-    :param n_agents: UAV slots per env copy (the VecEnv's ``n_agents``; one reward per copy is shaped)
+    :param layout: the search world's state layout (``None``: a foreign env, which may fuse only user
+        potentials, ``shaping.potentials``)
+    :param n_agents: agent slots per env copy (the VecEnv's ``n_agents``; one reward per copy is shaped)
+    :param state_size: a foreign env's global-state width at the front of ``obs["state"]`` (the VecEnv's
+        ``state_size``; ``None``: all of it); the search world's comes from ``layout``
     :param cache: the potentials of the current states from the previous ``learn()`` call (reused if
         they belong to the model's current observation)
     :param verbose: verbosity
-    :raises ValueError: shaping enabled without a ``layout``
+    :raises ValueError: search fields to fuse without a ``layout`` (an env that is not the search world)
     """
 
     def __init__(
@@ -200,23 +145,29 @@ class FusionShapingCallback(BaseCallback):
         gamma: float,
         layout: StateLayout | None = None,
         n_agents: int = 1,
+        state_size: int | None = None,
         cache: PotentialCache | None = None,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
-        if shaping.enabled and layout is None:
+        if shaping.enabled and shaping.fields and layout is None:
             raise ValueError(
-                "MPRSPPO shaping needs an env built by sb3_mprs.make_vec_env (it reads the SearchConfig "
-                "from env.config to decode the global state); use shaping='none' for other envs"
+                f"the search fields {list(shaping.fields)} read the search world's global state (an env from "
+                f"sb3_mprs.make_vec_env of a scenario or SearchConfig); for another env fuse potentials of your own, "
+                f"ShapingConfig(potentials=[Potential(name, fn), ...]), or pass shaping='none'"
             )
         self.shaping = shaping
         self.state = state
         self.gamma = float(gamma)
         self.n_agents = int(n_agents)
         self._layout = layout
+        self._state_size = state_size
         self._cache = cache
-        self._field_idx = np.array([FIELDS.index(f) for f in shaping.fields], dtype=np.int64)
-        self._kernel = _field_kernel() if shaping.enabled else None
+        self.potentials: tuple[Potential, ...] = ()
+        """The fused potentials, in the order of ``shaping.names``: the search fields, then the user's."""
+        if shaping.enabled:
+            fields = search_potentials(layout, shaping, field_kernel()) if layout is not None else ()
+            self.potentials = (*fields, *shaping.potentials)
         self._search_buffer: deque[dict[str, float]] = deque(maxlen=100)
         self._rollout_phi: list[np.ndarray] = []
         self._rollout_shaping: list[np.ndarray] = []
@@ -293,7 +244,7 @@ class FusionShapingCallback(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         self._active = self.shaping.enabled and self.state.warmup_done(self.shaping)
-        weights = self.state.weights.copy() if self._active else np.zeros(len(self.shaping.fields))
+        weights = self.state.weights.copy() if self._active else np.zeros(len(self.shaping.names))
         self._weights = fusion.check_weights(weights)  # fused in each step as phi @ weights
         self._rollout_phi = []
         self._rollout_shaping = []
@@ -302,10 +253,15 @@ class FusionShapingCallback(BaseCallback):
 
     # --------------------------------------------------------------- each step
     def _fields_of(self, states: np.ndarray) -> np.ndarray:
-        """Potentials ``(B, n_fields)`` of ``B`` global states (one per env copy)."""
-        if self._layout is None:  # __init__ rejects such an env whenever shaping is enabled
-            raise RuntimeError("FusionShapingCallback computes potentials only on an env from make_vec_env")
-        return state_potentials(states, self._layout, self.shaping, kernel=self._kernel)[:, self._field_idx]
+        """Potentials ``(B, n_potentials)`` of ``B`` states (one per env copy, ``obs["state"]`` rows).
+
+        Every potential gets the same global states: the rows without their agent-specific suffix.
+        """
+        if self._layout is not None:
+            states = self._layout.split(states)[0]
+        elif self._state_size is not None:
+            states = states[:, : self._state_size]
+        return np.stack([potential(states) for potential in self.potentials], axis=1)
 
     def _on_step(self) -> bool:
         infos = self.locals["infos"]
@@ -354,16 +310,16 @@ class FusionShapingCallback(BaseCallback):
             self.logger.record("shaping/active", float(self._active))
             self.logger.record("shaping/updates", self.state.updates)
             for name, w, a, r in zip(
-                self.shaping.fields, self.state.weights, self.state.alpha, self.state.last_rho, strict=True
+                self.shaping.names, self.state.weights, self.state.alpha, self.state.last_rho, strict=True
             ):
                 self.logger.record(f"shaping/weight_{name}", float(w))
                 self.logger.record(f"shaping/alpha_{name}", float(a))
-                if len(self.shaping.fields) > 1:  # one field: nothing to fuse, no correlation computed
+                if len(self.shaping.names) > 1:  # one field: nothing to fuse, no correlation computed
                     self.logger.record(f"shaping/rho_{name}", float(r))
         self.state.rollouts += 1
 
     def _update_weights(self) -> None:
-        if not (self.shaping.adaptive and self._active and len(self.shaping.fields) > 1 and self._rollout_phi):
+        if not (self.shaping.adaptive and self._active and len(self.shaping.names) > 1 and self._rollout_phi):
             return
         buffer: RolloutBuffer = self.locals["rollout_buffer"]  # collect_rollouts' own, its advantages computed
         phi = np.repeat(np.asarray(self._rollout_phi), self.n_agents, axis=1)  # (n_steps, n_envs, F)

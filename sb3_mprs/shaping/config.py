@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sb3_mprs._validation import check_bool, check_choice, check_int, check_real
+from sb3_mprs.shaping.fields import Potential
 from sb3_mprs.shaping.potentials import FIELDS
 
 ADVANTAGE_READINGS = ("shaped", "base")
@@ -20,10 +21,17 @@ class ShapingConfig:
     ``w = alpha / sum(alpha)`` (the mean of a Dirichlet), ``alpha_f += eta * rho_f`` after every
     rollout past the warm-up, ``rho`` the clipped, normalised Pearson correlations between each
     field's potential and the rollout advantages.
+
+    The fused set is the search world's fields named in ``fields`` followed by the user's ``potentials``
+    (:class:`~sb3_mprs.shaping.Potential`, any env), one rule for all.
     """
 
-    fields: tuple[str, ...] = FIELDS
-    """Potential fields to fuse, a subset of ``("edge", "pmax", "pcov")``; empty = no shaping."""
+    fields: tuple[str, ...] = None  # type: ignore[assignment]  # None: resolved in __post_init__
+    """The search world's potential fields to fuse, a subset of ``("edge", "pmax", "pcov")``; default: all three,
+    or none when ``potentials`` are given; empty with no ``potentials`` = no shaping."""
+    potentials: tuple[Potential, ...] = ()
+    """User potentials to fuse (:class:`~sb3_mprs.shaping.Potential`: a name and ``(B, S) -> (B,)`` over global
+    states), after ``fields``; the way to shape a foreign env."""
     warmup_rollouts: int = 40
     """Rollouts trained on the base reward only before shaping starts (paper: 40)."""
     adaptive: bool = True
@@ -48,12 +56,26 @@ class ShapingConfig:
     default, and how both readings are biased, is in the algorithm page's implementation details."""
 
     def __post_init__(self) -> None:
+        if isinstance(self.potentials, Potential):
+            raise TypeError("ShapingConfig.potentials must be a tuple of Potential objects, got one Potential")
+        object.__setattr__(self, "potentials", tuple(self.potentials))
+        for p in self.potentials:
+            if not isinstance(p, Potential):
+                raise TypeError(
+                    f"ShapingConfig.potentials must hold sb3_mprs.shaping.Potential objects (a name and a function "
+                    f"(B, S) -> (B,)), got {p!r}"
+                )
+        if self.fields is None:
+            object.__setattr__(self, "fields", () if self.potentials else FIELDS)
         if isinstance(self.fields, str):
             raise TypeError(f"ShapingConfig.fields must be a tuple of field names, got the string {self.fields!r}")
         object.__setattr__(self, "fields", tuple(self.fields))
         unknown = [f for f in self.fields if f not in FIELDS]
         if unknown or len(set(self.fields)) != len(self.fields):
             raise ValueError(f"ShapingConfig.fields must be distinct names from {FIELDS}, got {self.fields!r}")
+        names = self.names
+        if len(set(names)) != len(names):
+            raise ValueError(f"ShapingConfig: the fused potentials need distinct names, got {list(names)}")
         check_int("ShapingConfig.warmup_rollouts", self.warmup_rollouts, 0)
         check_bool("ShapingConfig.adaptive", self.adaptive)
         check_real("ShapingConfig.eta", self.eta, 0.0)
@@ -66,9 +88,28 @@ class ShapingConfig:
         check_choice("ShapingConfig.advantage", self.advantage, ADVANTAGE_READINGS)
 
     @property
+    def names(self) -> tuple[str, ...]:
+        """Names of the fused potentials, in order: ``fields``, then the ``potentials``' names."""
+        return (*self.fields, *(p.name for p in self.potentials))
+
+    @property
     def enabled(self) -> bool:
         """Whether any shaping reward is added."""
-        return bool(self.fields) and self.scale > 0.0
+        return bool(self.names) and self.scale > 0.0
+
+    def record(self) -> dict[str, Any]:
+        """The config as JSON-able fields (run specs hash it): every field but ``potentials``.
+
+        :raises ValueError: the config holds user potentials, functions that a run spec cannot record
+        """
+        if self.potentials:
+            raise ValueError(
+                f"a ShapingConfig with user potentials {[p.name for p in self.potentials]} cannot be recorded as "
+                f"JSON (a potential is a function); run it from Python with MPRSPPO(shaping=...)"
+            )
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "potentials"}
+        out["fields"] = list(self.fields)
+        return out
 
     def replace(self, **overrides: Any) -> ShapingConfig:
         """A validated copy with ``overrides`` applied."""

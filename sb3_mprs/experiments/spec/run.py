@@ -47,7 +47,7 @@ STD_WINDOW = 10
 RESOLVED = "resolved"
 """The key of :meth:`RunSpec.resolved` in a run's ``spec.json`` (:meth:`RunSpec.record`)."""
 
-_SHAPING_FIELDS = frozenset(f.name for f in dataclasses.fields(ShapingConfig))
+_SHAPING_FIELDS = frozenset(f.name for f in dataclasses.fields(ShapingConfig)) - {"potentials"}  # functions: not JSON
 _SEARCH_FIELDS = frozenset(f.name for f in dataclasses.fields(SearchConfig))
 LEGACY_ALGO_VALUES: dict[str, Any] = {
     "feature_norm": False,
@@ -306,7 +306,7 @@ class RunSpec:
         out: dict[str, Any] = {"search_config": dataclasses.asdict(self.search_config())}
         if self.method in PRESETS:
             shaping, critic = self.shaping_config()
-            out["shaping_config"] = dataclasses.asdict(shaping)
+            out["shaping_config"] = shaping.record()
             out["centralised_critic"] = critic
         if self.method_info.kind is registry.LEARNED:
             from sb3_mprs.mprs_ppo.defaults import learner_defaults  # loads the algorithm (torch), as the defaults do
