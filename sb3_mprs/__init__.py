@@ -17,8 +17,9 @@ if TYPE_CHECKING:
     from sb3_mprs.evaluation import evaluate
     from sb3_mprs.mprs_ppo import MPRSPPO
     from sb3_mprs.policies import CentralisedCriticPolicy
-    from sb3_mprs.shaping import PRESETS, ShapingConfig
-    from sb3_mprs.vec_env import make_vec_env
+    from sb3_mprs.shaping import PRESETS, Potential, ShapingConfig
+    from sb3_mprs.team_evaluation import TeamEvalCallback, evaluate_policy
+    from sb3_mprs.vec_env import make_vec_env, pettingzoo_to_vec_env
 
 from sb3_mprs._version import __version__
 
@@ -27,22 +28,30 @@ __all__ = [
     "PRESETS",
     "SCENARIOS",
     "CentralisedCriticPolicy",
+    "Potential",
     "SearchConfig",
     "ShapingConfig",
+    "TeamEvalCallback",
     "UAVSearchEnv",
     "__version__",
     "evaluate",
+    "evaluate_policy",
     "make_vec_env",
     "parallel_env",
+    "pettingzoo_to_vec_env",
 ]
 
 _LAZY = {
     "MPRSPPO": "sb3_mprs.mprs_ppo",
     "PRESETS": "sb3_mprs.shaping",
     "CentralisedCriticPolicy": "sb3_mprs.policies",
+    "Potential": "sb3_mprs.shaping",
     "ShapingConfig": "sb3_mprs.shaping",
+    "TeamEvalCallback": "sb3_mprs.team_evaluation",
     "evaluate": "sb3_mprs.evaluation",
+    "evaluate_policy": "sb3_mprs.team_evaluation",
     "make_vec_env": "sb3_mprs.vec_env",
+    "pettingzoo_to_vec_env": "sb3_mprs.vec_env",
 }
 """Public name -> the module that defines it, imported on first access."""
 

@@ -12,6 +12,7 @@ take inputs of different sizes).  The extractors themselves are in :mod:`sb3_mpr
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import gymnasium
@@ -200,7 +201,14 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
     :class:`~sb3_mprs.torch_layers.KeyFlattenExtractor`); the critic's is a ``KeyFlattenExtractor``
     of ``critic_key`` while the actor's is one of this package's, else the same class with the same
     keyword arguments.
+
+    Trained by another algorithm than :class:`~sb3_mprs.MPRSPPO` (SB3's ``PPO.load`` of an MPRSPPO zip, then
+    ``learn()``), it warns once, at its first update: the fusion shaping, the warm start and the updates of
+    the input statistics run in MPRSPPO only.
     """
+
+    trained_by_mprs_ppo: bool = False
+    """Set on its policy by :class:`~sb3_mprs.MPRSPPO` (not saved: each algorithm that builds the policy says)."""
 
     def __init__(
         self,
@@ -250,6 +258,19 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
         self.action_prior = float(beta)  # type: ignore[arg-type]
         self.prior_block = None if prior_block is None else tuple(prior_block)
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
+
+    def set_training_mode(self, mode: bool) -> None:
+        """SB3's ``set_training_mode``; the first switch to training outside MPRSPPO warns (class docstring)."""
+        if mode and not self.trained_by_mprs_ppo and not getattr(self, "_warned_trainer", False):
+            self._warned_trainer = True
+            warnings.warn(
+                "a CentralisedCriticPolicy is being trained by an algorithm other than sb3_mprs.MPRSPPO (e.g. SB3's "
+                "PPO.load of an MPRSPPO zip, then learn()): MPRSPPO's fusion shaping, warm start and input-statistics "
+                "updates (feature_norm) do not run. Load the zip with sb3_mprs.MPRSPPO.load to continue training it",
+                UserWarning,
+                stacklevel=2,
+            )
+        super().set_training_mode(mode)
 
     @property
     def _n_prior(self) -> int:

@@ -272,6 +272,15 @@ def test_shaping_and_algo_overrides_reach_only_the_sb3_runs():
     assert tuned["mprs"].shaping_config()[0].scale == 3
 
 
+def test_train_says_when_the_shaping_never_became_active(tmp_path, capsys):
+    argv = ["train", "--method", "mprs", *TINY_WORLD, "--budget", "512", "--n-envs", "2", "--algo", "n_steps=64"]
+    argv += ["batch_size=128", "--eval-every", "512", "--eval-episodes", "1", "--out-dir", str(tmp_path / "run")]
+    argv += ["--no-progress"]
+    assert main(argv) == 0
+    text = output(capsys)
+    assert "shaping never became active: the run ended after 2 rollouts, inside the warm-up of 40" in text
+
+
 def test_train_evaluate_render_at_a_tiny_budget(tmp_path, capsys):
     out = tmp_path / "run"
     argv = [
@@ -303,6 +312,7 @@ def test_train_evaluate_render_at_a_tiny_budget(tmp_path, capsys):
         assert (out / name).stat().st_size > 0, name
     text = output(capsys)
     assert "fusion weights" in text and "512 agent-steps, seed 0; 3 evaluation episodes:" in text  # the final one
+    assert "shaping never became active" not in text  # warmup_rollouts=1: the second rollout was shaped
     rows = read_rows(out / "results.csv", ROW_TYPES)
     assert [(r["timesteps"], r["n_episodes"]) for r in rows] == [(0, 1), (256, 1), (512, 1), (512, 3)]
     assert (

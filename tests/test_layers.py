@@ -18,7 +18,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "sb3_mprs"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("_arrays", "_files", "_lazy", "_validation", "_version"),
     ("envs",),
-    ("rollout", "evaluation", "vec_env", "batched_vec_env", "shaping"),
+    ("rollout", "evaluation", "vec_env", "batched_vec_env", "shaping", "team_evaluation"),
     ("torch_layers", "policies"),
     ("mprs_ppo", "deploy", "baselines"),
     ("experiments",),

@@ -379,13 +379,15 @@ def test_two_processes_raise_not_implemented_naming_the_attribute() -> None:
 def test_env_is_wrapped_and_render_mode(num_cpus: int) -> None:
     venv = pettingzoo_to_vec_env(lambda: TagWrapper(BufferEnv()), n_envs=2, num_cpus=num_cpus)
     assert venv.env_is_wrapped(TagWrapper) == [True] * 4
-    assert venv.env_is_wrapped(Monitor) == [False] * 4
+    with pytest.warns(UserWarning, match="count every slot of this VecEnv as an episode of its own"):
+        assert venv.env_is_wrapped(Monitor) == [False] * 4
     assert venv.env_is_wrapped(TagWrapper, indices=[1]) == [True]
     venv.close()
     for backend in ("batched", "supersuit") if num_cpus == 1 else ("supersuit",):
         venv = make_vec_env("2v3", n_envs=2, backend=backend, num_cpus=num_cpus, render_mode="rgb_array")
         assert venv.render_mode == "rgb_array" and venv.metadata["render_modes"] == ["human", "rgb_array"]
-        assert venv.env_is_wrapped(Monitor) == [False] * 4
+        with pytest.warns(UserWarning, match="count every slot of this VecEnv as an episode of its own"):
+            assert venv.env_is_wrapped(Monitor) == [False] * 4
         venv.close()
 
 

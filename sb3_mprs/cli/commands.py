@@ -79,8 +79,35 @@ def train(args: Train, argv: Sequence[str]) -> int:
             f"  fusion weights   edge {final['weight_edge']:.3f}, pmax {final['weight_pmax']:.3f}, "
             f"pcov {final['weight_pcov']:.3f}"
         )
+        note = shaping_note(spec, args.out_dir)
+        if note:
+            print(f"  {note}")
     print(f"wrote {args.out_dir}/ (model.zip, progress.csv, results.csv)")
     return 0
+
+
+def shaping_note(spec: Any, run_dir: Path) -> str | None:
+    """A line saying that the run's shaping never became active (it ended inside the warm-up), or ``None``.
+
+    Read from the run's ``progress.csv`` (SB3's logger: ``shaping/active`` after every rollout).
+    """
+    from sb3_mprs.experiments import progress_log
+
+    shaping, _ = spec.shaping_config()
+    if not shaping.enabled:
+        return None
+    try:
+        rows = progress_log.read_progress(run_dir)
+    except (FileNotFoundError, ValueError):
+        return None
+    active = [float(r["shaping/active"]) for r in rows if r.get("shaping/active") not in (None, "")]
+    if any(a > 0 for a in active):
+        return None
+    return (
+        f"shaping never became active: the run ended after {len(active)} rollouts, inside the warm-up of "
+        f"{shaping.warmup_rollouts} (warmup_rollouts); the fusion weights above are the initial ones and the "
+        f"run trained on the base reward only"
+    )
 
 
 def evaluate(args: Evaluate, argv: Sequence[str]) -> int:

@@ -68,6 +68,7 @@ class SlotVecEnv(VecEnv):
         self.env_render_mode = render_mode
         """The copies' render mode (what ``get_attr("render_mode")`` returns for every slot)."""
         self._closed = False
+        self._warned_per_slot = False  # env_is_wrapped(Monitor) warned that SB3 counts slot episodes
         self._seed_base: int | None = None
         self._was_reset = False
         self._t_start = time.time()
@@ -174,8 +175,23 @@ class SlotVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         """Per slot: whether the env copy is a ``wrapper_class`` or a wrapper chain holding one.
 
-        SB3's gymnasium ``Monitor`` is never in a PettingZoo chain.
+        SB3's gymnasium ``Monitor`` is never in a PettingZoo chain.  SB3's ``evaluate_policy`` (so
+        ``EvalCallback``) and ``VecMonitor`` ask whether the env is monitored before they count episodes per
+        slot; that question gets a one-time warning that they will report per-agent returns and count every
+        team episode ``n_agents`` times, and what gives team episodes (:mod:`sb3_mprs.team_evaluation`).
         """
+        from stable_baselines3.common.monitor import Monitor
+
+        if wrapper_class is Monitor and not self._warned_per_slot:
+            self._warned_per_slot = True
+            warnings.warn(
+                f"SB3's evaluate_policy, EvalCallback and VecMonitor count every slot of this VecEnv as an episode of "
+                f"its own: each agent's return, every team episode counted {self.n_agents} times. For team episodes "
+                f"use sb3_mprs.evaluate_policy and sb3_mprs.TeamEvalCallback (this VecEnv's info['episode'] records, "
+                f"which rollout/ep_rew_mean reads, are already one per team episode)",
+                UserWarning,
+                stacklevel=2,
+            )
         wrapped = _is_wrapped(self._wrapped_env(), wrapper_class)
         return [wrapped for _ in self._slots(indices)]
 
