@@ -7,7 +7,8 @@
 own fusion-shaping callback *first*, so a user callback's ``on_rollout_end`` sees this rollout's
 weight update and rollout count).  This script trains with a ``CallbackList`` of
 
-- ``EvalCallback`` on an eval VecEnv ``make_vec_env(config, n_envs=1)`` (one world copy = ``n_uavs``
+- :class:`sb3_mprs.TeamEvalCallback` (SB3's ``EvalCallback`` on team episodes) on an eval VecEnv
+  ``make_vec_env(config, n_envs=1)`` (one world copy = ``n_uavs``
   slots), writing ``eval/evaluations.npz`` and ``best/best_model.zip``;
 - ``CheckpointCallback``, one ``checkpoints/mprs_<agent-steps>_steps.zip`` every ``--checkpoint-every``;
 - ``FusionWeightsRecorder``, a small custom callback that reads ``model.fusion_weights()`` at every rollout
@@ -27,35 +28,24 @@ Units: SB3 counts ``num_timesteps`` in agent-steps (one step of one UAV slot), b
 ``save_freq`` count *calls*, one per step of the whole VecEnv (``num_envs = n_envs * n_uavs`` agent-steps),
 so the script divides the agent-step periods by ``num_envs``.
 
-What ``EvalCallback``'s ``eval/mean_reward`` means here (measured with SB3 2.9; see
-``stable_baselines3/common/evaluation.py``)
-----------------------------------------------------------------------------------------------------
-``EvalCallback`` calls ``evaluate_policy``, which treats every VecEnv *slot* as an environment:
+What SB3's ``EvalCallback`` would report here, and what ``TeamEvalCallback`` reports
+-----------------------------------------------------------------------------------
+SB3's ``EvalCallback`` calls ``evaluate_policy``, which treats every VecEnv *slot* as an environment: one
+"episode" is one UAV's own base return (``find_reward`` for its finds + the coverage reward of its cells; the
+fusion shaping is added to the *training* rewards by the callback, never by the env), and ``n_eval_episodes``
+is split over the slots, so ``n_eval_episodes = k * n_uavs`` plays **k** team episodes and ``mean_reward`` is
+their team return divided by ``n_uavs`` (the slot VecEnv warns once when SB3 asks).
+:class:`sb3_mprs.TeamEvalCallback` is the same callback on team episodes: ``n_eval_episodes`` team episodes,
+``eval/mean_reward`` their team return (``global_return``), the same as ``rollout/ep_rew_mean``'s records.
+Its episodes are the eval VecEnv's ongoing stream (a reset without a new seed continues each copy's
+generator), so every evaluation plays different episodes; this script re-seeds the eval env after each
+evaluation (``callback_after_eval=ReseedEvalEnv``) so all evaluations play the same ones.
 
-- it warns "Evaluation environment is not wrapped with a ``Monitor`` wrapper" (our VecEnv has no
-  ``Monitor``/``VecMonitor`` on purpose, see docs/env.md, "SuperSuit and SB3"), so it takes the non-Monitor path
-  and ignores our ``info["episode"]`` (the team return, on slot ``copy * n_uavs`` only).  That path is
-  the right one here (its Monitor path counts an episode only where ``info["episode"]`` is, which on
-  our env is one slot of each copy); ``EvalCallback(warn=False)`` silences the warning.  Wrapping the
-  eval env in SB3's ``VecMonitor`` gives the same per-slot numbers but overwrites our team record;
-- it sums each slot's rewards until that slot is done: one "episode" is **one UAV's own base return**
-  (``find_reward`` for its finds + the coverage reward of its cells; the fusion shaping is added to
-  the *training* rewards by the callback, never by the env), not the team's;
-- it splits ``n_eval_episodes`` over the slots (``(n + i) // num_envs`` for slot ``i``), and every slot
-  of a copy ends with the same team episode, so ``n_eval_episodes = k * n_uavs`` plays **k** team
-  episodes and ``mean_reward`` is their team return divided by ``n_uavs``.  Any other count mixes UAVs
-  of a partly counted episode;
-- its episodes are the eval VecEnv's ongoing stream (a reset without a new seed continues each copy's
-  generator), so every evaluation plays different episodes; this script re-seeds the eval env after
-  each evaluation (``callback_after_eval=ReseedEvalEnv``) so all evaluations play the same ones.
-
-So ``eval/mean_reward`` is a per-UAV return and ``rollout/ep_rew_mean`` (from our ``info["episode"]``)
-is a per-team return, about ``n_uavs`` times larger, in the same TensorBoard.  For numbers to report
-use :func:`sb3_mprs.evaluate`: team metrics (detection rate, global return, episode length, false
-confirmations) on episodes seeded ``seed, seed + 1, ...`` (comparable across models and runs) with
-bootstrap CIs.  The script checks the relation exactly: ``evaluate_policy`` with
-``n_eval_episodes = n_uavs`` on a fresh eval env seeded 10000, times ``n_uavs``, equals
-``evaluate(model, config, n_episodes=1, seed=10000)``'s global return.
+For numbers to report use :func:`sb3_mprs.evaluate`: team metrics (detection rate, global return, episode
+length, false confirmations) on episodes seeded ``seed, seed + 1, ...`` (comparable across models and runs)
+with bootstrap CIs.  The script checks the three against each other on episode 10000:
+:func:`sb3_mprs.evaluate_policy` with one team episode, SB3's ``evaluate_policy`` with ``n_uavs`` slot-episodes
+times ``n_uavs``, and ``evaluate(model, config, n_episodes=1, seed=10000)``'s global return are equal.
 
 Writes under ``--out-dir``: ``checkpoints/``, ``eval/evaluations.npz``, ``best/best_model.zip``,
 ``tb/MPRSPPO_1/events.out.tfevents.*``, ``model.zip`` (after the first run) and ``resumed.zip``.
@@ -71,11 +61,11 @@ from typing import Any
 import numpy as np
 import torch
 import tyro
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
-from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.evaluation import evaluate_policy as sb3_evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_mprs import MPRSPPO, ShapingConfig, evaluate, make_vec_env
+from sb3_mprs import MPRSPPO, ShapingConfig, TeamEvalCallback, evaluate, evaluate_policy, make_vec_env
 from sb3_mprs.envs import make_config
 
 EVAL_SEED = 10_000
@@ -100,9 +90,9 @@ class Args:
     warmup_rollouts: int = 8
     """rollouts on the base reward before the fusion shaping starts (the paper: 40)"""
     eval_every: int = 2_048
-    """agent-steps between EvalCallback evaluations"""
+    """agent-steps between TeamEvalCallback evaluations"""
     eval_episodes: int = 2
-    """team episodes per evaluation (EvalCallback gets n_eval_episodes = this * n_uavs slot-episodes)"""
+    """team episodes per evaluation (TeamEvalCallback's n_eval_episodes)"""
     checkpoint_every: int = 2_048
     """agent-steps between checkpoints (a multiple of the rollout keeps them at rollout ends)"""
     seed: int = 0
@@ -193,14 +183,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
 
     # ---------------------------------------------------------------- first run: a CallbackList
-    evaluator = EvalCallback(
+    evaluator = TeamEvalCallback(
         eval_env,
-        n_eval_episodes=args.eval_episodes * n_uavs,  # k team episodes (see the module docstring)
+        n_eval_episodes=args.eval_episodes,  # team episodes
         eval_freq=max(1, args.eval_every // env.num_envs),  # in calls, one per VecEnv step
         log_path=str(out / "eval"),
         best_model_save_path=str(out / "best"),
         callback_after_eval=ReseedEvalEnv(eval_env, EVAL_SEED),
-        warn=False,  # "not wrapped with a Monitor": expected, and the non-Monitor path is the right one
         verbose=0,
     )
     checkpoints = CheckpointCallback(
@@ -219,21 +208,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     npz = np.load(out / "eval" / "evaluations.npz")
     team = evaluate(model, config, n_episodes=args.eval_episodes, seed=EVAL_SEED)
     print(
-        f"\nEvalCallback: {len(npz['timesteps'])} evaluations at {npz['timesteps'].tolist()}; each "
-        f"{npz['results'].shape[1]} slot-episodes = {args.eval_episodes} team episodes x {n_uavs} UAVs"
+        f"\nTeamEvalCallback: {len(npz['timesteps'])} evaluations at {npz['timesteps'].tolist()}; each "
+        f"{npz['results'].shape[1]} team episodes"
     )
-    print(f"  eval/mean_reward (per UAV)       {evaluator.last_mean_reward:8.2f}")
-    print(f"  x n_uavs (team return)           {evaluator.last_mean_reward * n_uavs:8.2f}")
+    print(f"  eval/mean_reward (team return)   {evaluator.last_mean_reward:8.2f}")
     print(f"  sb3_mprs.evaluate global_return  {team.row('global_return')}   (seeds {EVAL_SEED}.., team)")
     print(f"  sb3_mprs.evaluate detection_rate {team.row('detection_rate')}")
-    check_env = make_vec_env(config, n_envs=1, seed=EVAL_SEED)
-    mean_reward, _ = evaluate_policy(model, check_env, n_eval_episodes=n_uavs, warn=False)
-    per_uav = float(mean_reward)  # type: ignore[arg-type]
-    check_env.close()
+    team_mean, _ = evaluate_policy(model, make_vec_env(config, n_envs=1, seed=EVAL_SEED), n_eval_episodes=1)
+    sb3_mean, _ = sb3_evaluate_policy(model, make_vec_env(config, n_envs=1, seed=EVAL_SEED), n_uavs, warn=False)
+    per_uav = float(sb3_mean)  # type: ignore[arg-type]
     one = evaluate(model, config, n_episodes=1, seed=EVAL_SEED).episodes[0]["global_return"]
     print(
-        f"  check, episode {EVAL_SEED}: evaluate_policy mean x {n_uavs} = {per_uav * n_uavs:.3f}, "
-        f"evaluate global_return = {one:.3f}"
+        f"  check, episode {EVAL_SEED}: sb3_mprs.evaluate_policy = {team_mean:.3f}, SB3's evaluate_policy mean "
+        f"x {n_uavs} = {per_uav * n_uavs:.3f}, evaluate global_return = {one:.3f}"
     )
 
     # ---------------------------------------------------------------- resume from the last checkpoint
@@ -291,7 +278,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "resumed_records": resumed_recorder.records,
         "eval_mean_reward": evaluator.last_mean_reward,
         "evaluate": team,
-        "check": (per_uav * n_uavs, float(one)),
+        "check": (per_uav * n_uavs, float(one), float(team_mean)),
         "tensorboard_runs": runs,
         "tensorboard_scalars": scalars,
     }

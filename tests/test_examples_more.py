@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from test_examples import load  # the examples are scripts, imported by path
@@ -144,13 +146,25 @@ def test_sb3_callbacks_example(tmp_path):
     assert [r["shaped"] for r in out["records"][:5]] == [False] * 4 + [True]
     assert len(out["resumed_records"]) == 16 and all(r["shaped"] for r in out["resumed_records"])  # no new warm-up
     assert MPRSPPO.load(tmp_path / "resumed.zip", device="cpu").fusion_state.rollouts == out["rollouts"]
-    # EvalCallback: one slot-episode per UAV per team episode; per-UAV mean x n_uavs = the team's return
+    # TeamEvalCallback: one entry per team episode; SB3's per-UAV mean x n_uavs = the team's return = ours
     evaluations = np.load(tmp_path / "eval" / "evaluations.npz")
-    assert evaluations["timesteps"].tolist() == [512, 1024, 1536, 2048] and evaluations["results"].shape == (4, 2)
+    assert evaluations["timesteps"].tolist() == [512, 1024, 1536, 2048] and evaluations["results"].shape == (4, 1)
     assert out["check"][0] == pytest.approx(out["check"][1], rel=1e-5, abs=1e-4)
+    assert out["check"][2] == pytest.approx(out["check"][1], rel=1e-5, abs=1e-4)
     assert (tmp_path / "best" / "best_model.zip").is_file()
     # TensorBoard: the resumed run continued the same run folder; every rollout logged the custom key
     assert out["tensorboard_runs"] == ["MPRSPPO_1"]
     scalars = out["tensorboard_scalars"]
     assert scalars["custom/fusion_entropy"] == 32 + 16 and scalars["eval/mean_reward"] == 4
     assert "rollout/ep_rew_mean" in scalars and "shaping/weight_pmax" in scalars
+
+
+def test_own_env_example(capsys):
+    pytest.importorskip("mpe2")
+    own_env = load("own_env")
+    results = own_env.main(["--timesteps", "3072", "--n-envs", "2", "--episodes", "4"])
+    assert set(results) == {"MAPPO", "MAPPO + own potentials", "random"}
+    assert all(np.isfinite(mean) and mean < 0 for mean, _ in results.values())  # simple_spread's returns are negative
+    printed = capsys.readouterr().out
+    weights = re.search(r"cover (\d\.\d\d), apart (\d\.\d\d)", printed)
+    assert weights is not None and float(weights[1]) + float(weights[2]) == pytest.approx(1.0, abs=0.011)
