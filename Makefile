@@ -43,23 +43,23 @@ demo: $(VENV)/.demo
 PYTEST_ARGS ?= -n auto --dist loadgroup --durations=20
 
 test: install install-benchmarl
-	$(PY) -m ruff check sb3_mprs tests examples benchmarks
-	$(PY) -m ruff format --check sb3_mprs tests examples benchmarks
-	$(PY) -m mypy sb3_mprs
+	$(PY) -m ruff check sb3_mprs tests examples benchmarks _sb3_mprs_launcher.py
+	$(PY) -m ruff format --check sb3_mprs tests examples benchmarks _sb3_mprs_launcher.py
+	$(PY) -m mypy sb3_mprs _sb3_mprs_launcher.py
 	OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(PY) -m pytest -q $(PYTEST_ARGS)
 
 # Part of `test` too: `ruff format sb3_mprs tests examples benchmarks` fixes what it reports.
 format-check: install
-	$(PY) -m ruff format --check sb3_mprs tests examples benchmarks
+	$(PY) -m ruff format --check sb3_mprs tests examples benchmarks _sb3_mprs_launcher.py
 
 lint: install
-	$(PY) -m ruff check sb3_mprs tests examples benchmarks
+	$(PY) -m ruff check sb3_mprs tests examples benchmarks _sb3_mprs_launcher.py
 
 doc: install
 	$(PY) -m sphinx -W --keep-going -b html docs docs/_build/html
 
 type: install
-	$(PY) -m mypy sb3_mprs
+	$(PY) -m mypy sb3_mprs _sb3_mprs_launcher.py
 
 bench: install
 	$(PY) benchmarks/env_throughput.py

@@ -10,8 +10,10 @@ import io
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -331,3 +333,15 @@ def test_a_second_train_into_a_busy_out_dir_is_refused(tmp_path, capsys):
     assert code == 2 and TRACEBACK not in err
     assert f"is being written by another sb3-mprs train (pid {os.getpid()}" in err
     assert not (tmp_path / "spec.json").exists()  # nothing touched
+
+
+@pytest.mark.parametrize("delay", [0.3, 1.0, 4.0])
+def test_a_ctrl_c_at_any_moment_is_one_line_and_130(tmp_path, delay):
+    """The installed command catches SIGINT from its first instant: during the imports, and after them."""
+    argv = [SB3_MPRS, "train", "--method", "none", "--scenario", "2v3", "--budget", "100000", "--no-progress"]
+    proc = subprocess.Popen(argv + ["--out-dir", str(tmp_path / "run")], stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and "sb3-mprs: interrupted" in err, err

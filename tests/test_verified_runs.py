@@ -183,3 +183,79 @@ def test_the_cli_shows_a_damaged_run_in_one_line(capsys):
         _one_line_warnings()
         warnings.warn(LINE, DamagedRunWarning, stacklevel=1)
     assert capsys.readouterr().err == f"sb3-mprs: {LINE}\n"
+
+
+@pytest.mark.parametrize(
+    ("content", "problem"),
+    [
+        (b"", "is empty"),
+        (b'{"spec": {"name": "table3", "seeds": [0, 1', "is cut short: it ends inside a JSON value after 42 bytes"),
+        (b'{"spec": {"name": "tab', "is cut short: it ends inside a JSON value after 22 bytes"),
+        (b'{"spec": nope}', "is not JSON: Expecting value at line 1, column 10"),
+        (b'{"a": "\xff"}', "is not UTF-8 text (byte 7)"),
+    ],
+)
+def test_a_damaged_json_file_names_itself_and_what_is_wrong(tmp_path, content, problem):
+    from sb3_mprs.experiments.storage import read_json
+
+    path = tmp_path / "experiment.json"
+    path.write_bytes(content)
+    with pytest.raises(DamagedFileError) as caught:
+        read_json(path, todo="do this")
+    assert str(caught.value) == f"{path}: {problem}; do this"
+
+
+def test_a_cut_experiment_json_is_reported_and_rewritten_not_a_reason_to_stop(finished):
+    spec, out, by_run = finished
+    info = out / spec.name / "experiment.json"
+    info.write_bytes(info.read_bytes()[: len(info.read_bytes()) // 2])
+    with pytest.warns(DamagedRunWarning, match=r"experiment.json: is cut short.*rewritten from the run folders"):
+        rows = collect(spec, out)
+    assert len(rows) == sum(len(r) for r in by_run.values())
+    assert json.loads(info.read_text())["pending"] == []  # rewritten whole
+
+
+def test_a_report_of_a_cut_experiment_json_is_still_built(finished, tmp_path):
+    from sb3_mprs.experiments.report import write_report
+
+    spec, out, _ = finished
+    info = out / spec.name / "experiment.json"
+    info.write_text('{"skipped": {')
+    with pytest.warns(DamagedRunWarning, match=r"experiment.json: is cut short"):
+        path = write_report(spec, out, tmp_path / "rep", trajectories=False)
+    assert "Scanline" in path.read_text()
+
+
+def test_a_damaged_trajectory_or_resume_record_names_the_file(tmp_path):
+    from sb3_mprs.experiments import checkpoint, trajectory
+
+    path = tmp_path / "trajectory.json"
+    path.write_text('{"format": 1, "actions": [[0, 1], [2')
+    with pytest.raises(DamagedFileError, match=r"trajectory.json: is cut short.*delete its folder and rerun"):
+        trajectory.read(path)
+    path.write_text("[1, 2]")
+    with pytest.raises(DamagedFileError, match=r"holds a JSON list, not a trajectory object"):
+        trajectory.read(path)
+    run = tmp_path / "run"
+    run.mkdir()
+    assert checkpoint.resumed_from(run) == []
+    (checkpoint.folder(run) / checkpoint.RESUMED).parent.mkdir(parents=True, exist_ok=True)
+    (checkpoint.folder(run) / checkpoint.RESUMED).write_text('[1024, "x"]')
+    with pytest.raises(DamagedFileError, match=r"is not a list of agent-step counts"):
+        checkpoint.resumed_from(run)
+
+
+def test_keep_damaged_leaves_a_damaged_run_as_it_is_and_out_of_the_rows(finished):
+    spec, out, by_run = finished
+    damaged_id, kept_id = list(by_run)
+    folder = out / "runs" / damaged_id
+    cut_mid_row(folder / RESULTS)
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    with pytest.warns(DamagedRunWarning):
+        result = run_experiment(spec, out, workers=0, progress=False, keep_damaged=True)
+    assert result.executed == [] and "damaged, kept as it is (--keep-damaged)" in result.skipped[damaged_id]
+    assert {r["run_id"] for r in result.rows} == {kept_id}
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before  # untouched
+    assert not list((out / "runs").glob(f"{damaged_id}{DAMAGED_SUFFIX}*"))
+    notes = json.loads((out / spec.name / "experiment.json").read_text())["skipped"]
+    assert damaged_id in notes

@@ -104,19 +104,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     :return: the exit status: 0 success, 1 a run failed, 2 a usage error (bad option, value or input
         file), 130 interrupted
     """
-    argv, debug = split_debug(list(sys.argv[1:] if argv is None else argv))
-    args, code = parse_args(argv)
-    if code is not None:
-        return code
-    with warnings.catch_warnings():  # restores warnings.showwarning on the way out
-        _one_line_warnings()
-        return _handle(args, argv, debug)
+    try:
+        argv, debug = split_debug(list(sys.argv[1:] if argv is None else argv))
+        args, code = parse_args(argv)
+        if code is not None:
+            return code
+        with warnings.catch_warnings():  # restores warnings.showwarning on the way out
+            _one_line_warnings()  # (imports the runner, torch with it: a Ctrl-C may come here too)
+            return _handle(args, argv, debug)
+    except KeyboardInterrupt:  # outside _handle's own: while parsing or importing
+        return _interrupted()
+
+
+def _interrupted() -> int:
+    print("sb3-mprs: interrupted (finished runs are kept; rerun to resume)", file=sys.stderr)
+    return 130
 
 
 def _handle(args: Any, argv: list[str], debug: bool) -> int:
     """Run the subcommand's handler and turn every error into one line and an exit status (see :func:`main`)."""
     from sb3_mprs.experiments.model_file import ModelFileError
     from sb3_mprs.experiments.runner import ExperimentError
+    from sb3_mprs.experiments.storage import DamagedFileError
 
     try:
         return HANDLERS[type(args)](args, argv)
@@ -130,8 +139,9 @@ def _handle(args: Any, argv: list[str], debug: bool) -> int:
         print(f"sb3-mprs: {err}", file=sys.stderr)  # one line per failed run
         return 1
     except KeyboardInterrupt:
-        print("sb3-mprs: interrupted (finished runs are kept; rerun to resume)", file=sys.stderr)
-        return 130
+        return _interrupted()
+    except DamagedFileError as err:  # a file the package wrote, damaged: its message names it and what to do
+        return _fail(str(err), 1, debug)
     except OSError as err:
         where = f" ({err.filename})" if getattr(err, "filename", None) else ""
         return _fail(f"{err.strerror or err}{where}: check the path and its permissions", 1, debug)

@@ -155,7 +155,7 @@ def reproduce(args: Reproduce, argv: Sequence[str]) -> int:
 
     spec = args.experiment_spec()
     if args.report_only:
-        rows = collect(spec, args.out_dir)
+        rows = collect(spec, args.out_dir, keep_damaged=args.keep_damaged)
         print(f"{spec.name}: {len(rows)} row(s) from the finished runs in {args.out_dir / spec.name / 'results.csv'}")
     else:
         result = run_experiment(
@@ -169,6 +169,7 @@ def reproduce(args: Reproduce, argv: Sequence[str]) -> int:
             wait=args.wait,
             on_wait=lambda line: print(f"sb3-mprs: {line}", file=sys.stderr),
             checkpoint_every=args.checkpoint_every,
+            keep_damaged=args.keep_damaged,
         )
         others = f"{len(result.by_others)} by another runner, " if result.by_others else ""
         rest = len(spec.runs()) - len(result.executed) - len(result.by_others) - len(result.pending)

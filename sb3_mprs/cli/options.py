@@ -355,6 +355,8 @@ class Reproduce(OverrideOptions):
     """agent-steps between checkpoints of a learned run (a killed run resumes from the last); None: budget / 20"""
     wait: bool = True
     """after its own runs, wait for the runs that other runners on --out-dir hold (--no-wait: list them, exit 0)"""
+    keep_damaged: bool = False
+    """leave a finished run whose files do not match its done.json as it is (reported, skipped, out of the tables); default: set it aside and redo it"""  # noqa: E501
 
     @_checks
     def __post_init__(self) -> None:

@@ -169,10 +169,15 @@ def latest(directory: str | os.PathLike) -> Checkpoint | None:
 
 def resumed_from(directory: str | os.PathLike) -> list[int]:
     """The agent-steps each attempt of the run in ``directory`` resumed from, in order (``[]``: never resumed)."""
-    import json
+    from sb3_mprs.experiments.storage import DamagedFileError, read_json
 
     path = folder(directory) / RESUMED
-    return [int(t) for t in json.loads(path.read_text())] if path.is_file() else []
+    if not path.is_file():
+        return []
+    data = read_json(path, todo="delete it (the run then reads as never resumed)")
+    if not isinstance(data, list) or not all(isinstance(t, int) and not isinstance(t, bool) for t in data):
+        raise DamagedFileError(path, f"is not a list of agent-step counts: {data!r}", "delete it")
+    return list(data)
 
 
 def clear(directory: str | os.PathLike) -> None:

@@ -25,6 +25,7 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_json",
     "atomic_write_text",
+    "read_json",
     "read_rows",
     "write_rows",
 ]
@@ -127,6 +128,31 @@ def read_rows(path: str | os.PathLike, types: Mapping[str, type]) -> list[dict[s
                     raise DamagedFileError(path, f"row {n}, column {key}: {text!r} is not a {kind.__name__}") from None
             rows.append(row)
     return rows
+
+
+def read_json(path: str | os.PathLike, todo: str = "delete the file or its run folder") -> Any:
+    """A JSON file the package wrote, read back; a damaged one is a :class:`DamagedFileError` naming what is wrong.
+
+    :param path: the file
+    :param todo: what the error tells the reader to do
+    :raises DamagedFileError: the file is empty, cut short (it ends inside a JSON value), not JSON, or not UTF-8
+    :raises OSError: the file cannot be read
+    """
+    data = Path(path).read_bytes()
+    if not data.strip():
+        raise DamagedFileError(path, "is empty", todo)
+    try:
+        return json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise DamagedFileError(path, f"is not UTF-8 text (byte {err.start})", todo) from None
+    except json.JSONDecodeError as err:
+        text = err.doc.strip()
+        # the package writes objects and lists: one that does not close was cut short (a crash, a partial copy)
+        if err.pos >= len(text) or (text[:1] in "{[" and text[-1:] not in "}]"):
+            problem = f"is cut short: it ends inside a JSON value after {len(data)} bytes"
+        else:
+            problem = f"is not JSON: {err.msg} at line {err.lineno}, column {err.colno}"
+        raise DamagedFileError(path, problem, todo) from None
 
 
 def _parse(text: str, kind: type) -> Any:

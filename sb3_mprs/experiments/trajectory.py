@@ -29,7 +29,7 @@ import numpy as np
 
 from sb3_mprs._validation import check_int
 from sb3_mprs.envs.config import SearchConfig
-from sb3_mprs.experiments.storage import atomic_write_text
+from sb3_mprs.experiments.storage import DamagedFileError, atomic_write_text, read_json
 from sb3_mprs.rollout import record_episode
 
 TRAJECTORY = "trajectory.json"
@@ -91,7 +91,9 @@ def write(path: str | os.PathLike, trajectory: dict[str, Any]) -> Path:
 
 def read(path: str | os.PathLike) -> dict[str, Any]:
     """Read a trajectory file back (``ValueError`` naming the file if its layout is not :data:`FORMAT`)."""
-    data = json.loads(Path(path).read_text())
+    data = read_json(path, todo="rerun the run it belongs to (delete its folder and rerun reproduce)")
+    if not isinstance(data, dict):
+        raise DamagedFileError(path, f"holds a JSON {type(data).__name__}, not a trajectory object")
     missing = [k for k in ("format", "episode_seed", "config", "actions", "metrics") if k not in data]
     if missing or data["format"] != FORMAT:
         raise ValueError(

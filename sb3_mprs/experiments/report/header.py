@@ -13,6 +13,7 @@ from sb3_mprs._version import __version__
 from sb3_mprs.experiments.methods import display_name
 from sb3_mprs.experiments.report.paper import PAPER
 from sb3_mprs.experiments.runner import MARKER, is_finished, run_dir
+from sb3_mprs.experiments.runner.resume import experiment_notes
 from sb3_mprs.experiments.spec import ExperimentSpec, RunSpec
 
 
@@ -98,7 +99,7 @@ def header_lines(spec: ExperimentSpec, out_dir: Path, command: str | None) -> li
     runs = {r.run_id: r for r in spec.runs()}
     unfinished = {rid for rid, r in runs.items() if not is_finished(out_dir, r)}
     info = out_dir / spec.name / "experiment.json"
-    data = json.loads(info.read_text()) if info.is_file() else {}
+    data = experiment_notes(info)
     skipped = data.get("skipped", {})
     failed = data.get("failed", {})
     for note in sorted({note for rid, note in skipped.items() if rid in unfinished}):

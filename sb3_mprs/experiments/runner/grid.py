@@ -79,6 +79,7 @@ def run_experiment(
     wait: bool = True,
     on_wait: Callable[[str], None] | None = None,
     checkpoint_every: int | None = None,
+    keep_damaged: bool = False,
 ) -> ExperimentResult:
     """Run every run of ``spec`` that has not finished, then collect the rows of all of them.
 
@@ -105,11 +106,14 @@ def run_experiment(
     :param checkpoint_every: agent-steps between a learned run's checkpoints, from which a killed run
         resumes (``None``: a twentieth of its budget rounded up to a multiple of its ``eval_every``;
         ``0``: none)
+    :param keep_damaged: leave a damaged finished run as it is, skipped and out of the rows (``False``: redo it,
+        its folder set aside as ``runs/<run_id>.damaged-<time>``)
     :return: an :class:`ExperimentResult`
     """
     check_choice("backend", backend, BACKENDS)
     workers = int(check_int("workers", (os.cpu_count() or 1) if workers is None else workers, 0) or 0)
     check_bool("wait", wait)
+    check_bool("keep_damaged", keep_damaged)
     check_int("checkpoint_every", checkpoint_every, 0, allow_none=True)
     if backend == "ray":
         import_ray()  # fail before any work
@@ -119,7 +123,7 @@ def run_experiment(
         raise ValueError(f"address is for the Ray backend, got address={address!r} with backend={backend!r}")
     out_dir = Path(out_dir).resolve()  # workers (Ray's especially) may not share this process's cwd
     out_dir.mkdir(parents=True, exist_ok=True)
-    phases, skipped = plan(spec, out_dir)
+    phases, skipped = plan(spec, out_dir, keep_damaged)
     total = sum(len(p) for p in phases)
     executed: list[str] = []
     by_others: list[str] = []

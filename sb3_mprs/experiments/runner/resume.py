@@ -5,21 +5,34 @@
 
 from __future__ import annotations
 
-import json
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from sb3_mprs.experiments import methods
-from sb3_mprs.experiments.runner.folders import RESULT_FIELDS, RESULTS, finished_rows, is_finished
+from sb3_mprs.experiments.runner.folders import (
+    MARKER,
+    RESULT_FIELDS,
+    RESULTS,
+    DamagedRunWarning,
+    damage,
+    finished_rows,
+    is_finished,
+    run_dir,
+)
 from sb3_mprs.experiments.spec import ExperimentSpec, RunSpec
-from sb3_mprs.experiments.storage import atomic_write_json, write_rows
+from sb3_mprs.experiments.storage import DamagedFileError, atomic_write_json, read_json, write_rows
 
 
-def plan(spec: ExperimentSpec, out_dir: Path) -> tuple[list[list[RunSpec]], dict[str, str]]:
-    """Phases of runs still to do (training runs, then cooperation runs), and the runs skipped with why."""
+def plan(spec: ExperimentSpec, out_dir: Path, keep_damaged: bool = False) -> tuple[list[list[RunSpec]], dict[str, str]]:
+    """Phases of runs still to do (training runs, then cooperation runs), and the runs skipped with why.
+
+    :param keep_damaged: a damaged finished run (:func:`~sb3_mprs.experiments.runner.folders.damage`) is skipped
+        and left as it is (``False``: it is redone, its folder set aside)
+    """
     skipped: dict[str, str] = {}
     first: dict[str, RunSpec] = {}
     second: dict[str, RunSpec] = {}
@@ -31,6 +44,12 @@ def plan(spec: ExperimentSpec, out_dir: Path) -> tuple[list[list[RunSpec]], dict
         reason = unavailable[kind]
         if reason is not None:
             skipped[run.run_id] = f"{run.method}: {reason}"
+            continue
+        folder = run_dir(out_dir, run)
+        broken = damage(folder) if keep_damaged and (folder / MARKER).is_file() else None
+        if broken is not None:
+            is_finished(out_dir, run)  # reports it, in the one line every damaged run gets
+            skipped[run.run_id] = f"{run.run_id}: damaged, kept as it is (--keep-damaged): {broken}"
             continue
         if run.cooperative is not None:
             source = run.training_spec()
@@ -68,7 +87,7 @@ def write_experiment(
     )
 
 
-def collect(spec: ExperimentSpec, out_dir: str | os.PathLike) -> list[dict[str, Any]]:
+def collect(spec: ExperimentSpec, out_dir: str | os.PathLike, keep_damaged: bool = False) -> list[dict[str, Any]]:
     """Rewrite ``<out_dir>/<name>/results.csv`` and ``experiment.json`` from the runs of ``spec`` finished so far.
 
     Trains nothing. What ``sb3-mprs reproduce --report-only`` does before its report, so the
@@ -82,15 +101,31 @@ def collect(spec: ExperimentSpec, out_dir: str | os.PathLike) -> list[dict[str, 
     :return: the rows of the finished runs
     """
     out_dir = Path(out_dir).resolve()
-    _, skipped = plan(spec, out_dir)
+    _, skipped = plan(spec, out_dir, keep_damaged)
     info = out_dir / spec.name / "experiment.json"
-    previous = json.loads(info.read_text()) if info.is_file() else {}
+    previous = experiment_notes(info)
     unfinished = [run.run_id for run in spec.runs() if not is_finished(out_dir, run)]
     failed = {k: v for k, v in previous.get("failed", {}).items() if k in unfinished and k not in skipped}
     pending = [k for k in unfinished if k not in skipped and k not in failed]
     rows = read_experiment(spec, out_dir)
     write_experiment(spec, out_dir, rows, {k: v for k, v in skipped.items() if k in unfinished}, failed, pending)
     return rows
+
+
+def experiment_notes(info: Path) -> dict[str, Any]:
+    """``<name>/experiment.json`` as a dict, or ``{}`` when it is missing or damaged (one warning line).
+
+    The file is a summary that every ``reproduce`` rewrites from the run folders; a damaged one loses only the
+    notes of the runs that failed last time, so it is reported and replaced, never a reason to stop.
+    """
+    if not info.is_file():
+        return {}
+    try:
+        data = read_json(info, todo="it is rewritten from the run folders by the next reproduce")
+    except DamagedFileError as err:
+        warnings.warn(str(err), DamagedRunWarning, stacklevel=2)
+        return {}
+    return data if isinstance(data, dict) else {}
 
 
 def read_experiment(spec: ExperimentSpec, out_dir: str | os.PathLike) -> list[dict[str, Any]]:
