@@ -183,3 +183,22 @@ def test_foreign_env_options_are_refused_for_the_search_world() -> None:
 def test_not_a_parallel_env() -> None:
     with pytest.raises(TypeError, match=r"must be a PettingZoo ParallelEnv, got dict"):
         make_vec_env(lambda: {}, n_envs=1)
+
+
+def test_an_env_with_its_own_local_and_state_keeps_them() -> None:
+    """Flattening a {"local", "state"} observation would hand the actor the global state: it is kept as it is."""
+    from sb3_mprs import UAVSearchEnv
+    from sb3_mprs.envs import make_config
+
+    config = make_config("2v3", grid_size=6, critic_state="agent_id")
+    foreign = make_vec_env(lambda: UAVSearchEnv(config), n_envs=2, seed=0)
+    native = make_vec_env(config, n_envs=2, seed=0)
+    assert foreign.observation_space == native.observation_space
+    obs_f, obs_n = foreign.reset(), native.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        for key in ("local", "state"):
+            np.testing.assert_array_equal(obs_f[key], obs_n[key])
+        actions = rng.integers(5, size=4)
+        (obs_f, rew_f, *_), (obs_n, rew_n, *_) = foreign.step(actions), native.step(actions)
+        np.testing.assert_allclose(rew_f, rew_n)

@@ -12,7 +12,9 @@ train MAPPO on it:
   and ``agent_indicator_v0``, whose functions this module calls);
 - ``"state"``: ``env.state()`` (``state="env"``, or ``"auto"`` when the env has a ``state_space``), else the
   agents' ``"local"`` observations concatenated in ``possible_agents`` order (``state="concat"``); with
-  ``agent_id=True`` the agent's one-hot is appended, so a shared critic can tell the agents apart;
+  ``agent_id=True`` the agent's one-hot is appended, so a shared critic can tell the agents apart.  An env
+  whose agents already observe a ``Dict`` with ``"local"`` and ``"state"`` (``Box`` entries, the search
+  world's layout) keeps its own (``state="auto"``): flattening it would hand the actor the global state;
 - actions: every agent's action space must be of one kind; ``Discrete`` spaces of different sizes are
   padded to the largest (an action an agent does not have means its action 0) and ``Box`` spaces to the
   largest shape (the extra entries are dropped), as SuperSuit's ``pad_action_space_v0``.
@@ -27,7 +29,7 @@ zero reward and ``done=False`` until the last agent is done (SuperSuit's ``black
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -77,20 +79,30 @@ class CentralisedObservations(BaseParallelWrapper):
                 f"raises NotImplementedError); use state='concat' (the agents' observations concatenated) or 'auto'"
             )
         self.state_source = "env" if state == "env" or (state == "auto" and has_state) else "concat"
-        """Where ``obs["state"]`` comes from: ``"env"`` (``env.state()``) or ``"concat"``."""
+        """Where ``obs["state"]`` comes from: ``"env"`` (``env.state()``), ``"concat"``, or ``"own"`` (the env's
+        own ``obs["state"]``)."""
         self._raw_obs_spaces = {a: env.observation_space(a) for a in agents}
         self._raw_act_spaces = {a: env.action_space(a) for a in agents}
+        self._own_layout = state == "auto" and all(_has_own_layout(space) for space in self._raw_obs_spaces.values())
+        if self._own_layout:  # the env gives {"local", "state"} itself: keep both entries
+            self._raw_obs_spaces = {a: cast(spaces.Dict, sp)["local"] for a, sp in self._raw_obs_spaces.items()}
+            self.state_source = "own"
         self._local_space, self._pad_space = _local_space(self._raw_obs_spaces)
         self._act_space = _action_space(self._raw_act_spaces)
         n = len(agents)
-        if self.state_source == "env":
+        if self.state_source == "own":
+            own = cast(spaces.Dict, env.observation_space(agents[0]))["state"]
+            self.state_size = int(spaces.flatdim(own))
+        elif self.state_source == "env":
             state_space = env.state_space  # type: ignore[attr-defined]
             self.state_size = int(spaces.flatdim(state_space))
         else:
             self.state_size = n * int(np.prod(self._local_space.shape))
         """Width of the global state at the front of ``obs["state"]`` (the agent one-hot follows it)."""
         width = self.state_size + (n if self.agent_id else 0)
-        state_box = spaces.Box(-np.inf, np.inf, (width,), np.float32)
+        state_box: spaces.Box = spaces.Box(-np.inf, np.inf, (width,), np.float32)
+        if self.state_source == "own" and not self.agent_id:  # the env's own bounds
+            state_box = cast(spaces.Box, cast(spaces.Dict, env.observation_space(agents[0]))["state"])
         self._obs_space = spaces.Dict({"local": self._local_space, "state": state_box})
         self._one_hot = np.eye(n, dtype=np.float32)
         self._departed: set[str] = set()
@@ -148,7 +160,7 @@ class CentralisedObservations(BaseParallelWrapper):
         if agent in self._departed or agent not in obs:
             return np.zeros(self._local_space.shape, dtype=self._local_space.dtype)
         raw_space = self._raw_obs_spaces[agent]
-        value = obs[agent]
+        value = obs[agent]["local"] if self._own_layout else obs[agent]
         if not isinstance(raw_space, spaces.Box):
             value = spaces.flatten(raw_space, value)
         value = np.asarray(value, dtype=self._local_space.dtype)
@@ -161,7 +173,10 @@ class CentralisedObservations(BaseParallelWrapper):
 
     def _observe(self, obs: dict) -> dict[str, dict[str, np.ndarray]]:
         local = {a: self._local(a, obs) for a in self.possible_agents}
-        if self.state_source == "env":
+        if self.state_source == "own":  # each present agent keeps its own; a departed one gets the first's
+            present = next(a for a in self.possible_agents if a in obs)
+            state = np.asarray(obs[present]["state"], dtype=np.float32).ravel()
+        elif self.state_source == "env":
             raw_state = self.env.state()
             state = np.asarray(spaces.flatten(self.env.state_space, raw_state), dtype=np.float32)  # type: ignore[attr-defined]
         else:
@@ -172,7 +187,9 @@ class CentralisedObservations(BaseParallelWrapper):
             )
         out = {}
         for i, agent in enumerate(self.possible_agents):
-            agent_state = np.concatenate([state, self._one_hot[i]]) if self.agent_id else state.copy()
+            own = self.state_source == "own" and agent in obs  # the env's own, possibly agent-specific, state
+            base = np.asarray(obs[agent]["state"], dtype=np.float32).ravel() if own else state
+            agent_state = np.concatenate([base, self._one_hot[i]]) if self.agent_id else base.copy()
             out[agent] = {"local": local[agent], "state": agent_state}
         return out
 
@@ -225,6 +242,13 @@ def _has_state(env: ParallelEnv) -> bool:
     if getattr(env, "state_space", None) is None:
         return False
     return type(env.unwrapped).state is not ParallelEnv.state
+
+
+def _has_own_layout(space: spaces.Space) -> bool:
+    """Whether an observation space is already a ``Dict`` with ``Box`` entries ``"local"`` and ``"state"``."""
+    if not isinstance(space, spaces.Dict) or set(space.spaces) != {"local", "state"}:
+        return False
+    return all(isinstance(space[key], spaces.Box) for key in ("local", "state"))
 
 
 def _flat_box(space: spaces.Space) -> spaces.Box:
