@@ -1019,8 +1019,10 @@ def test_resolved_records_every_field_of_the_world_the_shaping_and_the_algorithm
     resolved = spec.resolved()
     assert set(resolved["search_config"]) == {f.name for f in dataclasses.fields(SearchConfig)}
     assert resolved["search_config"] == dataclasses.asdict(spec.search_config())
-    # every field but the user potentials (functions, which no run spec can hold: they are not JSON)
-    assert set(resolved["shaping_config"]) == {f.name for f in dataclasses.fields(ShapingConfig)} - {"potentials"}
+    # every field but the user potentials (functions, which no run spec can hold: they are not JSON) and the
+    # fields added since run ids were published, at their defaults (so the ids of older runs stay)
+    later = {"potentials", "correlate"}
+    assert set(resolved["shaping_config"]) == {f.name for f in dataclasses.fields(ShapingConfig)} - later
     assert resolved["shaping_config"]["warmup_rollouts"] == 3
     assert resolved["centralised_critic"] is True
     algo = resolved["algo_kwargs"]

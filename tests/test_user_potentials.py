@@ -130,3 +130,37 @@ def test_user_potentials_are_saved_and_loaded_with_the_model(tmp_path) -> None:
     assert loaded.shaping.names == ("x",) and loaded.fusion_state.rollouts == 2
     loaded.learn(75, reset_num_timesteps=False)
     assert loaded.fusion_state.rollouts == 3
+
+
+def test_correlate_shaping_term_reads_each_fields_own_term() -> None:
+    """The correlations read phi_f(s_t) ("potential", the paper's) or gamma phi_f(s_t+1) - phi_f(s_t)."""
+    from sb3_mprs.shaping import fusion
+
+    def second_entry(states: np.ndarray) -> np.ndarray:
+        return np.tanh(states[:, 3])
+
+    rhos = {}
+    for correlate in ("potential", "shaping_term"):
+        recorder = Recorder(make_vec_env(SPREAD, n_envs=2, seed=0))
+        shaping = ShapingConfig(
+            potentials=(Potential("x", first_entry), Potential("y", second_entry)),
+            warmup_rollouts=0,
+            advantage="shaped",  # the buffer's own advantages, which it still holds after learn()
+            correlate=correlate,
+        )
+        model = MPRSPPO("MultiInputPolicy", recorder, shaping=shaping, n_steps=20, batch_size=60, n_epochs=1, seed=0)
+        model.learn(120)  # one rollout, no episode ends
+        states = np.stack([o["state"][::3] for o in recorder.obs[:21]])
+        phi = np.stack([np.tanh(states[..., 2]), np.tanh(states[..., 3])], axis=-1)  # (21, copies, 2)
+        signal = phi[:-1] if correlate == "potential" else model.gamma * phi[1:] - phi[:-1]
+        # after the PPO update the buffer holds its arrays env-major (SB3's swap_and_flatten): pair them so
+        signal = np.repeat(signal, 3, axis=1).swapaxes(0, 1).reshape(-1, 2)
+        advantages = model.rollout_buffer.advantages.reshape(-1)
+        expected = [fusion.pearson(signal[:, f], advantages) for f in range(2)]
+        np.testing.assert_allclose(model.fusion_state.last_rho, expected, rtol=1e-4, atol=1e-6)
+        rhos[correlate] = model.fusion_state.last_rho
+    assert not np.allclose(rhos["potential"], rhos["shaping_term"])
+    assert ShapingConfig(correlate="shaping_term").record()["correlate"] == "shaping_term"
+    assert "correlate" not in ShapingConfig().record()  # the default is not recorded: run ids unchanged
+    with pytest.raises(ValueError, match=r"ShapingConfig.correlate must be one of"):
+        ShapingConfig(correlate="advantage")

@@ -274,15 +274,16 @@ class FusionShapingCallback(BaseCallback):
         new_obs, dones = self.locals["new_obs"], self.locals["dones"]
         phi_next = self._fields_of(self._raw_states(new_obs))  # next states (reset states for finished copies)
         fused_next = phi_next @ self._weights  # fusion.fused_potential, with the weights checked at rollout start
-        fused_target = fused_next  # potential of s' in the shaping term
+        phi_target = phi_next  # each field's potential of s' in the shaping term
         done = np.flatnonzero(dones[::n])
         if done.size:
-            fused_target = fused_next.copy()
+            phi_target = phi_next.copy()
             truncated = np.array([infos[c * n].get("TimeLimit.truncated", False) for c in done], dtype=bool)
-            fused_target[done[~truncated]] = 0.0  # true termination: phi(terminal) = 0
+            phi_target[done[~truncated]] = 0.0  # true termination: phi(terminal) = 0
             if truncated.any():  # truncation: s' is the terminal observation, not a terminal state
                 finals = np.stack([infos[c * n]["terminal_observation"]["state"] for c in done[truncated]])
-                fused_target[done[truncated]] = self._fields_of(self._raw_terminal_states(finals)) @ self._weights
+                phi_target[done[truncated]] = self._fields_of(self._raw_terminal_states(finals))
+        fused_target = phi_target @ self._weights
         # F = k (gamma Phi(s') - Phi(s)) on fused potentials: Phi(s) is the one cached when s was reached
         term = fusion.shaping_reward(
             self._fused, fused_target, weights=None, gamma=self.gamma, scale=self.shaping.scale
@@ -293,7 +294,10 @@ class FusionShapingCallback(BaseCallback):
         rewards = self.locals["rewards"]
         rewards += np.repeat(term.astype(rewards.dtype), n)
         self._fused = fused_next
-        self._rollout_phi.append(self._phi)
+        if self.shaping.correlate == "potential":  # the paper's: phi_f(s_t) against A_t
+            self._rollout_phi.append(self._phi)
+        else:  # each field's own shaping term gamma phi_f(s') - phi_f(s) against A_t
+            self._rollout_phi.append(self.gamma * phi_target - self._phi)
         self._rollout_shaping.append(term)
         self._phi = phi_next
         return True

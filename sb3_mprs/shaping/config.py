@@ -11,6 +11,11 @@ from sb3_mprs.shaping.fields import Potential
 from sb3_mprs.shaping.potentials import FIELDS
 
 ADVANTAGE_READINGS = ("shaped", "base")
+CORRELATES = ("potential", "shaping_term")
+
+_RECORDED_IF_SET: dict[str, Any] = {"correlate": "potential"}
+"""Fields added after run ids were first published, with their defaults: :meth:`ShapingConfig.record` lists one
+only when it differs from its default, so every run id made before it existed stays the same."""
 
 
 @dataclass(frozen=True)
@@ -54,6 +59,10 @@ class ShapingConfig:
     """Advantages the correlation reads: ``"base"`` (GAE of the base reward with the same critic) or
     ``"shaped"`` (the advantages PPO trains on, the paper's literal reading).  Why ``"base"`` is the
     default, and how both readings are biased, is in the algorithm page's implementation details."""
+    correlate: str = "potential"
+    """What each field's correlation with the advantages reads: ``"potential"``, ``phi_f(s_t)`` (the paper's), or
+    ``"shaping_term"``, the field's own term ``gamma * phi_f(s_{t+1}) - phi_f(s_t)`` (this package's variant: for
+    an accurate critic a state's potential is uncorrelated with its advantage in expectation, the term need not be)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.potentials, Potential):
@@ -86,6 +95,7 @@ class ShapingConfig:
         check_real("ShapingConfig.centre", self.centre)
         check_real("ShapingConfig.support_threshold", self.support_threshold, 0.0, 1.0, low_open=True)
         check_choice("ShapingConfig.advantage", self.advantage, ADVANTAGE_READINGS)
+        check_choice("ShapingConfig.correlate", self.correlate, CORRELATES)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -98,7 +108,8 @@ class ShapingConfig:
         return bool(self.names) and self.scale > 0.0
 
     def record(self) -> dict[str, Any]:
-        """The config as JSON-able fields (run specs hash it): every field but ``potentials``.
+        """The config as JSON-able fields (run specs hash it): every field but ``potentials``, and a field added
+        since run ids were published only when it is not at its default (:data:`_RECORDED_IF_SET`).
 
         :raises ValueError: the config holds user potentials, functions that a run spec cannot record
         """
@@ -109,6 +120,9 @@ class ShapingConfig:
             )
         out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "potentials"}
         out["fields"] = list(self.fields)
+        for name, default in _RECORDED_IF_SET.items():
+            if out[name] == default:
+                del out[name]
         return out
 
     def replace(self, **overrides: Any) -> ShapingConfig:
