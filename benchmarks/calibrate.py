@@ -137,8 +137,8 @@ def team_policy(team: str, config: SearchConfig, seed: int) -> Any:
     """The heuristic team ``team`` (one of :data:`TEAMS`) for ``config``."""
     if team == "random":
         return RandomPolicy(config, seed=seed)
-    if team == "scanline":
-        return ScanlinePolicy(config)
+    if team == "scanline":  # the sweep the calibration was fitted with (results/calibration/), before the rings
+        return ScanlinePolicy(config, pattern="rows")
     if team == "greedy":
         return GreedyBeliefPolicy(config)
     if team.startswith("mixed_"):

@@ -20,7 +20,13 @@ from sb3_mprs.envs.kinematics import ACTION_TURNS, N_ACTIONS, N_HEADINGS, TURN_T
 from sb3_mprs.envs.state import LocalLayout
 from sb3_mprs.rollout import attach_env
 
-POLICIES = {"scanline": ScanlinePolicy, "greedy": GreedyBeliefPolicy, "random": RandomPolicy, "oracle": OraclePolicy}
+POLICIES = {
+    "scanline": ScanlinePolicy,
+    "scanline-rows": lambda cfg, seed=None: ScanlinePolicy(cfg, seed, pattern="rows"),
+    "greedy": GreedyBeliefPolicy,
+    "random": RandomPolicy,
+    "oracle": OraclePolicy,
+}
 """The oracle is handed the env after each reset (``attach_env``, as ``run_episode`` does); the others ignore it."""
 WORLDS = {
     "2v3": make_config("2v3", max_steps=80),
@@ -135,8 +141,8 @@ SWEEP_WORLDS = [(15, 4), (15, 2), (15, 6), (15, 1), (3, 1), (3, 2), (7, 3), (8, 
 
 
 @pytest.mark.parametrize(("g", "n"), SWEEP_WORLDS)
-def test_scanline_covers_its_strip_within_the_lane_bound(g, n):
-    """Each UAV alone sees every cell of its strip within ``d + 5 + P - 1`` steps, then repeats its lap.
+def test_scanline_rows_cover_their_strip_within_the_lane_bound(g, n):
+    """The legacy rows sweep: each UAV alone sees every cell of its strip within ``d + 5 + P - 1`` steps, then repeats its lap.
 
     Bound, per UAV with strip rows ``lo..hi`` (width ``w``) on a ``G x G`` map, starting ``d`` rows
     from its strip (any heading):
@@ -150,7 +156,7 @@ def test_scanline_covers_its_strip_within_the_lane_bound(g, n):
       flying back along the strip: at most ``G - 1`` steps plus a 5-step turn-round, ``P <= w*G + G + 4``.
     """
     cfg = make_config(grid_size=g, n_uavs=n, n_targets=1)
-    policy = ScanlinePolicy(cfg)
+    policy = ScanlinePolicy(cfg, pattern="rows")
     lo, hi = strip_bounds(n, g).T
     w = hi - lo + 1
     no_overhead = (w % 2 == 0) | ((g % 2 == 0) & (w >= 2))
@@ -188,14 +194,14 @@ def test_scanline_covers_its_strip_within_the_lane_bound(g, n):
     assert set().union(*strip_cells) == {(x, y) for x in range(g) for y in range(g)}
 
 
-def test_scanline_covers_empty_map_in_env():
-    """Through the env's own observations: a target that is never confirmed, and env.trajectories."""
+def test_scanline_rows_cover_empty_map_in_env():
+    """The legacy rows sweep through the env's own observations: a target that is never confirmed, and env.trajectories."""
     # eta_exist = 1 and a moving target: the spread belief never reaches 1, so nothing is confirmed;
     # a slow target on a 16-cell-wide map rarely escapes before the sweep ends
     cfg = make_config(
         "4v6", grid_size=16, n_targets=1, eta_exist=1.0, target_speed=1.0, motion="uniform", max_steps=200
     )
-    policy = ScanlinePolicy(cfg)
+    policy = ScanlinePolicy(cfg, pattern="rows")
     lo, hi = strip_bounds(cfg.n_uavs, cfg.grid_size).T
     lap = (hi - lo + 1) * cfg.grid_size  # even widths: no overhead
     env = parallel_env(cfg)
@@ -284,7 +290,8 @@ def test_greedy_falls_back_to_the_sweep_on_an_empty_map():
     rng = np.random.default_rng(0)
     pos, heading = rng.integers(0, 15, size=(4, 2)), rng.integers(0, N_HEADINGS, size=4)
     local = _obs_at(env, pos, heading, empty_map=True)["local"]
-    np.testing.assert_array_equal(GreedyBeliefPolicy(cfg).predict(local)[0], ScanlinePolicy(cfg).predict(local)[0])
+    sweep = ScanlinePolicy(cfg, pattern="rows")  # the fallback of the greedy runs made so far
+    np.testing.assert_array_equal(GreedyBeliefPolicy(cfg).predict(local)[0], sweep.predict(local)[0])
 
 
 def test_greedy_beats_random_on_4v6():

@@ -22,7 +22,9 @@ One module per planner family, over the shared parts:
   the scenario, the observation parsing and ``predict``;
 - :mod:`~sb3_mprs.baselines.heuristics.state_graph`: the UAV state graph and the *kinematic distance*
   Scanline and the greedy planner steer with;
-- :mod:`~sb3_mprs.baselines.heuristics.scanline`: the lawnmower sweep;
+- :mod:`~sb3_mprs.baselines.heuristics.scanline`: the paper's Scanline, a fixed coverage sweep (concentric
+  rings by default, the legacy one-cell rows on request);
+- :mod:`~sb3_mprs.baselines.heuristics.rings`: the rings' geometry and how they are shared out over the UAVs;
 - :mod:`~sb3_mprs.baselines.heuristics.greedy`: the greedy belief planner;
 - :mod:`~sb3_mprs.baselines.heuristics.random_teams`: random UAVs and mixed teams.
 

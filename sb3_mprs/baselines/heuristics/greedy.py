@@ -79,7 +79,7 @@ class GreedyBeliefPolicy(HeuristicPolicy):
         cells = np.stack(np.meshgrid(np.arange(g), np.arange(g), indexing="ij"), axis=-1).reshape(-1, 2)
         self._cells = cells  # (G*G, 2), row-major: index x * G + y
         self._goal_distance: dict[int, np.ndarray] = {}
-        self._sweep = ScanlinePolicy(self.config)
+        self._sweep = ScanlinePolicy(self.config, pattern="rows")  # the fallback of the runs made so far
 
     # claims ------------------------------------------------------------------------------
     def team_positions(self, obs: DecodedLocal) -> np.ndarray:
