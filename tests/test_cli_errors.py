@@ -167,6 +167,24 @@ BAD = [
     (["evaluate", "scanline", "--episodes", "-1"], 2, ["Evaluate.episodes", "got -1"]),
     (["evaluate", "scanline", "--seed", "x"], 2, ["--seed", "'x'"]),
     (["evaluate", "scanline", "--cooperative", "9"], 2, ["Evaluate.cooperative", "got 9"]),
+    (
+        ["evaluate", "scanline", "--heuristic", "pattern=spiral"],
+        2,
+        ["--heuristic pattern", "'rings', 'rows'", "'spiral'"],
+    ),
+    (["evaluate", "scanline", "--heuristic", "inset=-2"], 2, ["--heuristic inset", "[0, inf)", "got -2"]),
+    (["evaluate", "greedy", "--heuristic", "pattern=rows"], 2, ["'greedy' has no option 'pattern'"]),
+    (
+        ["render", "{root}/trained/model.zip", "--scenario", "2v3", "--heuristic", "pattern=rows"],
+        2,
+        ["--heuristic applies to a heuristic"],
+    ),
+    (
+        ["reproduce", "table3", "--methods", "greedy", "--heuristic", "pattern=rows"],
+        2,
+        ["'pattern', an option of none"],
+    ),
+    (["train", "--heuristic", "pattern=rows"], 2, ["heuristic_overrides applies to heuristic methods only"]),
     (["reproduce", "table3", "--workers", "-1"], 2, ["Reproduce.workers", "-1"]),
     (["bench", "--timesteps", "0"], 2, ["Bench.timesteps", "got 0"]),
     # output paths that are files, folders or cannot be created

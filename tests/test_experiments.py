@@ -1028,8 +1028,12 @@ def test_resolved_records_every_field_of_the_world_the_shaping_and_the_algorithm
     import inspect
 
     assert algo["n_steps"] == inspect.signature(MPRSPPO.__init__).parameters["n_steps"].default
-    heuristic = RunSpec(method="scanline", scenario="4v6", seed=0, budget=1, eval_every=0, eval_episodes=1)
-    assert set(heuristic.resolved()) == {"search_config"}
+    heuristic = RunSpec(method="greedy", scenario="4v6", seed=0, budget=1, eval_every=0, eval_episodes=1)
+    assert set(heuristic.resolved()) == {"search_config"}  # no options
+    scanline = heuristic.replace(method="scanline")  # its options, at their defaults
+    assert scanline.resolved()["policy_options"] == {"pattern": "rings", "inset": None}
+    rows = scanline.replace(heuristic_overrides={"pattern": "rows"})  # the legacy options: left out
+    assert set(rows.resolved()) == {"search_config"}
 
 
 def test_spec_json_records_the_resolved_world_and_reads_back(tmp_path):

@@ -17,12 +17,15 @@ that code.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from sb3_mprs.experiments import RunSpec, experiment
 from sb3_mprs.experiments.spec import LATER_FIELDS
+
+ROOT = Path(__file__).resolve().parents[1]
 
 # what resolved() gave at commit ef299a1 (the defaults under which the runs on disk were made)
 WORLD_4V6: dict[str, Any] = {
@@ -238,8 +241,9 @@ def test_new_fields_change_only_the_runs_they_apply_to():
         ),
         RunSpec("none", "2v3", 0, 1000, 100, 5, final_eval_episodes=6),
         RunSpec("greedy", "4v6", 0, 1000, 100, 5, final_eval_episodes=200),
+        RunSpec("scanline", "4v6", 0, 1000, 100, 5, heuristic_overrides={"inset": 1}),
     ],
-    ids=["masac", "learned", "heuristic"],
+    ids=["masac", "learned", "heuristic", "heuristic-options"],
 )
 def test_new_fields_round_trip_through_spec_json(spec):
     record = json.loads(json.dumps(spec.record()))
@@ -257,3 +261,50 @@ def test_experiment_spec_to_dict_leaves_the_new_fields_out_at_their_defaults():
     spec = experiment("table5", seeds=1)
     assert not LATER_FIELDS & set(spec.to_dict())
     assert spec.replace(final_eval_episodes=100).to_dict()["final_eval_episodes"] == 100
+
+
+# ------------------------------------------------------------------ Scanline's default changed: the rings
+SCANLINE_RUN = ROOT / "results" / "calibrated_3m" / "runs" / "scanline-4v6-s0-00b7065a80"
+"""A finished Scanline run of Table 3 (200 episodes), made with the rows sweep before the rings were the default."""
+
+
+def test_the_rows_pattern_spelled_out_names_the_scanline_runs_made_before_the_rings():
+    stored = json.loads((SCANLINE_RUN / "spec.json").read_text(encoding="utf-8"))
+    stored.pop("resolved")
+    today = RunSpec.from_dict(stored)
+    assert today.run_id != SCANLINE_RUN.name  # the rings are another sweep: new runs, other ids
+    assert today.resolved()["policy_options"] == {"pattern": "rings", "inset": None}
+    legacy = RunSpec.from_dict({**stored, "heuristic_overrides": {"pattern": "rows"}})
+    assert legacy.run_id == SCANLINE_RUN.name and "policy_options" not in legacy.resolved()
+    assert RunSpec.from_dict(legacy.to_dict()) == legacy  # spec.json keeps what was asked
+    assert legacy.method_info.kind.load(legacy, SCANLINE_RUN).pattern == "rows"  # and the runner flies the rows
+
+
+def test_heuristic_options_change_only_the_runs_of_the_methods_that_take_them():
+    before = {r.method: r.run_id for r in experiment("table3", seeds=1).runs()}
+    for options in ({"pattern": "rows"}, {"inset": 1}):
+        runs = {r.method: r for r in experiment("table3", seeds=1, heuristic_overrides=options).runs()}
+        assert {m for m in before if runs[m].run_id != before[m]} == {"scanline"}
+        assert runs["scanline"].heuristic_overrides == options and runs["greedy"].heuristic_overrides == {}
+    rows = experiment("table3", seeds=1, methods=("scanline",), heuristic_overrides={"pattern": "rows"})
+    assert rows.runs()[0].run_id != before["scanline"]  # not today's default
+
+
+@pytest.mark.parametrize(
+    ("build", "error", "match"),
+    [
+        (lambda: experiment("table3", seeds=1, methods=("greedy",), heuristic_overrides={"pattern": "rows"}),
+         ValueError, "sets 'pattern', an option of none of the experiment's methods"),
+        (lambda: experiment("table3", seeds=1, heuristic_overrides={"pattern": "zigzag"}),
+         ValueError, r"heuristic_overrides\['pattern'\] must be one of \['rings', 'rows'\], got 'zigzag'"),
+        (lambda: RunSpec("greedy", "4v6", 0, 1, 0, 1, heuristic_overrides={"inset": 1}),
+         ValueError, "'greedy' has no option 'inset'; it takes none"),
+        (lambda: RunSpec("none", "4v6", 0, 1, 0, 1, heuristic_overrides={"inset": 1}),
+         ValueError, "heuristic_overrides applies to heuristic methods only"),
+        (lambda: RunSpec("scanline", "4v6", 0, 1, 0, 1, heuristic_overrides={"inset": "2"}),
+         TypeError, r"heuristic_overrides\['inset'\] must be None or an int"),
+    ],
+)  # fmt: skip
+def test_bad_heuristic_options_are_named(build, error, match):
+    with pytest.raises(error, match=match):
+        build()

@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from sb3_mprs.cli.options import Bench, Evaluate, Render, Reproduce, Train, world_config
+from sb3_mprs.cli.options import Bench, Evaluate, Render, Reproduce, Train, heuristic_options, world_config
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.experiments import methods
 from sb3_mprs.experiments.spec import HEURISTIC_METHODS, experiment
@@ -24,7 +24,14 @@ class UsageError(ValueError):
     """A mistake in the command line or in the files it names; ``main`` prints it as one line and exits 2."""
 
 
-def load_policy(policy: str, config: SearchConfig, seed: int, scenario: str, env: Sequence[str] = ()) -> Any:
+def load_policy(
+    policy: str,
+    config: SearchConfig,
+    seed: int,
+    scenario: str,
+    env: Sequence[str] = (),
+    heuristic: Sequence[str] = (),
+) -> Any:
     """A heuristic of the registry, built for ``config``, or the saved SB3 model at path ``policy``.
 
     A model is checked before it is loaded (:func:`~sb3_mprs.experiments.methods.load_model`), so a bad file
@@ -36,9 +43,10 @@ def load_policy(policy: str, config: SearchConfig, seed: int, scenario: str, env
     :param seed: the heuristic's seed
     :param scenario: ``--scenario``, for the messages
     :param env: the ``--env`` pairs, for the messages
+    :param heuristic: the ``--heuristic`` pairs, options of the heuristic
     """
     if policy in HEURISTIC_METHODS:
-        return methods.get(policy).make(config, seed=seed)
+        return methods.get(policy).make(config, seed=seed, **heuristic_options(policy, heuristic))
     world = "scenario " + scenario + (" --env " + " ".join(env) if env else "")
     return methods.load_model(Path(policy), config, world)
 
@@ -90,7 +98,7 @@ def evaluate(args: Evaluate, argv: Sequence[str]) -> int:
     from sb3_mprs.experiments.storage import write_rows
 
     config = world_config(args.scenario, args.env)
-    policy = load_policy(args.policy, config, args.seed, args.scenario, args.env)
+    policy = load_policy(args.policy, config, args.seed, args.scenario, args.env, args.heuristic)
     if args.cooperative is not None:
         policy = MixedTeamPolicy(policy, args.cooperative, config, seed=args.seed)
     result = evaluate(policy, config, n_episodes=args.episodes, seed=args.seed, deterministic=not args.stochastic)
@@ -111,7 +119,7 @@ def render(args: Render, argv: Sequence[str]) -> int:
     from sb3_mprs.experiments import trajectory
 
     config = world_config(args.scenario, args.env)
-    policy = load_policy(args.policy, config, args.seed, args.scenario, args.env)
+    policy = load_policy(args.policy, config, args.seed, args.scenario, args.env, args.heuristic)
     flown = trajectory.record(policy, config, args.seed)  # fly once, then draw the recorded episode
     metrics = trajectory.render(flown, path_gif=args.gif, path_png=args.png)
     print(

@@ -95,6 +95,19 @@ def world_config(scenario: str, env: Sequence[str]) -> SearchConfig:
         raise ValueError(str(err)) from err
 
 
+def heuristic_options(policy: str, pairs: Sequence[str]) -> dict[str, Any]:
+    """The ``--heuristic`` pairs of ``policy``, parsed and checked (``ValueError``; none for a model zip)."""
+    options = parse_overrides(pairs, "--heuristic")
+    if not options:
+        return options
+    if policy not in methods.keys(methods.HEURISTIC):
+        raise ValueError(
+            f"--heuristic applies to a heuristic ({', '.join(methods.keys(methods.HEURISTIC))}), not to {policy!r}"
+        )
+    methods.get(policy).check_options(options, "--heuristic {key}")
+    return options
+
+
 # ------------------------------------------------------------------------------ the subcommands
 @dataclass(frozen=True, kw_only=True)
 class OverrideOptions:
@@ -118,6 +131,8 @@ class OverrideOptions:
     """BenchMARL MlpConfig fields of the qmix/masac runs, KEY=VALUE (num_cells=[64,64], activation_class=ReLU, ...): new runs, other ids"""  # noqa: E501
     benchmarl_reward_scale: float = 1.0
     """factor on every UAV's training reward for the qmix/masac runs only (> 0; e.g. 0.1 for smaller Q-targets); their evaluations are unscaled, in the world's units; not 1: new runs, other ids"""  # noqa: E501
+    heuristic: tuple[str, ...] = ()
+    """options of the heuristic runs' policies, KEY=VALUE, each for the methods that take it (scanline: pattern=rings|rows, inset=2; pattern=rows names the Scanline runs made before the rings): new runs, other ids"""  # noqa: E501
 
     def reward_scale(self) -> float:
         """``--benchmarl-reward-scale``, checked."""
@@ -156,6 +171,7 @@ class OverrideOptions:
                 parse_overrides(self.benchmarl_model, "--benchmarl-model"), "--benchmarl-model"
             ),
             "benchmarl_reward_scale": self.reward_scale(),
+            "heuristic_overrides": parse_overrides(self.heuristic, "--heuristic"),
         }
 
 
@@ -264,10 +280,13 @@ class Evaluate:
     """also write the per-episode rows to this CSV"""
     env: tuple[str, ...] = ()
     """SearchConfig overrides, KEY=VALUE"""
+    heuristic: tuple[str, ...] = ()
+    """options of the heuristic's policy, KEY=VALUE (scanline: pattern=rings|rows, inset=2)"""
 
     @_checks
     def __post_init__(self) -> None:
         check_policy(self.policy)
+        heuristic_options(self.policy, self.heuristic)
         check_out_file("--out", self.out)
         check_int("Evaluate.episodes", self.episodes, 1)
         check_int("Evaluate.seed", self.seed, 0)
@@ -293,10 +312,13 @@ class Render:
     """still of the last step with the paths flown (None: not written)"""
     env: tuple[str, ...] = ()
     """SearchConfig overrides, KEY=VALUE"""
+    heuristic: tuple[str, ...] = ()
+    """options of the heuristic's policy, KEY=VALUE (scanline: pattern=rings|rows, inset=2)"""
 
     @_checks
     def __post_init__(self) -> None:
         check_policy(self.policy)
+        heuristic_options(self.policy, self.heuristic)
         check_int("Render.seed", self.seed, 0)
         world_config(self.scenario, self.env)
         if self.gif is None and self.png is None:

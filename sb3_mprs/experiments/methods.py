@@ -9,8 +9,9 @@ tests a kind's name:
 - :data:`BENCHMARL`: trained by BenchMARL (optional extra), its policy is ``runs/<id>/benchmarl/``, it takes
   ``benchmarl_overrides``, ``benchmarl_algorithm_overrides``, ``benchmarl_model_overrides`` and
   ``benchmarl_reward_scale``;
-- :data:`HEURISTIC`: not trained (evaluated once), its policy is rebuilt from the spec.  One of them,
-  ``"oracle"``, is a privileged ceiling (it sees the targets; :data:`CEILINGS`).
+- :data:`HEURISTIC`: not trained (evaluated once), its policy is rebuilt from the spec, it takes
+  ``heuristic_overrides`` (the options a method lists in :attr:`Method.options`: Scanline's ``pattern`` and
+  ``inset``).  One of them, ``"oracle"``, is a privileged ceiling (it sees the targets; :data:`CEILINGS`).
 
 Cooperation runs (Table 6) are not a kind of their own: a run of a kind with ``cooperative=True`` whose
 spec sets ``cooperative=k`` flies its trained model on ``k`` UAVs (see the runner).
@@ -24,6 +25,7 @@ True
 from __future__ import annotations
 
 import importlib
+import inspect
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -83,6 +85,8 @@ class Run(Protocol):
     def benchmarl_model_overrides(self) -> Mapping[str, Any]: ...
     @property
     def benchmarl_reward_scale(self) -> float: ...
+    @property
+    def heuristic_overrides(self) -> Mapping[str, Any]: ...
     def identity(self) -> dict[str, Any]: ...
     def search_config(self) -> SearchConfig: ...
     def shaping_config(self) -> tuple[ShapingConfig, bool]: ...
@@ -313,7 +317,7 @@ class _Heuristic(Kind):
         return rows, self.load(spec, directory)  # a fresh policy: the trajectory starts from its seed too
 
     def load(self, spec: Run, directory: Path) -> Any:
-        return get(spec.method).make(spec.search_config(), seed=spec.seed)
+        return get(spec.method).make(spec.search_config(), seed=spec.seed, **spec.heuristic_overrides)
 
     def seconds(self, spec: Run, speed: Speed) -> float | None:
         return spec.final_episodes * speed.heuristic_s_per_episode
@@ -335,7 +339,7 @@ BENCHMARL: Kind = _BenchMARL(
     ),
 )
 """BenchMARL algorithms (optional extra ``sb3_mprs[benchmarl]``; skipped when it is not installed)."""
-HEURISTIC: Kind = _Heuristic("heuristic", "heuristic", trained=False)
+HEURISTIC: Kind = _Heuristic("heuristic", "heuristic", trained=False, overrides=("heuristic_overrides",))
 """Hand-written policies of :mod:`sb3_mprs.baselines`, evaluated, never trained."""
 KINDS: tuple[Kind, ...] = (LEARNED, BENCHMARL, HEURISTIC)
 """Every kind, in the order of :data:`REGISTRY`."""
@@ -350,6 +354,11 @@ class Method:
     :param name: display name (tables, legends)
     :param table_names: display names in one report only, e.g. ``{"table5": "Baseline (MAPPO)"}``
     :param policy_class: for heuristics, the class in :mod:`sb3_mprs.baselines` (``"ScanlinePolicy"``)
+    :param options: for heuristics, the keyword arguments of the class a spec may set (``heuristic_overrides``);
+        the class checks their values (its ``check_options(options, name)``)
+    :param legacy_options: the option values that rebuild the policy of the runs stored before the options
+        existed: while the options resolve to them, :meth:`resolved_options` is ``None`` and the runs keep
+        their ids
     """
 
     key: str
@@ -357,20 +366,47 @@ class Method:
     name: str
     table_names: Mapping[str, str] = field(default_factory=dict)
     policy_class: str | None = None
+    options: tuple[str, ...] = ()
+    legacy_options: Mapping[str, Any] = field(default_factory=dict)
 
     def display(self, table: str = "") -> str:
         """The display name in report ``table`` (``""``: the general one)."""
         return self.table_names.get(table, self.name)
 
-    def make(self, config: SearchConfig, seed: int | None = None) -> Any:
-        """A new heuristic policy for ``config`` (``ValueError`` for a method that is not a heuristic)."""
+    def make(self, config: SearchConfig, seed: int | None = None, **options: Any) -> Any:
+        """A new heuristic policy for ``config`` with ``options`` (``ValueError`` for a method that is no heuristic)."""
+        self.check_options(options, "options[{key!r}]")
+        return self._policy_class()(config, seed=seed, **options)
+
+    def check_options(self, options: Mapping[str, Any], name: str) -> None:
+        """``ValueError`` for a key that is not one of :attr:`options`; the policy class's own checks for the values.
+
+        :param name: how a message names one value, a format string of ``key`` (``"--heuristic {key}"``)
+        """
+        cls = self._policy_class()  # a heuristic
+        unknown = sorted(set(options) - set(self.options))
+        if unknown:
+            takes = f"its options are {list(self.options)}" if self.options else "it takes none"
+            raise ValueError(f"{name.format(key=unknown[0])}: {self.key!r} has no option {unknown[0]!r}; {takes}")
+        if options:
+            cls.check_options(options, name)
+
+    def resolved_options(self, overrides: Mapping[str, Any]) -> dict[str, Any] | None:
+        """Every option of :attr:`options` with the class's default and ``overrides`` applied, or ``None`` when
+        they are :attr:`legacy_options` (or the method has no options): what a heuristic run's id hashes."""
+        if not self.options:
+            return None
+        signature = inspect.signature(self._policy_class().__init__).parameters
+        resolved = {key: signature[key].default for key in self.options} | dict(overrides)
+        return None if resolved == dict(self.legacy_options) else resolved
+
+    def _policy_class(self) -> Any:
         if self.policy_class is None:
             raise ValueError(
                 f"method {self.key!r} is {self.kind.label}, not a heuristic: it has no policy to build; "
                 f"heuristics: {list(keys(HEURISTIC))}"
             )
-        cls = getattr(importlib.import_module("sb3_mprs.baselines"), self.policy_class)
-        return cls(config, seed=seed)
+        return getattr(importlib.import_module("sb3_mprs.baselines"), self.policy_class)
 
 
 ORACLE_NAME = "Oracle (sees targets; ceiling)"
@@ -385,7 +421,14 @@ REGISTRY: dict[str, Method] = {
     },
     "qmix": Method("qmix", BENCHMARL, "QMIX"),
     "masac": Method("masac", BENCHMARL, "MASAC"),
-    "scanline": Method("scanline", HEURISTIC, "Scanline", policy_class="ScanlinePolicy"),
+    "scanline": Method(
+        "scanline",
+        HEURISTIC,
+        "Scanline",
+        policy_class="ScanlinePolicy",
+        options=("pattern", "inset"),
+        legacy_options={"pattern": "rows", "inset": None},
+    ),
     "greedy": Method("greedy", HEURISTIC, "Greedy belief", policy_class="GreedyBeliefPolicy"),
     "random": Method("random", HEURISTIC, "Random", policy_class="RandomPolicy"),
     "oracle": Method("oracle", HEURISTIC, ORACLE_NAME, policy_class="OraclePolicy"),

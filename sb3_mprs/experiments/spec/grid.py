@@ -71,6 +71,9 @@ class ExperimentSpec:
         task size (:func:`.scaled_budgets`)
     :param benchmarl_reward_scale: factor on every UAV's training reward for the BenchMARL runs
         (:attr:`.RunSpec.benchmarl_reward_scale`); their evaluations, and every other run, are unscaled
+    :param heuristic_overrides: options of the heuristics' policies (:attr:`.RunSpec.heuristic_overrides`): each
+        heuristic run gets the keys its method takes (:attr:`.Method.options`); every key must be taken by one of
+        the experiment's methods. ``{"pattern": "rows"}`` names the Scanline runs made before the rings
     """
 
     name: str
@@ -94,6 +97,7 @@ class ExperimentSpec:
     final_eval_episodes: int | None = None
     scenario_budgets: Mapping[str, int] = Overrides()
     benchmarl_reward_scale: float = 1.0
+    heuristic_overrides: Mapping[str, Any] = Overrides()
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or not all(c.isalnum() or c in "-_" for c in self.name):
@@ -123,8 +127,18 @@ class ExperimentSpec:
             "shaping_overrides",
             "benchmarl_overrides",
             "benchmarl_model_overrides",
+            "heuristic_overrides",
         ):
             object.__setattr__(self, name, Overrides.build("ExperimentSpec", name, getattr(self, name), None))
+        taken = {key for m in self.methods for key in registry.get(m).options}
+        untaken = sorted(set(self.heuristic_overrides) - taken)
+        if untaken:
+            raise ValueError(
+                f"ExperimentSpec.heuristic_overrides sets {untaken[0]!r}, an option of none of the experiment's "
+                f"methods "
+                f"({', '.join(self.methods)}); the heuristics' options: "
+                f"{ {k: list(m.options) for k, m in registry.REGISTRY.items() if m.options} }"
+            )
         name = "benchmarl_algorithm_overrides"
         per_algorithm = Overrides.build("ExperimentSpec", name, getattr(self, name), frozenset(BENCHMARL_METHODS))
         for method in per_algorithm:
@@ -185,10 +199,13 @@ class ExperimentSpec:
         """The runs, in the order method, scenario, seed, cooperative count."""
         runs: list[RunSpec] = []
         for method in self.methods:
+            info = registry.get(method)
             extra = {
                 name: getattr(self, name).get(method, {}) if name in _PER_ALGORITHM else getattr(self, name)
-                for name in registry.get(method).kind.overrides
+                for name in info.kind.overrides
             }
+            if "heuristic_overrides" in extra:  # the options this method takes
+                extra["heuristic_overrides"] = {k: v for k, v in self.heuristic_overrides.items() if k in info.options}
             for scenario in self.scenarios:
                 budget, eval_every = self.budget_of(scenario)
                 for seed in self.seeds:
@@ -222,8 +239,8 @@ class ExperimentSpec:
         ``[("SearchConfig", env_overrides), ("MPRSPPO", algo_overrides), ("ShapingConfig", shaping_overrides),
         ("BenchMARL ExperimentConfig", benchmarl_overrides), ("BenchMARL QmixConfig", ...),
         ("BenchMARL MasacConfig", ...), ("BenchMARL MlpConfig", benchmarl_model_overrides),
-        ("BenchMARL task", {"reward_scale": benchmarl_reward_scale})]``, one entry per BenchMARL method of the
-        registry; the task's entry is empty while the scale is 1.
+        ("BenchMARL task", {"reward_scale": benchmarl_reward_scale}), ("heuristics", heuristic_overrides)]``, one
+        entry per BenchMARL method of the registry; the task's entry is empty while the scale is 1.
         """
         out: list[tuple[str, Mapping[str, Any]]] = [
             ("SearchConfig", self.env_overrides),
@@ -236,6 +253,7 @@ class ExperimentSpec:
         out.append(("BenchMARL MlpConfig", self.benchmarl_model_overrides))
         scale = self.benchmarl_reward_scale
         out.append(("BenchMARL task", {} if scale == 1.0 else {"reward_scale": scale}))
+        out.append(("heuristics", self.heuristic_overrides))
         return out
 
     def to_dict(self) -> dict[str, Any]:

@@ -75,6 +75,7 @@ _RUN_OVERRIDES = (  # env_overrides: every kind; a kind that does not take one r
     "benchmarl_algorithm_overrides",
     "benchmarl_model_overrides",
     "benchmarl_reward_scale",
+    "heuristic_overrides",
 )
 LATER_FIELDS = frozenset(
     {
@@ -83,6 +84,7 @@ LATER_FIELDS = frozenset(
         "final_eval_episodes",
         "scenario_budgets",
         "benchmarl_reward_scale",
+        "heuristic_overrides",
     }
 )
 """Spec fields (of :class:`RunSpec` or :class:`.ExperimentSpec`) added after runs were stored under ids hashed without
@@ -161,6 +163,9 @@ class RunSpec:
         (:func:`~sb3_mprs.baselines.benchmarl_bridge.train_benchmarl`'s ``reward_scale``). The evaluations play
         the world itself, so the rows are in its units whatever the scale. Stored as a ``float``: ``1`` and
         ``1.0`` are the same spec
+    :param heuristic_overrides: options of the heuristic's policy class (:attr:`.Method.options`: Scanline's
+        ``pattern`` and ``inset``), heuristic methods only; ``{"pattern": "rows"}`` names the Scanline runs made
+        before the rings became its default (their ids)
 
     The fields after ``benchmarl_overrides`` came after the first runs were stored: :meth:`to_dict` (and
     so :attr:`run_id`) leaves each of them out while it has its default, so a spec that does not set
@@ -185,6 +190,7 @@ class RunSpec:
     benchmarl_model_overrides: Mapping[str, Any] = Overrides()
     final_eval_episodes: int | None = None
     benchmarl_reward_scale: float = 1.0
+    heuristic_overrides: Mapping[str, Any] = Overrides()
 
     def __post_init__(self) -> None:
         check_choice("RunSpec.method", self.method, METHODS)
@@ -205,6 +211,7 @@ class RunSpec:
             ("benchmarl_overrides", None),
             ("benchmarl_algorithm_overrides", None),
             ("benchmarl_model_overrides", None),
+            ("heuristic_overrides", None),
         ):
             object.__setattr__(self, name, Overrides.build("RunSpec", name, getattr(self, name), allowed))
         name = "benchmarl_reward_scale"
@@ -236,6 +243,8 @@ class RunSpec:
         if self.method in PRESETS:
             self.shaping_config()  # validates shaping_overrides
         check_algo_overrides(self.algo_overrides, "RunSpec.algo_overrides[{key!r}]")  # values and ranges
+        if self.heuristic_overrides:
+            self.method_info.check_options(self.heuristic_overrides, "RunSpec.heuristic_overrides[{key!r}]")
         planner = self.algo_overrides.get("warm_start")
         if planner is not None:
             if config.local_obs != "rich":
@@ -286,6 +295,11 @@ class RunSpec:
         spec = self.to_dict()
         if "algo_overrides" in spec:  # an override spelling out a legacy learner value names the legacy run
             spec["algo_overrides"] = {k: v for k, v in spec["algo_overrides"].items() if not _is_legacy(k, v)}
+        if "heuristic_overrides" in spec:  # so does a heuristic option spelling out its legacy value
+            legacy = self.method_info.legacy_options
+            kept = {k: v for k, v in spec.pop("heuristic_overrides").items() if k not in legacy or legacy[k] != v}
+            if kept:
+                spec["heuristic_overrides"] = kept
         record = {"spec": spec, "resolved": self.resolved()}
         digest = hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:10]
         coop = "" if self.cooperative is None else f"-c{self.cooperative}"
@@ -316,6 +330,10 @@ class RunSpec:
                 algo["feature_norm"], algo["action_prior"], algo["features_extractor"], self.search_config()
             )
             out["algo_kwargs"] = {k: v for k, v in algo.items() if not _is_legacy(k, v)}
+        if self.method_info.kind is registry.HEURISTIC:
+            options = self.method_info.resolved_options(self.heuristic_overrides)
+            if options is not None:  # left out at the legacy options: the runs made before them keep their ids
+                out["policy_options"] = options
         return out
 
     def search_config(self) -> SearchConfig:
