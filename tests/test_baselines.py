@@ -142,7 +142,7 @@ SWEEP_WORLDS = [(15, 4), (15, 2), (15, 6), (15, 1), (3, 1), (3, 2), (7, 3), (8, 
 
 @pytest.mark.parametrize(("g", "n"), SWEEP_WORLDS)
 def test_scanline_rows_cover_their_strip_within_the_lane_bound(g, n):
-    """The legacy rows sweep: each UAV alone sees every cell of its strip within ``d + 5 + P - 1`` steps, then repeats its lap.
+    """Rows (the legacy sweep): each UAV alone sees its whole strip within ``d + 5 + P - 1`` steps, then repeats.
 
     Bound, per UAV with strip rows ``lo..hi`` (width ``w``) on a ``G x G`` map, starting ``d`` rows
     from its strip (any heading):
@@ -195,7 +195,7 @@ def test_scanline_rows_cover_their_strip_within_the_lane_bound(g, n):
 
 
 def test_scanline_rows_cover_empty_map_in_env():
-    """The legacy rows sweep through the env's own observations: a target that is never confirmed, and env.trajectories."""
+    """Rows (the legacy sweep) through the env's own observations: a target never confirmed, and env.trajectories."""
     # eta_exist = 1 and a moving target: the spread belief never reaches 1, so nothing is confirmed;
     # a slow target on a 16-cell-wide map rarely escapes before the sweep ends
     cfg = make_config(
