@@ -308,3 +308,11 @@ def test_heuristic_options_change_only_the_runs_of_the_methods_that_take_them():
 def test_bad_heuristic_options_are_named(build, error, match):
     with pytest.raises(error, match=match):
         build()
+
+
+def test_a_warm_start_from_scanline_records_the_planner_s_options():
+    """A learned run warm-started from Scanline flies the rings now: its id hashes them (greedy has no options)."""
+    scan = RunSpec("mprs", "4v6", 0, 1000, 100, 5, algo_overrides={"warm_start": "scanline"})
+    assert scan.resolved()["warm_start_options"] == {"pattern": "rings", "inset": None}
+    greedy = scan.replace(algo_overrides={"warm_start": "greedy"})
+    assert "warm_start_options" not in greedy.resolved()

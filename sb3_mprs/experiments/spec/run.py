@@ -314,7 +314,9 @@ class RunSpec:
         :meth:`shaping_config`) and ``centralised_critic``; for learned methods, ``algo_kwargs``: every
         argument a spec may set (``algo_overrides``) with :class:`~sb3_mprs.MPRSPPO`'s default, or SB3
         ``PPO``'s where MPRSPPO passes it on, and the overrides applied; ``feature_norm`` and ``action_prior``
-        as :func:`~sb3_mprs.mprs_ppo.defaults.learner_defaults` resolves them for the run's world.  BenchMARL's
+        as :func:`~sb3_mprs.mprs_ppo.defaults.learner_defaults` resolves them for the run's world, and
+        ``warm_start_options``, the options of a warm-start planner that has any (Scanline's); for heuristics
+        with options, ``policy_options`` (:meth:`.Method.resolved_options`, left out at the legacy ones).  BenchMARL's
         own defaults are its package's and not resolved here (its version is in each run's ``done.json``).
         """
         out: dict[str, Any] = {"search_config": dataclasses.asdict(self.search_config())}
@@ -330,6 +332,10 @@ class RunSpec:
                 algo["feature_norm"], algo["action_prior"], algo["features_extractor"], self.search_config()
             )
             out["algo_kwargs"] = {k: v for k, v in algo.items() if not _is_legacy(k, v)}
+            planner = algo.get("warm_start")
+            options = None if planner is None else registry.get(planner).resolved_options({})
+            if options is not None:  # the planner's own options (Scanline's rings): a warm start from the rows differs
+                out["warm_start_options"] = options
         if self.method_info.kind is registry.HEURISTIC:
             options = self.method_info.resolved_options(self.heuristic_overrides)
             if options is not None:  # left out at the legacy options: the runs made before them keep their ids
