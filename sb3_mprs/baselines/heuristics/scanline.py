@@ -143,7 +143,7 @@ class ScanlinePolicy(HeuristicPolicy):
 
     **Rings** (``pattern="rings"``, the default).  The UAVs fly concentric square loops around the
     map's centre (:mod:`~sb3_mprs.baselines.heuristics.rings`), spaced one footprint width
-    ``2q + 1`` apart (``q`` = :func:`footprint_reach`: 3 for the 3 x 3 block, 1 for the own cell),
+    ``2q + 1`` apart (``q`` = :func:`footprint_reach`; 3 cells for the 3 x 3 block, 1 for the own cell),
     so the rings' sensor bands tile the map inwards from the outermost ring, which lies ``inset``
     cells in from the edge.  Each ring is a closed route with four 90-degree corners and no
     revisit; UAVs are shared out over the rings in proportion to their lengths and fly them in
