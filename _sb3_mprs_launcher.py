@@ -4,8 +4,7 @@
 during an import would print the interpreter's traceback.  This module, outside the package so that importing
 it imports nothing heavy, catches the interrupt of those imports and hands over to :func:`sb3_mprs.cli.main`,
 which handles it from then on (``sb3-mprs: interrupted ...``, status 130).  SIGTERM is treated as a Ctrl-C
-while the package is imported and gets its default action (immediate termination: finished runs are kept,
-``reproduce`` resumes) from then on, as before.
+here and, from then on, by the command itself (which also stops the runs of its worker processes).
 """
 
 from __future__ import annotations

@@ -35,8 +35,12 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None], *, creat
     :param write: writes the content to the path it is given
     :param create_parents: create missing parent folders (else raise ``FileNotFoundError``)
     :return: the target as a ``Path``
+    :raises IsADirectoryError: the target is a folder (before anything is written)
+    :raises OSError: writing or moving failed; an error about the temporary file is raised about the target
     """
     target = Path(path)
+    if target.is_dir():
+        raise IsADirectoryError(f"cannot write {target}: it is a folder; remove it or give another path")
     if create_parents:
         target.parent.mkdir(parents=True, exist_ok=True)
     elif not target.parent.is_dir():
@@ -47,6 +51,11 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], None], *, creat
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, target)
+    except OSError as err:
+        Path(tmp).unlink(missing_ok=True)
+        if err.filename == tmp or err.filename2 == tmp:  # name the file the caller asked for, not our temporary
+            raise type(err)(err.errno, f"{err.strerror} (while writing {target})", str(target)) from err
+        raise
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

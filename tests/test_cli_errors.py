@@ -363,3 +363,28 @@ def test_a_ctrl_c_at_any_moment_is_one_line_and_130(tmp_path, delay):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and "sb3-mprs: interrupted" in err, err
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_to_reproduce_alone_stops_its_workers(tmp_path, sig):
+    """SIGTERM or SIGINT to the command's process only (not its group): its pool workers stop too, locks go."""
+    out = tmp_path / "out"
+    argv = [SB3_MPRS, "reproduce", "table3", "--methods", "none", "--seeds", "0", "1", "--budget", "10000000"]
+    argv += ["--eval-every", "5000000", "--eval-episodes", "1", "--n-envs", "1", "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen([*argv, "--no-report", "--out-dir", str(out)], stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while len(list((out / "runs").glob("*.partial"))) < 2 and time.time() < deadline:
+        time.sleep(0.5)
+    children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
+    workers = [pid for pid in children if b"resource_tracker" not in Path(f"/proc/{pid}/cmdline").read_bytes()]
+    assert workers, "the pool had not started"
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and err.strip().splitlines() == [
+        "sb3-mprs: interrupted (finished runs are kept; rerun to resume)"
+    ], err
+    deadline = time.time() + 30
+    while [pid for pid in workers if Path(f"/proc/{pid}").exists()] and time.time() < deadline:
+        time.sleep(0.5)
+    assert not [pid for pid in workers if Path(f"/proc/{pid}").exists()]  # no orphan left training
+    assert not list((out / "runs").glob("*.lock")) and len(list((out / "runs").glob("*.partial"))) == 2

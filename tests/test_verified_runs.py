@@ -110,7 +110,8 @@ def test_results_that_lost_their_last_rows_are_reported_and_left_out_of_the_coll
     cut_last_rows(folder / RESULTS, 1)
     expected = (
         f"damaged run {folder}: {RESULTS} has {n - 1} rows, {MARKER} records {n} (cut short); not taken as "
-        f"finished (reproduce redoes it, keeping this folder as {folder.name}{DAMAGED_SUFFIX}<time>)"
+        f"finished (reproduce redoes it, keeping this folder as {folder.name}{DAMAGED_SUFFIX}<time>; with "
+        f"--keep-damaged it is left as it is)"
     )
     assert damage(folder) == f"{RESULTS} has {n - 1} rows, {MARKER} records {n} (cut short)"
     with warnings.catch_warnings(record=True) as record:
@@ -259,3 +260,56 @@ def test_keep_damaged_leaves_a_damaged_run_as_it_is_and_out_of_the_rows(finished
     assert not list((out / "runs").glob(f"{damaged_id}{DAMAGED_SUFFIX}*"))
     notes = json.loads((out / spec.name / "experiment.json").read_text())["skipped"]
     assert damaged_id in notes
+
+
+def test_a_learned_runs_model_is_checked_when_present(tmp_path):
+    spec = experiment("table3", **{**TINY, "methods": ("none",), "seeds": 1, "budget": 512, "eval_every": 256})
+    spec = spec.replace(algo_overrides={"n_steps": 64, "batch_size": 128})
+    out = tmp_path / "out"
+    run_experiment(spec, out, workers=0, progress=False)
+    (run,) = spec.runs()
+    folder = run_dir(out, run)
+    model = folder / "model.zip"
+    assert "model_sha256" in json.loads((folder / MARKER).read_text())
+    data = model.read_bytes()
+    model.unlink()  # models are not kept in git: a clone's folder without one is still finished
+    assert is_finished(out, run) and damage(folder) is None
+    model.write_bytes(data[: len(data) // 2])  # a partial copy
+    assert damage(folder) == "model.zip does not match the sha256 done.json records (edited or damaged)"
+    with pytest.warns(DamagedRunWarning):
+        assert not is_finished(out, run)
+
+
+def test_a_folder_holding_another_runs_files_is_damaged(finished):
+    spec, out, by_run = finished
+    first, second = list(by_run)
+    shutil.rmtree(out / "runs" / second)
+    shutil.copytree(out / "runs" / first, out / "runs" / second)
+    assert damage(out / "runs" / second) == (
+        f"done.json is of run {first!r}, not of this folder (a copy of another run's files)"
+    )
+    with pytest.warns(DamagedRunWarning):
+        rows = collect(spec, out)
+    assert {r["run_id"] for r in rows} == {first}  # never the first run's rows twice
+
+
+def test_a_marker_with_a_mistyped_count_is_damage_not_a_crash(finished):
+    spec, out, by_run = finished
+    first = next(iter(by_run))
+    marker = out / "runs" / first / MARKER
+    marker.write_text(json.dumps({**json.loads(marker.read_text()), "n_rows": "2"}))
+    assert damage(marker.parent) == "done.json records n_rows='2', not a row count"
+    with pytest.warns(DamagedRunWarning):
+        assert len(collect(spec, out)) == len(next(iter(list(by_run.values())[1:])))
+
+
+def test_a_run_folder_without_a_marker_is_kept_aside_not_deleted(finished):
+    spec, out, by_run = finished
+    first = next(iter(by_run))
+    folder = out / "runs" / first
+    (folder / MARKER).unlink()
+    (folder / "NOTES.txt").write_text("mine")
+    with pytest.warns(DamagedRunWarning, match=r"had no readable done.json .*kept as"):
+        run_experiment(spec, out, workers=0, progress=False)
+    kept = [p for p in (out / "runs").glob(f"{first}{DAMAGED_SUFFIX}*")]
+    assert len(kept) == 1 and (kept[0] / "NOTES.txt").read_text() == "mine" and is_finished(out, spec.runs()[0])

@@ -46,10 +46,13 @@ parsed, so ``sb3-mprs --help`` and a usage error are quick.
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
+import threading
 import traceback
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 from sb3_mprs.cli.commands import HANDLERS, TRAIN_LOCK, UsageError
@@ -84,10 +87,13 @@ def _one_line_warnings() -> None:
     from sb3_mprs.experiments.runner.folders import DamagedRunWarning
 
     show = warnings.showwarning
+    shown: set[str] = set()  # Python's "once per place" forgets when any code changes the warning filters
 
     def showwarning(message: Any, category: type[Warning], *args: Any, **kwargs: Any) -> None:
         if issubclass(category, DamagedRunWarning):
-            print(f"sb3-mprs: {message}", file=sys.stderr)
+            if str(message) not in shown:
+                shown.add(str(message))
+                print(f"sb3-mprs: {message}", file=sys.stderr)
         else:
             show(message, category, *args, **kwargs)
 
@@ -109,11 +115,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         args, code = parse_args(argv)
         if code is not None:
             return code
-        with warnings.catch_warnings():  # restores warnings.showwarning on the way out
+        with warnings.catch_warnings(), _sigterm_as_interrupt():  # both restored on the way out
             _one_line_warnings()  # (imports the runner, torch with it: a Ctrl-C may come here too)
             return _handle(args, argv, debug)
     except KeyboardInterrupt:  # outside _handle's own: while parsing or importing
         return _interrupted()
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM handled as a Ctrl-C while the command runs: one line, status 130, the pool's workers stopped.
+
+    Only in the main thread (``signal`` allows no other); the pool's ``spawn`` workers start with the default.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _interrupted() -> int:

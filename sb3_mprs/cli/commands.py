@@ -180,7 +180,9 @@ def reproduce(args: Reproduce, argv: Sequence[str]) -> int:
             keep_damaged=args.keep_damaged,
         )
         others = f"{len(result.by_others)} by another runner, " if result.by_others else ""
-        rest = len(spec.runs()) - len(result.executed) - len(result.by_others) - len(result.pending)
+        # the spec's own runs this call did not run (a cooperation run's training run may be run too, not counted)
+        done_now = {*result.executed, *result.by_others, *result.pending}
+        rest = sum(1 for run in spec.runs() if run.run_id not in done_now)
         print(
             f"{spec.name}: {len(result.executed)} run(s) executed, {others}{rest} already finished or skipped; "
             f"rows in {args.out_dir / spec.name / 'results.csv'}"

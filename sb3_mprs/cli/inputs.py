@@ -7,6 +7,7 @@ Each raises a ``ValueError`` naming the option, the path and what to give instea
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 from sb3_mprs.experiments.spec import HEURISTIC_METHODS
@@ -50,6 +51,14 @@ def check_out_dir(option: str, path: Path) -> None:
         raise ValueError(
             f"{option} {str(path)!r} is not writable ({str(base)!r}: permission denied); give a folder you can write"
         )
+    if base != path:  # os.access says yes to root everywhere (/proc, a read-only mount): try it, leaving nothing
+        try:
+            os.rmdir(tempfile.mkdtemp(prefix=".sb3-mprs-check-", dir=base))
+        except OSError as err:
+            raise ValueError(
+                f"{option} {str(path)!r} cannot be created in {str(base)!r} ({err.strerror or err}); give a folder "
+                f"you can write"
+            ) from None
 
 
 def check_out_file(option: str, path: Path | None) -> None:

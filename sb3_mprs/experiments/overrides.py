@@ -110,6 +110,8 @@ def parse_overrides(items: Sequence[str], option: str) -> dict[str, Any]:
         key, sep, raw = item.partition("=")
         if not sep or not key:
             raise ValueError(f"{option} takes KEY=VALUE pairs (e.g. {option} grid_size=6), got {item!r}")
+        if key in out:
+            raise ValueError(f"{option} sets {key!r} twice ({key}={out[key]!r} and {item!r}): give it once")
         try:
             out[key] = json.loads(raw)
         except json.JSONDecodeError:

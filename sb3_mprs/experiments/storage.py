@@ -104,6 +104,13 @@ def read_rows(path: str | os.PathLike, types: Mapping[str, type]) -> list[dict[s
     :raises DamagedFileError: a row has fewer or more cells than the header (a file cut mid-row, or
         edited), or a cell does not parse as its column's type (the row is counted from 1 after the header)
     """
+    try:
+        return _read_rows(path, types)
+    except (EOFError, gzip.BadGzipFile, UnicodeDecodeError) as err:  # a compressed file cut short, or not text
+        raise DamagedFileError(path, f"cannot be read to its end ({type(err).__name__}: {err})") from None
+
+
+def _read_rows(path: str | os.PathLike, types: Mapping[str, type]) -> list[dict[str, Any]]:
     opener = gzip.open if Path(path).suffix == ".gz" else open
     rows: list[dict[str, Any]] = []
     with opener(path, "rt", newline="", encoding="utf-8") as fh:

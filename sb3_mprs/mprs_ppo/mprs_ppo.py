@@ -325,6 +325,10 @@ class MPRSPPO(PPO):
         :raises ValueError: ``total_timesteps < 1`` (SB3 would return at once, having trained nothing)
         """
         total_timesteps = arguments.check_total_timesteps(total_timesteps)
+        if self.env is None:  # SB3 would stop at an empty AssertionError
+            raise ValueError(
+                "MPRSPPO.learn needs an env: build the model with one, MPRSPPO.load(path, env=...), or set_env(env)"
+            )
         shaping = self._new_shaping_callback()
         callbacks: list[BaseCallback] = [shaping]
         if isinstance(callback, list):

@@ -34,16 +34,19 @@ PathOrFile = str | pathlib.Path | io.BufferedIOBase
 def zip_path(path: str | pathlib.Path) -> pathlib.Path:
     """The file SB3's ``save(path)`` writes: ``path``, with ``".zip"`` appended when it has no suffix.
 
-    As SB3's ``open_path``: a target that is a folder is replaced by ``<target>_2`` (with a warning).
+    A target that is a folder is an error (SB3's ``open_path`` saves to ``<target>_2`` instead, with a warning,
+    so a caller that then reads ``<target>`` finds no model, or an old one).
+
+    :raises IsADirectoryError: the target is a folder, naming it
     """
     target = pathlib.Path(path)
-    while True:
-        if target.suffix == "":
-            target = pathlib.Path(f"{target}.zip")
-        if not target.is_dir():
-            return target
-        warnings.warn(f"Path '{target}' is a folder. Will save instead to {target}_2", stacklevel=3)
-        target = pathlib.Path(f"{target}_2")
+    if target.suffix == "":
+        target = pathlib.Path(f"{target}.zip")
+    if target.is_dir():
+        raise IsADirectoryError(
+            f"cannot save the model to {target}: it is a folder; give a file path (SB3 would save to {target}_2)"
+        )
+    return target
 
 
 def save_zip(save: Callable[[Any], None], path: PathOrFile) -> None:
@@ -149,6 +152,19 @@ def check_saved_by_mprs_ppo(path: PathOrFile) -> None:
     :param path: the zip, as ``MPRSPPO.load`` takes it
     :raises ValueError: in one line: the file, what it is, what was expected and what to do
     """
+    if isinstance(path, (str, pathlib.Path)) and _load_path(path).is_file():
+        file = _load_path(path)
+        if not zipfile.is_zipfile(file):  # SB3 would fail with a bare "No data found in the saved file"
+            raise ValueError(
+                f"{file} is not a complete zip archive ({file.stat().st_size} bytes: cut short, or another kind of "
+                f"file); give a model.zip that MPRSPPO.save wrote"
+            )
+        with zipfile.ZipFile(file) as archive:
+            if "data" not in archive.namelist():
+                raise ValueError(
+                    f"{file} is not a complete SB3 model zip: it has no 'data' entry (cut short, or another zip); "
+                    f"give a model.zip that MPRSPPO.save wrote"
+                )
     data = read_data_json(path)
     what = None if data is None else not_mprs_ppo(data)
     if what is None:

@@ -181,6 +181,11 @@ class CentralisedObservations(BaseParallelWrapper):
             state = np.asarray(spaces.flatten(self.env.state_space, raw_state), dtype=np.float32)  # type: ignore[attr-defined]
         else:
             state = np.concatenate([local[a].ravel() for a in self.possible_agents]).astype(np.float32)
+        for agent, value in local.items():  # a NaN would surface as a torch error about logits, naming nothing
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"agent {agent!r} observes non-finite values at step {self._steps}: {value}")
+        if not np.all(np.isfinite(state)):
+            raise ValueError(f"the global state has non-finite values at step {self._steps}: {state}")
         if state.shape != (self.state_size,):
             raise ValueError(
                 f"the global state has shape {state.shape}, expected ({self.state_size},) from the env's state_space"

@@ -46,9 +46,19 @@ DAMAGED_SUFFIX = ".damaged-"
 """A damaged finished run is moved to ``runs/<run_id>.damaged-<UTC time>`` before it is redone (:func:`set_aside`)."""
 TRAJECTORY = "trajectory.json"
 """A run's recorded evaluation episode (:mod:`~sb3_mprs.experiments.trajectory`)."""
-CHECKED: dict[str, str] = {RESULTS: "results_sha256", SPEC: "spec_sha256", TRAJECTORY: "trajectory_sha256"}
+MODEL_ZIP = "model.zip"
+"""A learned run's model (:data:`~sb3_mprs.experiments.methods.MODEL`): not in git, checked only when present."""
+CHECKED: dict[str, str] = {
+    RESULTS: "results_sha256",
+    SPEC: "spec_sha256",
+    TRAJECTORY: "trajectory_sha256",
+    MODEL_ZIP: "model_sha256",
+}
 """The files of a run whose sha256 ``done.json`` records (file -> key; with ``n_rows``, the rows of
-``results.csv``).  A ``done.json`` written before a key existed is checked on the keys it has."""
+``results.csv``).  A ``done.json`` written before a key existed is checked on the keys it has; ``model.zip``
+(:data:`OPTIONAL`) only when the folder has it: models are left out of git, a clone's run folders have none."""
+OPTIONAL = frozenset({MODEL_ZIP})
+"""Files of :data:`CHECKED` whose absence is no damage (a cooperation run that needs the model says so)."""
 
 
 class DamagedRunWarning(UserWarning):
@@ -134,10 +144,21 @@ def damage(directory: str | os.PathLike) -> str | None:
         return f"{MARKER} is not readable JSON ({err})"
     if not isinstance(recorded, dict):
         return f"{MARKER} is not a JSON object"
+    recorded_id = recorded.get("run_id")
+    if recorded_id is not None and recorded_id != directory.name:
+        return f"{MARKER} is of run {recorded_id!r}, not of this folder (a copy of another run's files)"
+    n_rows = recorded.get("n_rows")
+    if "n_rows" in recorded and (not isinstance(n_rows, int) or isinstance(n_rows, bool) or n_rows < 0):
+        return f"{MARKER} records n_rows={n_rows!r}, not a row count"
+    bad = [key for key in CHECKED.values() if key in recorded and not isinstance(recorded[key], str)]
+    if bad:
+        return f"{MARKER} records {bad[0]}={recorded[bad[0]]!r}, not a sha256"
     for name, key in CHECKED.items():
         if key not in recorded and not (name == RESULTS and "n_rows" in recorded):
             continue
         path = directory / name
+        if name in OPTIONAL and not path.exists():
+            continue
         try:
             data = path.read_bytes()
         except OSError as err:
@@ -156,7 +177,7 @@ def damaged_line(directory: str | os.PathLike, problem: str) -> str:
     directory = Path(directory)
     return (
         f"damaged run {directory}: {problem}; not taken as finished (reproduce redoes it, keeping this folder "
-        f"as {directory.name}{DAMAGED_SUFFIX}<time>)"
+        f"as {directory.name}{DAMAGED_SUFFIX}<time>; with --keep-damaged it is left as it is)"
     )
 
 

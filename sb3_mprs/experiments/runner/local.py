@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import multiprocessing
+import os
+import signal
 import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -56,6 +58,25 @@ def run_local(
                         on_done(*future.result())
                     except Exception as err:  # noqa: BLE001
                         failures[futures[future].run_id] = f"{type(err).__name__}: {err}"
-        except BaseException:  # e.g. Ctrl-C: drop the queued runs, do not wait for them
+        except BaseException:  # e.g. Ctrl-C: drop the queued runs, stop the running ones, then leave
+            processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
             pool.shutdown(wait=False, cancel_futures=True)
+            _interrupt(processes)
             raise
+
+
+def _interrupt(processes: Sequence[multiprocessing.process.BaseProcess]) -> None:
+    """Send SIGINT to the pool's processes, as a Ctrl-C of the whole process group would.
+
+    A signal to this process alone (``kill -INT <pid>``, or SIGTERM, which the command turns into the same
+    interrupt) would otherwise leave each worker training its run to the end, the pool's exit waiting for it,
+    or, once this process is gone, orphaned with the run's lock.  A worker interrupted mid-run keeps its
+    ``.partial`` folder and checkpoints, from which the next ``reproduce`` resumes.  The pool keeps its processes
+    in ``_processes`` (CPython's ``concurrent.futures``, the same since Python 3.2; there is no public accessor).
+    """
+    for process in processes:
+        if process.is_alive() and process.pid is not None:
+            try:
+                os.kill(process.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass

@@ -12,6 +12,7 @@ import json
 import os
 import shutil
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ from sb3_mprs.experiments.runner.folders import (
     RESULT_FIELDS,
     RESULTS,
     SPEC,
+    DamagedRunWarning,
     check_recorded_spec,
     checksums,
     damage,
@@ -203,8 +205,14 @@ def claim_and_run(
                 f"run {spec.run_id}: another runner took over its lock as stale while it ran (no "
                 f"heartbeat for {lock.stale_after:.0f} s?); this attempt's results are dropped"
             )
-        if final.exists():  # a folder without marker (not made by this protocol): replace it
-            shutil.rmtree(final)
+        if final.exists():  # a folder without a readable marker (not made by this protocol): kept aside, never deleted
+            kept = set_aside(final)
+            warnings.warn(
+                f"run folder {final} had no readable {MARKER} (not a finished run): kept as {kept.name}, and the run "
+                f"redone into {final.name}",
+                DamagedRunWarning,
+                stacklevel=2,
+            )
         os.rename(staging, final)
     return EXECUTED
 

@@ -1,0 +1,96 @@
+"""Faults found by an independent sweep of bad inputs (issue 28): each ends in one clear error, nothing lost."""
+
+from __future__ import annotations
+
+import gzip
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from sb3_mprs import MPRSPPO, make_vec_env
+from sb3_mprs.experiments.overrides import parse_overrides
+from sb3_mprs.experiments.storage import DamagedFileError, read_rows
+
+
+@pytest.fixture(scope="module")
+def model() -> MPRSPPO:
+    return MPRSPPO("MlpPolicy", make_vec_env("2v3", n_envs=1, seed=0, grid_size=6), n_steps=16, batch_size=32)
+
+
+def test_saving_onto_a_folder_is_an_error_not_a_save_elsewhere(model, tmp_path):
+    (tmp_path / "model.zip").mkdir()
+    with pytest.raises(IsADirectoryError, match=r"model.zip: it is a folder; give a file path"):
+        model.save(tmp_path / "model.zip")
+    assert not (tmp_path / "model.zip_2").exists()
+
+
+def test_loading_a_cut_zip_names_the_file(model, tmp_path):
+    model.save(tmp_path / "m.zip")
+    data = (tmp_path / "m.zip").read_bytes()
+    (tmp_path / "half.zip").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match=r"half.zip is not a complete (zip archive|SB3 model zip)"):
+        MPRSPPO.load(tmp_path / "half.zip")
+
+
+def test_learn_without_an_env_says_how_to_give_one(model, tmp_path):
+    model.save(tmp_path / "m.zip")
+    loaded = MPRSPPO.load(tmp_path / "m.zip")
+    with pytest.raises(ValueError, match=r"MPRSPPO.learn needs an env: .*set_env\(env\)"):
+        loaded.learn(32, reset_num_timesteps=False)
+
+
+def test_a_cut_gzip_log_is_a_damaged_file(tmp_path):
+    path = tmp_path / "progress.csv.gz"
+    data = gzip.compress(b"a,b\n" + b"".join(f"{i},{i * i}\n".encode() for i in range(3000)))
+    path.write_bytes(data[: len(data) // 2])  # a copy that stopped half-way
+    with pytest.raises(DamagedFileError, match=r"progress.csv.gz: cannot be read to its end \(EOFError"):
+        read_rows(path, {})
+
+
+def test_a_key_given_twice_in_one_option_is_refused():
+    with pytest.raises(ValueError, match=r"--env sets 'grid_size' twice \(grid_size=6 and 'grid_size=8'\)"):
+        parse_overrides(["grid_size=6", "grid_size=8"], "--env")
+
+
+class NaNs(ParallelEnv):
+    """One agent whose observation turns NaN at step 2."""
+
+    metadata = {"name": "nans_v0"}
+    render_mode = None
+    possible_agents = ["a"]
+
+    def observation_space(self, agent):
+        return spaces.Box(-1, 1, (2,), np.float32)
+
+    def action_space(self, agent):
+        return spaces.Discrete(2)
+
+    def reset(self, seed=None, options=None):
+        self.t, self.agents = 0, ["a"]
+        return {"a": np.zeros(2, np.float32)}, {"a": {}}
+
+    def step(self, actions):
+        self.t += 1
+        obs = np.full(2, np.nan if self.t == 2 else 0.0, np.float32)
+        return {"a": obs}, {"a": 0.0}, {"a": False}, {"a": False}, {"a": {}}
+
+
+def test_a_foreign_env_observing_nan_is_named_at_its_step():
+    venv = make_vec_env(NaNs, n_envs=1, seed=0)
+    venv.reset()
+    venv.step(np.zeros(1, dtype=np.int64))
+    with pytest.raises(ValueError, match=r"agent 'a' observes non-finite values at step 2"):
+        venv.step(np.zeros(1, dtype=np.int64))
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or not Path("/proc").is_dir(), reason="needs /proc")
+def test_an_out_dir_that_cannot_be_created_is_a_usage_error_even_for_root(capsys):
+    from sb3_mprs.cli import main
+
+    code = main(["train", "--method", "none", "--scenario", "2v3", "--budget", "512", "--out-dir", "/proc/sb3x/run"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--out-dir '/proc/sb3x/run' cannot be created in '/proc'" in err
