@@ -94,3 +94,27 @@ def test_an_out_dir_that_cannot_be_created_is_a_usage_error_even_for_root(capsys
     code = main(["train", "--method", "none", "--scenario", "2v3", "--budget", "512", "--out-dir", "/proc/sb3x/run"])
     err = capsys.readouterr().err
     assert code == 2 and "--out-dir '/proc/sb3x/run' cannot be created in '/proc'" in err
+
+
+def test_n_envs_that_would_not_fit_is_a_usage_error(capsys, tmp_path):
+    from sb3_mprs.cli import main
+
+    argv = ["train", "--scenario", "2v3", "--n-envs", "100000000", "--out-dir", str(tmp_path / "run")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "--n-envs 100000000 copies of this world would hold about" in err and "give --n-envs" in err
+    assert not (tmp_path / "run").exists()  # refused before anything is written
+
+
+def test_a_spec_json_of_another_run_beside_a_model_is_not_taken_for_its_world(model, tmp_path, capsys):
+    import json
+
+    from sb3_mprs.cli import main
+
+    folder = tmp_path / "m"
+    model.save(folder / "model.zip")  # a 2v3 model on a 6 x 6 grid ...
+    (folder / "spec.json").write_text(json.dumps({"scenario": "4v6", "env_overrides": {"grid_size": 6}}))
+    argv = ["evaluate", str(folder / "model.zip"), "--scenario", "4v6", "--env", "grid_size=6", "--episodes", "1"]
+    assert main(argv) == 2  # ... beside the spec of a 4v6 run: the advice must not be the command just refused
+    err = capsys.readouterr().err
+    assert "run it with --scenario 4v6" not in err and "does not record this model's world" in err

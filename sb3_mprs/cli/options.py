@@ -85,6 +85,19 @@ def _checks(method: _F) -> _F:
     return wrapper  # type: ignore[return-value]
 
 
+def _check_copies_fit(config: SearchConfig, n_envs: int) -> None:
+    """A usage error when ``--n-envs`` copies of the world would not fit the VecEnv's memory limit (as the API)."""
+    from sb3_mprs.vec_env.memory import DEFAULT_MAX_MEMORY_BYTES, estimate_nbytes, format_bytes
+
+    total = estimate_nbytes(config, n_envs)
+    if total > DEFAULT_MAX_MEMORY_BYTES:
+        fit = max(1, DEFAULT_MAX_MEMORY_BYTES // (total // n_envs))
+        raise ValueError(
+            f"--n-envs {n_envs} copies of this world would hold about {format_bytes(total)}, above the "
+            f"{format_bytes(DEFAULT_MAX_MEMORY_BYTES)} a VecEnv may take; give --n-envs {fit} or fewer"
+        )
+
+
 def world_config(scenario: str, env: Sequence[str]) -> SearchConfig:
     """The world of ``--scenario`` with the ``--env`` pairs (``ValueError`` for a bad pair)."""
     from sb3_mprs.envs.config import make_config
@@ -215,6 +228,7 @@ class Train(OverrideOptions):
     @_checks
     def __post_init__(self) -> None:
         spec = self.run_spec()  # validate every value now, so a bad one is a usage error (exit 2)
+        _check_copies_fit(spec.search_config(), self.n_envs)
         check_out_dir("--out-dir", self.out_dir)
         recorded = self.out_dir / "spec.json"
         if not self.overwrite and recorded.is_file():

@@ -187,21 +187,25 @@ def check_model(path: str | Path, config: SearchConfig | None = None, world: str
     else:
         what = f"action space {action_space}; {world} needs {want_action}"
     recorded = _recorded_world(path)
+    if recorded is not None and world in (recorded, f"scenario {recorded}"):  # that spec.json is not this model's
+        recorded = None
     if recorded is not None:
         raise ModelFileError(
             f"{path} was trained on {recorded} (its {path.parent / 'spec.json'}) with {what}; run it "
             f"with --scenario {recorded}"
         )
     candidates = _matching_worlds(local, state)
+    spec_file = path.parent / "spec.json"
+    why = "no spec.json beside it" if not spec_file.exists() else f"{spec_file} does not record this model's world"
     if candidates:
         hint = (
-            f"its sizes match {' or '.join(candidates)} (inferred from the model's observation space: no "
-            f"spec.json beside it); run it with --scenario {candidates[0]}"
+            f"its sizes match {' or '.join(candidates)} (inferred from the model's observation space: {why}); run "
+            f"it with --scenario {candidates[0]}"
         )
     else:
         hint = (
-            "no scenario matches those sizes (its world is not recorded: no spec.json beside it); give the "
-            "--scenario and --env it was trained with"
+            f"no scenario matches those sizes (its world is not recorded: {why}); give the --scenario and --env it "
+            f"was trained with"
         )
     raise ModelFileError(f"{path} does not fit: it has {what}; {hint}")
 
