@@ -313,3 +313,14 @@ def test_a_run_folder_without_a_marker_is_kept_aside_not_deleted(finished):
         run_experiment(spec, out, workers=0, progress=False)
     kept = [p for p in (out / "runs").glob(f"{first}{DAMAGED_SUFFIX}*")]
     assert len(kept) == 1 and (kept[0] / "NOTES.txt").read_text() == "mine" and is_finished(out, spec.runs()[0])
+
+
+def test_a_lock_that_does_not_read_as_one_is_named_with_what_to_do(tmp_path):
+    spec = experiment("table3", **TINY)
+    out = tmp_path / "out"
+    first = spec.runs()[0]
+    (out / "runs").mkdir(parents=True)
+    (out / "runs" / f"{first.run_id}.lock").write_bytes(b"\x00\xffnot a lock")
+    result = run_experiment(spec, out, workers=0, progress=False, wait=False)
+    assert first.run_id in result.pending and len(result.executed) == 1
+    assert "does not read as a lock" in result.pending[first.run_id] and "delete it" in result.pending[first.run_id]

@@ -125,7 +125,7 @@ def _parse(text: str) -> Owner | None:
 def read_owner(path: str | os.PathLike) -> Owner | None:
     """The holder of lock ``path``, or ``None`` if there is no lock (or it cannot be parsed)."""
     try:
-        return _parse(Path(path).read_text())
+        return _parse(Path(path).read_text(errors="replace"))
     except (FileNotFoundError, IsADirectoryError):
         return None
 
@@ -157,7 +157,7 @@ def holder(path: str | os.PathLike, stale_after: float = STALE_AFTER_S) -> Owner
     path = Path(path)
     try:
         mtime = path.stat().st_mtime
-        text = path.read_text()
+        text = path.read_text(errors="replace")
     except (FileNotFoundError, IsADirectoryError):
         return None
     owner = _parse(text)
@@ -232,7 +232,7 @@ class RunLock:
         """Remove the lock if it is stale (under the ``.break`` lock); :class:`Claimed` if it is live."""
         try:
             mtime = self.path.stat().st_mtime
-            text = self.path.read_text()
+            text = self.path.read_text(errors="replace")
         except FileNotFoundError:
             return  # released meanwhile: try again
         owner = _parse(text)
@@ -252,7 +252,7 @@ class RunLock:
             return
         try:
             try:
-                same = self.path.read_text() == text
+                same = self.path.read_text(errors="replace") == text
             except FileNotFoundError:
                 return
             if same:

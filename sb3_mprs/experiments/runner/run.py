@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_mprs.experiments import checkpoint, methods, progress_log, trajectory
-from sb3_mprs.experiments.lock import Claimed, RunLock
+from sb3_mprs.experiments.lock import STALE_AFTER_S, Claimed, RunLock
 from sb3_mprs.experiments.metrics import with_rolling_std
 from sb3_mprs.experiments.runner.folders import (
     FINAL,
@@ -263,6 +263,11 @@ def worker(
     try:
         status = claim_and_run(spec, out_dir, tensorboard=tensorboard, checkpoint_every=checkpoint_every)
     except Claimed as claimed:
-        who = claimed.owner.describe() if claimed.owner is not None else "another runner"
-        status = f"claimed by {who}"
+        if claimed.owner is None or claimed.owner.pid < 0:  # our locks are created whole: this one is not ours
+            status = (
+                f"held by {claimed.path}, which does not read as a lock: it is taken as stale {STALE_AFTER_S:.0f} s "
+                f"after its last change, or delete it to run now"
+            )
+        else:
+            status = f"claimed by {claimed.owner.describe()}"
     return spec.run_id, time.perf_counter() - start, status
