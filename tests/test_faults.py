@@ -118,3 +118,23 @@ def test_a_spec_json_of_another_run_beside_a_model_is_not_taken_for_its_world(mo
     assert main(argv) == 2  # ... beside the spec of a 4v6 run: the advice must not be the command just refused
     err = capsys.readouterr().err
     assert "run it with --scenario 4v6" not in err and "does not record this model's world" in err
+
+
+def test_memory_and_layout_mistakes_are_usage_errors(capsys, tmp_path):
+    from sb3_mprs.cli import main
+
+    assert main(["train", "--algo", "n_steps=1000000000000", "--out-dir", str(tmp_path / "a")]) == 2
+    assert "rollout buffer of about" in capsys.readouterr().err and not (tmp_path / "a").exists()
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "runs").write_text("not a folder")
+    assert main(["reproduce", "table3", "--out-dir", str(tmp_path / "b"), "--no-progress"]) == 2
+    assert "holds a file named runs" in capsys.readouterr().err
+
+
+def test_a_bad_net_arch_is_named(capsys):
+    env = make_vec_env("2v3", n_envs=1, seed=0)
+    with pytest.raises(TypeError, match=r"policy_kwargs\['net_arch'\] must be a list of layer sizes"):
+        MPRSPPO("MlpPolicy", env, policy_kwargs={"net_arch": "x"})
+    with pytest.raises(ValueError, match=r"n_steps=100000000000 x 2 env slots would make a rollout buffer"):
+        MPRSPPO("MlpPolicy", env, n_steps=10**11)
+    MPRSPPO("MlpPolicy", env, policy_kwargs={"net_arch": dict(pi=[32], vf=[32])})  # SB3's dict form is fine

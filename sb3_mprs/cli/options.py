@@ -85,9 +85,20 @@ def _checks(method: _F) -> _F:
     return wrapper  # type: ignore[return-value]
 
 
-def _check_copies_fit(config: SearchConfig, n_envs: int) -> None:
-    """A usage error when ``--n-envs`` copies of the world would not fit the VecEnv's memory limit (as the API)."""
+def _check_copies_fit(config: SearchConfig, n_envs: int, n_steps: int | None = None) -> None:
+    """A usage error when ``--n-envs`` copies of the world, or a rollout of ``--algo n_steps``, would not fit the
+    memory limits the library applies (the VecEnv's, the rollout buffer's)."""
+    from sb3_mprs.envs.uav_search import UAVSearchEnv
+    from sb3_mprs.mprs_ppo.arguments import check_rollout_memory
     from sb3_mprs.vec_env.memory import DEFAULT_MAX_MEMORY_BYTES, estimate_nbytes, format_bytes
+
+    if n_steps is not None:
+        env = UAVSearchEnv(config)
+        space = env.observation_space(env.possible_agents[0])
+        try:
+            check_rollout_memory(n_steps, n_envs * config.n_uavs, space)
+        except ValueError as err:
+            raise ValueError(f"--algo {err}") from None
 
     total = estimate_nbytes(config, n_envs)
     if total > DEFAULT_MAX_MEMORY_BYTES:
@@ -228,7 +239,7 @@ class Train(OverrideOptions):
     @_checks
     def __post_init__(self) -> None:
         spec = self.run_spec()  # validate every value now, so a bad one is a usage error (exit 2)
-        _check_copies_fit(spec.search_config(), self.n_envs)
+        _check_copies_fit(spec.search_config(), self.n_envs, spec.algo_overrides.get("n_steps"))
         check_out_dir("--out-dir", self.out_dir)
         recorded = self.out_dir / "spec.json"
         if not self.overwrite and recorded.is_file():
@@ -397,6 +408,12 @@ class Reproduce(OverrideOptions):
     @_checks
     def __post_init__(self) -> None:
         check_out_dir("--out-dir", self.out_dir)
+        runs = self.out_dir / "runs"
+        if runs.exists() and not runs.is_dir():
+            raise ValueError(
+                f"--out-dir {str(self.out_dir)!r} holds a file named runs, where the run folders go; move it, or give "
+                f"another --out-dir"
+            )
         if self.report or self.report_only:
             check_out_dir("--report-dir", self.report_dir)
         spec = self.experiment_spec()

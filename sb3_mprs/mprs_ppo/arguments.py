@@ -93,3 +93,44 @@ def check_total_timesteps(value: Any) -> int:
     :raises ValueError: below 1
     """
     return cast(int, check_int("total_timesteps", value, 1))
+
+
+ROLLOUT_MEMORY_LIMIT = 4 * 1024**3
+"""Bytes a rollout buffer may take (as :data:`~sb3_mprs.vec_env.memory.DEFAULT_MAX_MEMORY_BYTES` for the envs)."""
+
+
+def check_rollout_memory(n_steps: int, num_envs: int, observation_space: Any) -> None:
+    """``ValueError`` when SB3's rollout buffer of ``n_steps`` x ``num_envs`` would take more than 4 GiB.
+
+    The buffer holds, per entry, the observation (float32) and six scalars (action, reward, return, advantage,
+    value, log-probability) beside the episode start; SB3 allocates it whole when the model is built.
+    """
+    from gymnasium import spaces
+
+    obs_floats = int(spaces.flatdim(observation_space)) if observation_space is not None else 0
+    total = int(n_steps) * int(num_envs) * (obs_floats + 7) * 4
+    if total > ROLLOUT_MEMORY_LIMIT:
+        fit = max(1, ROLLOUT_MEMORY_LIMIT // max(1, int(num_envs) * (obs_floats + 7) * 4))
+        raise ValueError(
+            f"n_steps={n_steps} x {num_envs} env slots would make a rollout buffer of about {total / 1024**3:.1f} GiB "
+            f"(above 4 GiB); use n_steps <= {fit}, or fewer env copies"
+        )
+
+
+def check_net_arch(policy_kwargs: Mapping[str, Any]) -> None:
+    """``TypeError`` unless ``policy_kwargs["net_arch"]`` (if given) is SB3's: a list of ints or ``dict(pi=, vf=)``."""
+    if "net_arch" not in policy_kwargs or policy_kwargs["net_arch"] is None:
+        return
+    arch = policy_kwargs["net_arch"]
+
+    def layers(value: Any) -> bool:
+        return isinstance(value, (list, tuple)) and all(
+            isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in value
+        )
+
+    if layers(arch) or (isinstance(arch, dict) and set(arch) <= {"pi", "vf"} and all(map(layers, arch.values()))):
+        return
+    raise TypeError(
+        f"policy_kwargs['net_arch'] must be a list of layer sizes (ints > 0, e.g. [64, 64]) or "
+        f"dict(pi=[...], vf=[...]), got {arch!r}"
+    )

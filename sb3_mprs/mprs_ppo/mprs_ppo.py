@@ -126,6 +126,9 @@ class MPRSPPO(PPO):
 
             env = make_vec_env(env, n_envs=8, seed=kwargs.get("seed"))
         policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
+        arguments.check_net_arch(policy_kwargs)
+        if _init_setup_model and env is not None and hasattr(env, "num_envs"):
+            arguments.check_rollout_memory(n_steps, env.num_envs, getattr(env, "observation_space", None))
         policy_class = self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
         extractor = features_extractor_class(features_extractor)
         self.features_extractor = features_extractor
