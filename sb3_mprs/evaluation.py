@@ -87,6 +87,22 @@ def summarise(episodes: list[dict[str, Any]], seed: int = 0) -> dict[str, dict[s
     return summary
 
 
+def _check_spaces(policy: Any, env: UAVSearchEnv) -> None:
+    """``ValueError`` when a model's observation space is not this world's (SB3 fails mid-episode, naming neither)."""
+    space = getattr(policy, "observation_space", None)
+    if space is None or not hasattr(space, "spaces"):
+        return
+    world = env.observation_space(env.possible_agents[0])
+    have = {k: getattr(v, "shape", None) for k, v in space.spaces.items()}
+    need = {k: getattr(v, "shape", None) for k, v in world.spaces.items()}
+    if have != need:
+        c = env.config
+        raise ValueError(
+            f"the model observes {have}, this world {need} ({c.n_uavs} UAVs, {c.n_targets} targets, {c.grid_size} x "
+            f"{c.grid_size} grid, local_obs={c.local_obs!r}): evaluate it on the world it was trained on"
+        )
+
+
 def evaluate(
     policy: PolicyLike,
     scenario_or_config: str | SearchConfig = "4v6",
@@ -117,6 +133,7 @@ def evaluate(
     actor = as_policy(policy)
     config = make_config(scenario_or_config, **overrides)
     env = UAVSearchEnv(config)
+    _check_spaces(policy, env)
     episodes = [run_episode(env, actor, seed + e, deterministic) for e in range(n_episodes)]
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)  # no silent NaN in a summary

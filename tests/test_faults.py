@@ -138,3 +138,11 @@ def test_a_bad_net_arch_is_named(capsys):
     with pytest.raises(ValueError, match=r"n_steps=100000000000 x 2 env slots would make a rollout buffer"):
         MPRSPPO("MlpPolicy", env, n_steps=10**11)
     MPRSPPO("MlpPolicy", env, policy_kwargs={"net_arch": dict(pi=[32], vf=[32])})  # SB3's dict form is fine
+
+
+def test_evaluating_a_model_on_another_world_names_both(model):
+    from sb3_mprs import evaluate
+
+    with pytest.raises(ValueError, match=r"the model observes \{'local': \(62,\).*this world \{'local': \(251,\)"):
+        evaluate(model, "2v3", n_episodes=1)
+    assert evaluate(model, "2v3", n_episodes=1, grid_size=6).summary["detection_rate"]["n"] == 1
