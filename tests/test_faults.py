@@ -146,3 +146,11 @@ def test_evaluating_a_model_on_another_world_names_both(model):
     with pytest.raises(ValueError, match=r"the model observes \{'local': \(62,\).*this world \{'local': \(251,\)"):
         evaluate(model, "2v3", n_episodes=1)
     assert evaluate(model, "2v3", n_episodes=1, grid_size=6).summary["detection_rate"]["n"] == 1
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or not Path("/proc").is_dir(), reason="needs /proc")
+def test_an_out_file_that_cannot_be_written_is_refused_before_scoring(capsys):
+    from sb3_mprs.cli import main
+
+    assert main(["evaluate", "scanline", "--scenario", "2v3", "--episodes", "1", "--out", "/proc/x.csv"]) == 2
+    assert "--out '/proc/x.csv' cannot be written" in capsys.readouterr().err

@@ -68,3 +68,14 @@ def check_out_file(option: str, path: Path | None) -> None:
     if path.is_dir():
         raise ValueError(f"{option} {str(path)!r} is a folder; give a file path")
     check_out_dir(f"{option}'s folder", path.parent if str(path.parent) else Path("."))
+    folder = path.parent if str(path.parent) else Path(".")
+    if folder.is_dir():  # os.access says yes to root everywhere: try a file there, before any work is done
+        try:
+            fd, probe = tempfile.mkstemp(prefix=".sb3-mprs-check-", dir=folder)
+        except OSError as err:
+            raise ValueError(
+                f"{option} {str(path)!r} cannot be written ({err.strerror or err}); give a file in a folder you can "
+                f"write"
+            ) from None
+        os.close(fd)
+        os.unlink(probe)
