@@ -27,6 +27,7 @@ from pettingzoo.test import parallel_api_test
 from sb3_mprs.baselines import benchmarl_bridge as bb
 from sb3_mprs.baselines.benchmarl_bridge import availability, options
 from sb3_mprs.envs import make_config, parallel_env
+from sb3_mprs.envs.engine import SearchEngine
 from sb3_mprs.envs.uav_search import UAVSearchEnv
 from sb3_mprs.evaluation import evaluate
 
@@ -245,7 +246,7 @@ def test_missing_extra_raises_import_error(monkeypatch: pytest.MonkeyPatch) -> N
             call()
 
 
-BRIDGE_LAYERS = ("availability", "budget", "options", "env", "policy", "backend", "api")
+BRIDGE_LAYERS = ("availability", "budget", "options", "env", "policy", "torchrl_env", "backend", "api")
 """The bridge's modules, bottom to top: each may import only those before it."""
 
 
@@ -283,7 +284,8 @@ def test_import_does_not_import_the_extra() -> None:
         import sb3_mprs, sb3_mprs.baselines.benchmarl_bridge as bb
         bb.frame_budget(100, 2), bb.check_experiment_overrides(None), bb.LocalObservationEnv
         loaded = sorted(m for m in sys.modules
-                        if m.partition(".")[0] in ("benchmarl", "torchrl", "tensordict") or m.endswith(".backend"))
+                        if m.partition(".")[0] in ("benchmarl", "torchrl", "tensordict")
+                        or m.endswith((".backend", ".torchrl_env")))
         print(loaded)
         """
     )
@@ -414,33 +416,53 @@ def test_torchrl_env_specs() -> None:
 @requires_benchmarl
 def test_task_env_copies_get_distinct_seeds() -> None:
     """BenchMARL builds every env copy from one seed; ours must not all face the same target starts."""
-    task = bb.task_for("2v3", **WORLD)
+    task = bb.task_for("2v3", env_backend="pettingzoo", **WORLD)
     make = task.get_env_fun(num_envs=3, continuous_actions=False, seed=0, device="cpu")
     states = [make().reset()["state"] for _ in range(3)]
     assert not any(bool((states[0] == s).all()) for s in states[1:])
     again = task.get_env_fun(num_envs=3, continuous_actions=False, seed=0, device="cpu")
     assert bool((again().reset()["state"] == states[0]).all())  # reproducible
     assert task.max_steps(None) == 50 and task.has_state() and not task.supports_continuous_actions()
+    # the batched task: one env of num_envs copies, seeded as the PettingZoo path's copies
+    batched = bb.task_for("2v3", **WORLD).get_env_fun(num_envs=3, continuous_actions=False, seed=0, device="cpu")()
+    assert batched.batch_size == (3,)
+    first = batched.reset()["state"]
+    assert not any(bool((first[0] == s).all()) for s in first[1:])
+    for k, seed in enumerate(bb.env_seeds(0, 3)):
+        env = UAVSearchEnv(make_config("2v3", **WORLD))
+        env.reset(seed=seed)
+        assert bool((first[k] == torch.from_numpy(env.state())).all())
 
 
 def _task_rewards(task: Any, n_copies: int, n_steps: int) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-    """Step each of ``n_copies`` env copies of ``task`` with the same fixed actions: their rewards and observations."""
+    """Step each of ``n_copies`` env copies of ``task`` with the same fixed actions: their rewards and observations.
+
+    Copy by copy, each until its episode ends; with the batched backend the copies are one env's, stepped
+    together (every copy the same actions) and read one by one.
+    """
     make = task.get_env_fun(num_envs=n_copies, continuous_actions=False, seed=0, device="cpu")
     actions = torch.from_numpy(np.random.default_rng(2).integers(5, size=(n_steps, 2)))
-    rewards, observations = [], []
-    for _ in range(n_copies):
-        env = make()
+    rewards: list[list[torch.Tensor]] = [[] for _ in range(n_copies)]
+    observations: list[list[torch.Tensor]] = [[] for _ in range(n_copies)]
+    envs = [make()] if task.env_backend == "batched" else [make() for _ in range(n_copies)]
+    for e, env in enumerate(envs):
+        copies = range(n_copies) if len(envs) == 1 else [e]
         td = env.reset()
+        running = set(copies)
         for t in range(n_steps):
-            td.set(("agents", "action"), actions[t])
-            td = env.step(td)
-            rewards.append(td["next", "agents", "reward"].clone())
-            observations.append(td["next", "agents", "observation"].clone())
-            if bool(td["next", "done"].any()):  # the episode ended (every target found, or max_steps)
+            td.set(("agents", "action"), actions[t].expand(*env.batch_size, 2).clone())
+            out, td = env.step_and_maybe_reset(td)
+            nxt = out["next"]
+            for k in sorted(running):
+                at = (k,) if len(envs) == 1 else ()
+                rewards[k].append(nxt["agents", "reward"][at].clone())
+                observations[k].append(nxt["agents", "observation"][at].clone())
+                if bool(nxt["done"][at].any()):  # the episode ended (every target found, or max_steps)
+                    running.discard(k)
+            if not running:
                 break
-            td = td["next"]
         env.close()
-    return rewards, observations
+    return [r for rs in rewards for r in rs], [o for os_ in observations for o in os_]
 
 
 @requires_benchmarl
@@ -462,10 +484,18 @@ def test_task_env_copies_carry_the_reward_scale() -> None:
     old = backend.UAVSearchTask(name=scaled_task.name, config={"search": scaled_task.config["search"]})
     assert old.reward_scale == 1.0
     old_r, _ = _task_rewards(old, 2, 25)
-    for p, q in zip(plain_r, old_r, strict=True):
+    assert old.env_backend == "pettingzoo" and old.critic_input == "state"  # what that run had
+    pettingzoo_r, _ = _task_rewards(bb.task_for("2v3", env_backend="pettingzoo", **WORLD), 2, 25)
+    for p, q in zip(pettingzoo_r, old_r, strict=True):
         assert bool((p == q).all())
     env = bb.make_torchrl_env(make_config("2v3", **WORLD), seed=0, reward_scale=2.0)
     assert env._env.reward_scale == 2.0  # the PettingZoo env TorchRL wraps
+    assert (
+        bb.make_torchrl_env(
+            make_config("2v3", **WORLD), env_backend="batched", n_copies=2, reward_scale=2.0
+        ).reward_scale
+        == 2.0
+    )
     with pytest.raises(ValueError, match=r"reward_scale must be a finite number in \(0, inf\), got -1"):
         bb.task_for("2v3", reward_scale=-1)
 
@@ -473,20 +503,34 @@ def test_task_env_copies_carry_the_reward_scale() -> None:
 # --------------------------------------------------------------------------- training
 @pytest.fixture(scope="module", params=bb.BENCHMARL_ALGORITHMS)
 def trained(request: pytest.FixtureRequest) -> tuple[bb.BenchMARLPolicy, int]:
-    """One tiny training per algorithm, and the number of env steps it took (counted in the env)."""
+    """One tiny training per algorithm (the default, batched env), and the env steps it took (counted in the engine)."""
     if not bb.benchmarl_available():
         pytest.skip("BenchMARL extra not installed (pip install sb3_mprs[benchmarl])")
-    calls = {"steps": 0}
-    original = UAVSearchEnv.step
+    return _train_counting(request.param)
 
-    def counting_step(self: UAVSearchEnv, actions: dict) -> tuple:
-        calls["steps"] += 1
+
+def _train_counting(algorithm: str, **kwargs: Any) -> tuple[bb.BenchMARLPolicy, int]:
+    """``train_benchmarl`` on the tiny world, and how many world copies were stepped (one per copy per call)."""
+    calls = {"steps": 0}
+    original = SearchEngine.step
+
+    def counting_step(self: SearchEngine, actions: np.ndarray) -> Any:
+        calls["steps"] += self.n_copies
         return original(self, actions)
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(UAVSearchEnv, "step", counting_step)
-        policy = bb.train_benchmarl(request.param, "2v3", agent_steps=AGENT_STEPS, seed=0, **WORLD, **TINY)
+        mp.setattr(SearchEngine, "step", counting_step)
+        policy = bb.train_benchmarl(algorithm, "2v3", agent_steps=AGENT_STEPS, seed=0, **WORLD, **TINY, **kwargs)
     return policy, calls["steps"]
+
+
+@requires_benchmarl
+def test_the_pettingzoo_path_stays_selectable() -> None:
+    """``env_backend="pettingzoo"`` trains on one-copy envs in BenchMARL's SerialEnv, with the same budget."""
+    batched, batched_steps = _train_counting("qmix")
+    policy, steps = _train_counting("qmix", env_backend="pettingzoo")
+    assert steps == batched_steps == policy.budget.frames and policy.agent_steps == batched.agent_steps
+    assert evaluate(policy, "2v3", n_episodes=2, seed=0, **WORLD).summary["detection_rate"]["n"] == 2
 
 
 @requires_benchmarl

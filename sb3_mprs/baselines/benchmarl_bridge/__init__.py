@@ -14,15 +14,20 @@ any other policy::
     print(evaluate(policy, "2v3", n_episodes=20).row("detection_rate"))
 
 One job per module, each importing only those listed before it; only
-:mod:`~sb3_mprs.baselines.benchmarl_bridge.backend` imports BenchMARL, TorchRL and TensorDict when it
-is imported (the checks of :mod:`~sb3_mprs.baselines.benchmarl_bridge.options` read BenchMARL's config
+:mod:`~sb3_mprs.baselines.benchmarl_bridge.torchrl_env` (TorchRL, TensorDict) and
+:mod:`~sb3_mprs.baselines.benchmarl_bridge.backend` (BenchMARL too) import the extra when they are
+imported (the checks of :mod:`~sb3_mprs.baselines.benchmarl_bridge.options` read BenchMARL's config
 classes when they run, with the extra installed), and importing this package does not import it:
 
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.availability`: whether the extra imports, and the install hint;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.budget`: agent-steps to frames;
-- :mod:`~sb3_mprs.baselines.benchmarl_bridge.options`: the algorithms, the override checks and the reward-scale check;
-- :mod:`~sb3_mprs.baselines.benchmarl_bridge.env`: the local-observation view of the env BenchMARL wraps;
+- :mod:`~sb3_mprs.baselines.benchmarl_bridge.options`: the algorithms, the override checks, the reward-scale check
+  and the task's choices (env backend, critic input);
+- :mod:`~sb3_mprs.baselines.benchmarl_bridge.env`: the local-observation view of the env BenchMARL wraps, and the
+  critic's state;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.policy`: the trained actor behind SB3's ``predict``;
+- :mod:`~sb3_mprs.baselines.benchmarl_bridge.torchrl_env`: the batched TorchRL env over the search engine (and the
+  one-copy PettingZoo wrapper it replaces); imports TorchRL and TensorDict;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.backend`: the BenchMARL task, the evaluation callback,
   training and reloading;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.api`: the entry points (argument checks, then the backend).
@@ -35,7 +40,11 @@ from sb3_mprs.baselines.benchmarl_bridge.env import GROUP, LocalObservationEnv, 
 from sb3_mprs.baselines.benchmarl_bridge.options import (
     ALGORITHM_CONFIGS,
     BENCHMARL_ALGORITHMS,
+    CRITIC_INPUTS,
+    ENV_BACKENDS,
     check_algorithm_overrides,
+    check_critic_input,
+    check_env_backend,
     check_experiment_overrides,
     check_model_overrides,
     check_reward_scale,
@@ -45,6 +54,8 @@ from sb3_mprs.baselines.benchmarl_bridge.policy import BenchMARLPolicy
 __all__ = [
     "ALGORITHM_CONFIGS",
     "BENCHMARL_ALGORITHMS",
+    "CRITIC_INPUTS",
+    "ENV_BACKENDS",
     "GROUP",
     "INSTALL_HINT",
     "BenchMARLPolicy",
@@ -52,6 +63,8 @@ __all__ = [
     "LocalObservationEnv",
     "benchmarl_available",
     "check_algorithm_overrides",
+    "check_critic_input",
+    "check_env_backend",
     "check_experiment_overrides",
     "check_model_overrides",
     "check_reward_scale",

@@ -17,6 +17,8 @@ from sb3_mprs.baselines.benchmarl_bridge.availability import require_benchmarl
 from sb3_mprs.baselines.benchmarl_bridge.options import (
     BENCHMARL_ALGORITHMS,
     check_algorithm_overrides,
+    check_critic_input,
+    check_env_backend,
     check_experiment_overrides,
     check_model_overrides,
     check_reward_scale,
@@ -43,6 +45,8 @@ def train_benchmarl(
     eval_every: int = 0,
     callbacks: Sequence[Any] = (),
     reward_scale: float = 1.0,
+    env_backend: str = "batched",
+    critic_input: str = "state",
     **overrides: Any,
 ) -> BenchMARLPolicy:
     """Train one of BenchMARL's algorithms on the search world and return its actor.
@@ -84,6 +88,15 @@ def train_benchmarl(
         rewards only: BenchMARL's CSV logs of the collected rewards are scaled, but the returned policy (and
         the one handed to ``on_eval``) is an actor, which :func:`~sb3_mprs.evaluation.evaluate` scores on the
         world itself, in its own units
+    :param env_backend: how BenchMARL's env copies are built
+        (:data:`~sb3_mprs.baselines.benchmarl_bridge.options.ENV_BACKENDS`): ``"batched"`` (one
+        :class:`~sb3_mprs.baselines.benchmarl_bridge.torchrl_env.SearchTorchEnv` of ``*_n_envs_per_worker``
+        copies on the batched engine) or ``"pettingzoo"`` (the first path: a ``SerialEnv`` of one-copy
+        ``PettingZooWrapper`` envs); the same copies, seeded the same way, either way
+    :param critic_input: what QMIX's mixer and the MASAC / MAPPO critics read
+        (:data:`~sb3_mprs.baselines.benchmarl_bridge.options.CRITIC_INPUTS`): ``"state"``, the global state;
+        ``"observations"``, the agents' local observations (the task reports no state); ``"augmented"``, the
+        global state followed by every UAV's local observation
     :param overrides: :class:`SearchConfig` fields to override
     :return: the trained :class:`~sb3_mprs.baselines.benchmarl_bridge.policy.BenchMARLPolicy`
     :raises TypeError: an argument of the wrong type
@@ -101,6 +114,8 @@ def train_benchmarl(
     check_algorithm_overrides(algorithm, algorithm_overrides)
     check_model_overrides(model_overrides)
     scale = check_reward_scale(reward_scale)
+    check_env_backend(env_backend)
+    check_critic_input(critic_input)
     config = make_config(scenario_or_config, **overrides)
     require_benchmarl()
     from sb3_mprs.baselines.benchmarl_bridge import backend
@@ -119,6 +134,8 @@ def train_benchmarl(
         eval_every=int(eval_every),
         callbacks=callbacks,
         reward_scale=scale,
+        env_backend=env_backend,
+        critic_input=critic_input,
     )
 
 
@@ -143,45 +160,84 @@ def load_benchmarl(save_dir: str | Path) -> BenchMARLPolicy:
 
 
 def task_for(
-    scenario_or_config: str | SearchConfig = "4v6", *, reward_scale: float = 1.0, **overrides: Any
+    scenario_or_config: str | SearchConfig = "4v6",
+    *,
+    reward_scale: float = 1.0,
+    env_backend: str = "batched",
+    critic_input: str = "state",
+    **overrides: Any,
 ) -> UAVSearchTask:
     """The BenchMARL task for a scenario or configuration.
 
     :param scenario_or_config: a scenario name or a :class:`SearchConfig`
     :param reward_scale: factor on the training rewards of every env copy the task builds (see
         :func:`train_benchmarl`)
+    :param env_backend: how the task builds its env copies (see :func:`train_benchmarl`)
+    :param critic_input: what the task's centralised parts read (see :func:`train_benchmarl`)
     :param overrides: :class:`SearchConfig` fields to override
     :return: a :class:`~sb3_mprs.baselines.benchmarl_bridge.backend.UAVSearchTask` named
         ``UAV_SEARCH_<n_uavs>V<n_targets>``
     :raises TypeError: ``reward_scale`` is not a real number
-    :raises ValueError: ``reward_scale`` is not finite or not above 0
+    :raises ValueError: ``reward_scale`` is not finite or not above 0, or a choice is not one of its list
     :raises ImportError: the ``benchmarl`` extra is not installed (after the argument checks)
     """
     scale = check_reward_scale(reward_scale)
+    check_env_backend(env_backend)
+    check_critic_input(critic_input)
     config = make_config(scenario_or_config, **overrides)
     require_benchmarl()
     from sb3_mprs.baselines.benchmarl_bridge import backend
 
-    return backend.make_task(config, reward_scale=scale)
+    return backend.make_task(config, reward_scale=scale, env_backend=env_backend, critic_input=critic_input)
 
 
 def make_torchrl_env(
-    config: SearchConfig, seed: int | None = None, device: str = "cpu", reward_scale: float = 1.0
+    config: SearchConfig,
+    seed: int | None = None,
+    device: str = "cpu",
+    reward_scale: float = 1.0,
+    *,
+    env_backend: str = "pettingzoo",
+    n_copies: int = 1,
+    critic_input: str = "state",
 ) -> Any:
-    """The search world as a TorchRL env (see :func:`~sb3_mprs.baselines.benchmarl_bridge.backend.build_torchrl_env`).
+    """The search world as a TorchRL env (:func:`~sb3_mprs.baselines.benchmarl_bridge.torchrl_env.build_torchrl_env`).
 
     :param config: the world
-    :param seed: seed of the first reset (later resets continue the env's generator)
+    :param seed: seed of the first reset (later resets continue each copy's generator)
     :param device: TorchRL device
     :param reward_scale: factor on every UAV's reward
         (:class:`~sb3_mprs.baselines.benchmarl_bridge.LocalObservationEnv`)
-    :return: a ``torchrl.envs.PettingZooWrapper`` with one group ``"agents"`` and a ``"state"`` entry
-    :raises TypeError: ``reward_scale`` is not a real number
-    :raises ValueError: ``reward_scale`` is not finite or not above 0
+    :param env_backend: ``"pettingzoo"`` (the default here: one copy, a ``torchrl.envs.PettingZooWrapper``) or
+        ``"batched"`` (a :class:`~sb3_mprs.baselines.benchmarl_bridge.torchrl_env.SearchTorchEnv` of
+        ``n_copies`` copies, ``batch_size=[n_copies]``)
+    :param n_copies: copies of the batched env (>= 1; 1 on the PettingZoo path)
+    :param critic_input: what the ``"state"`` entry holds
+        (:data:`~sb3_mprs.baselines.benchmarl_bridge.options.CRITIC_INPUTS`)
+    :return: a TorchRL env with one group ``"agents"``
+    :raises TypeError: ``config`` is not a :class:`SearchConfig`, or ``reward_scale`` is not a real number
+    :raises ValueError: an argument out of its range
     :raises ImportError: the ``benchmarl`` extra is not installed (after the argument checks)
     """
+    if not isinstance(config, SearchConfig):
+        raise TypeError(f"config must be the search world's SearchConfig, got {type(config).__name__}")
     scale = check_reward_scale(reward_scale)
+    if check_env_backend(env_backend) == "pettingzoo" and n_copies != 1:
+        raise ValueError(
+            f"n_copies must be 1 with env_backend='pettingzoo' (one copy per env), got {n_copies!r}; "
+            f"use env_backend='batched' for several"
+        )
+    check_int("n_copies", n_copies, 1)
+    check_critic_input(critic_input)
     require_benchmarl()
-    from sb3_mprs.baselines.benchmarl_bridge import backend
+    from sb3_mprs.baselines.benchmarl_bridge import torchrl_env
 
-    return backend.build_torchrl_env(config, seed=seed, device=device, reward_scale=scale)
+    return torchrl_env.build_torchrl_env(
+        config,
+        seed=seed,
+        device=device,
+        reward_scale=scale,
+        env_backend=env_backend,
+        n_copies=int(n_copies),
+        critic_input=critic_input,
+    )

@@ -56,14 +56,18 @@ import torch
 from sb3_mprs.baselines.benchmarl_bridge import budget as _budget
 from sb3_mprs.baselines.benchmarl_bridge.availability import missing_extra_message
 from sb3_mprs.baselines.benchmarl_bridge.budget import FrameBudget, frame_budget
-from sb3_mprs.baselines.benchmarl_bridge.env import GROUP, LocalObservationEnv, env_seeds
+from sb3_mprs.baselines.benchmarl_bridge.env import GROUP, LocalObservationEnv, critic_state_size, env_seeds
 from sb3_mprs.baselines.benchmarl_bridge.options import (
     ALGORITHM_CONFIGS,
     apply_overrides,
+    check_critic_input,
+    check_env_backend,
     check_reward_scale,
     resolve_model_overrides,
 )
 from sb3_mprs.baselines.benchmarl_bridge.policy import BenchMARLPolicy
+from sb3_mprs.baselines.benchmarl_bridge.torchrl_env import BatchedTaskSpecs, SearchTorchEnv, build_pettingzoo_env
+from sb3_mprs.baselines.benchmarl_bridge.torchrl_env import build_torchrl_env as build_torchrl_env
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.envs.uav_search import UAVSearchEnv
 
@@ -74,41 +78,25 @@ try:
     from benchmarl.experiment.callback import Callback
     from benchmarl.models.mlp import MlpConfig
     from tensordict import TensorDict
-    from torchrl.envs import PettingZooWrapper
-    from torchrl.envs.utils import ExplorationType, MarlGroupMapType, set_exploration_type
+    from torchrl.envs import EnvBase
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
 except Exception as err:  # an ImportError, or e.g. a torchvision built for another torch
     raise ImportError(missing_extra_message(f"{type(err).__name__}: {err}")) from err
 
 
 # --------------------------------------------------------------------------- the env and the task
-def build_torchrl_env(
-    config: SearchConfig, seed: int | None = None, device: Any = "cpu", reward_scale: float = 1.0
-) -> PettingZooWrapper:
-    """The search world as a TorchRL env: ``PettingZooWrapper`` over :class:`LocalObservationEnv`.
+class UAVSearchTask(BatchedTaskSpecs, PettingZooClass):
+    """BenchMARL task for :class:`~sb3_mprs.envs.UAVSearchEnv`, built by :func:`make_task`.
 
-    :param config: the world
-    :param seed: seed of the first reset (later resets continue the env's generator)
-    :param device: TorchRL device
-    :param reward_scale: factor on every UAV's reward (:class:`LocalObservationEnv`)
-    :return: a ``PettingZooWrapper`` with one group ``"agents"`` and a ``"state"`` entry
-    """
-    return PettingZooWrapper(
-        env=LocalObservationEnv(UAVSearchEnv(config), reward_scale=reward_scale),
-        categorical_actions=True,
-        return_state=True,
-        group_map=MarlGroupMapType.ALL_IN_ONE_GROUP,
-        seed=seed,
-        device=device,
-    )
-
-
-class UAVSearchTask(PettingZooClass):
-    """BenchMARL task for :class:`~sb3_mprs.envs.UAVSearchEnv`: ``{"search": SearchConfig, "reward_scale": float}``.
-
-    Discrete actions, a global state, no rendering; episodes are truncated at
-    ``SearchConfig.max_steps`` by the env itself. Every env copy trains on the rewards times
-    ``reward_scale`` (:attr:`reward_scale`; a config without it, as in the ``config.pkl`` of a run saved
-    before the scale existed, means 1). Build one with :func:`make_task`.
+    Its config: ``{"search": SearchConfig, "reward_scale": float, "env_backend": str, "critic_input": str}``.
+    Discrete actions, no rendering; episodes are truncated at ``SearchConfig.max_steps`` by the env itself.
+    Every env copy trains on the rewards times ``reward_scale``. With ``env_backend="batched"`` one call of the
+    env function builds a :class:`~sb3_mprs.baselines.benchmarl_bridge.torchrl_env.SearchTorchEnv` of
+    ``num_envs`` copies (which BenchMARL then
+    collects from as it is); with ``"pettingzoo"`` each call builds one copy and BenchMARL puts
+    ``num_envs`` of them in a ``SerialEnv``. The task reports a global state unless
+    ``critic_input="observations"``. A config without a key (the ``config.pkl`` of a run saved before the
+    key existed) means what that run had: scale 1, the PettingZoo path, the global state.
     """
 
     @property
@@ -116,18 +104,31 @@ class UAVSearchTask(PettingZooClass):
         """The factor on the training rewards of every env copy: ``config["reward_scale"]``, 1 when it is absent."""
         return float(self.config.get("reward_scale", 1.0))
 
+    @property
+    def env_backend(self) -> str:
+        """How the env copies are built: ``config["env_backend"]``, ``"pettingzoo"`` when it is absent."""
+        return str(self.config.get("env_backend", "pettingzoo"))
+
+    @property
+    def critic_input(self) -> str:
+        """What the centralised parts read: ``config["critic_input"]``, ``"state"`` when it is absent."""
+        return str(self.config.get("critic_input", "state"))
+
     def get_env_fun(
         self, num_envs: int, continuous_actions: bool, seed: int | None, device: Any
-    ) -> Callable[[], PettingZooWrapper]:
+    ) -> Callable[[], EnvBase]:
         search: SearchConfig = self.config["search"]
-        scale = self.reward_scale
+        scale, critic_input = self.reward_scale, self.critic_input
         base = 0 if seed is None else seed
+        if self.env_backend == "batched":
+            # copy k gets env_seeds(base, num_envs)[k], as copy k of the one-copy path
+            return lambda: SearchTorchEnv(search, num_envs, base, device, scale, critic_input)
         counter = iter(range(1 << 62))
 
-        def make() -> PettingZooWrapper:
+        def make() -> EnvBase:
             # every copy BenchMARL builds from this function gets its own seed
             k = next(counter)
-            return build_torchrl_env(search, seed=env_seeds(base, k + 1)[k], device=device, reward_scale=scale)
+            return build_pettingzoo_env(search, env_seeds(base, k + 1)[k], device, scale, critic_input)
 
         return make
 
@@ -138,7 +139,7 @@ class UAVSearchTask(PettingZooClass):
         return True
 
     def has_state(self) -> bool:
-        return True
+        return self.critic_input != "observations"
 
     def has_render(self, env: Any) -> bool:
         return False
@@ -151,19 +152,28 @@ class UAVSearchTask(PettingZooClass):
         return "sb3_mprs"
 
 
-def make_task(config: SearchConfig, reward_scale: float = 1.0) -> UAVSearchTask:
+def make_task(
+    config: SearchConfig, reward_scale: float = 1.0, env_backend: str = "batched", critic_input: str = "state"
+) -> UAVSearchTask:
     """The :class:`UAVSearchTask` of a world, named ``UAV_SEARCH_<n_uavs>V<n_targets>``.
 
     :param config: the world
     :param reward_scale: factor on the training rewards of every env copy (a finite number > 0)
-    :return: the task, with ``config = {"search": config, "reward_scale": reward_scale}``
+    :param env_backend: how the env copies are built
+        (:data:`~sb3_mprs.baselines.benchmarl_bridge.options.ENV_BACKENDS`)
+    :param critic_input: what the centralised parts read
+        (:data:`~sb3_mprs.baselines.benchmarl_bridge.options.CRITIC_INPUTS`)
+    :return: the task, with those four in its config
     :raises TypeError: ``reward_scale`` is not a real number
-    :raises ValueError: ``reward_scale`` is not finite or not above 0
+    :raises ValueError: ``reward_scale`` is not finite or not above 0, or a choice is not one of its list
     """
-    scale = check_reward_scale(reward_scale)
-    return UAVSearchTask(
-        name=f"UAV_SEARCH_{config.n_uavs}V{config.n_targets}", config={"search": config, "reward_scale": scale}
-    )
+    task_config = {
+        "search": config,
+        "reward_scale": check_reward_scale(reward_scale),
+        "env_backend": check_env_backend(env_backend),
+        "critic_input": check_critic_input(critic_input),
+    }
+    return UAVSearchTask(name=f"UAV_SEARCH_{config.n_uavs}V{config.n_targets}", config=task_config)
 
 
 # --------------------------------------------------------------------------- acting
@@ -274,6 +284,7 @@ def experiment_config(
     on_policy: bool,
     save_dir: Path | None,
     overrides: Mapping[str, Any] | None = None,
+    critic_input: str = "state",
 ) -> tuple[ExperimentConfig, FrameBudget]:
     """BenchMARL's ``ExperimentConfig`` as the bridge runs it (see the module docstring), and the run's budget.
 
@@ -282,6 +293,7 @@ def experiment_config(
     :param on_policy: whether the algorithm is on-policy (MAPPO) or off-policy (QMIX, MASAC)
     :param save_dir: where BenchMARL keeps CSV logs and the final checkpoint; ``None``: neither
     :param overrides: ``ExperimentConfig`` fields, set before the budget
+    :param critic_input: what the task's state holds (its length sizes a replay frame)
     :return: ``(experiment config, budget)``
     :raises ValueError: an off-policy replay buffer in RAM (``buffer_device="cpu"``, the bridge's default) that
         would not fit in this machine's memory when full
@@ -314,7 +326,8 @@ def experiment_config(
         if exp.buffer_device == "cpu":  # a buffer in RAM ("disk" memory-maps a file, a GPU has its own memory)
             env = UAVSearchEnv(config)
             local = LocalObservationEnv(env).observation_space(env.possible_agents[0]).shape[0]
-            frame_bytes = _budget.replay_frame_bytes(config.n_uavs, local, env.state_space.shape[0])
+            state = critic_state_size(critic_input, env.state_space.shape[0], config.n_uavs, local)
+            frame_bytes = _budget.replay_frame_bytes(config.n_uavs, local, state)
             _budget.check_replay_memory(exp.off_policy_memory_size, frame_bytes, _budget.physical_memory_bytes())
     return exp, budget
 
@@ -334,6 +347,8 @@ def train(
     eval_every: int = 0,
     callbacks: Sequence[Callback] = (),
     reward_scale: float = 1.0,
+    env_backend: str = "batched",
+    critic_input: str = "state",
 ) -> BenchMARLPolicy:
     """Run BenchMARL's ``Experiment``: the body of ``train_benchmarl``, whose arguments it takes, checked.
 
@@ -345,7 +360,8 @@ def train(
     apply_overrides(algorithm_config, algorithm_overrides, type(algorithm_config).__name__)
     model_config = MlpConfig.get_from_yaml()
     apply_overrides(model_config, resolve_model_overrides(model_overrides), "MlpConfig")
-    exp, budget = experiment_config(config, agent_steps, algorithm_config.on_policy(), save_dir, experiment_overrides)
+    on_policy = algorithm_config.on_policy()
+    exp, budget = experiment_config(config, agent_steps, on_policy, save_dir, experiment_overrides, critic_input)
 
     experiment_callbacks = list(callbacks)
     evaluator = None
@@ -368,7 +384,7 @@ def train(
     start = time.perf_counter()
     try:
         experiment = Experiment(
-            task=make_task(config, reward_scale),
+            task=make_task(config, reward_scale, env_backend, critic_input),
             algorithm_config=algorithm_config,
             model_config=model_config,
             seed=seed,

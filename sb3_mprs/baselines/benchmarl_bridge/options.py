@@ -25,7 +25,7 @@ import numbers
 from collections.abc import Mapping
 from typing import Any, cast
 
-from sb3_mprs._validation import check_real
+from sb3_mprs._validation import check_choice, check_int, check_real
 from sb3_mprs.baselines.benchmarl_bridge.availability import benchmarl_available
 
 BENCHMARL_ALGORITHMS = ("qmix", "masac", "mappo")
@@ -39,6 +39,22 @@ BUDGET_FIELDS = ("max_n_frames", "max_n_iters")
 
 MODEL_CLASS_FIELDS = ("layer_class", "activation_class", "norm_class")
 """``MlpConfig`` fields that hold a ``torch.nn`` module class; an override may name one (``"ReLU"``)."""
+
+ENV_BACKENDS = ("batched", "pettingzoo")
+"""How the task builds BenchMARL's env copies: ``"batched"`` (the default), one
+:class:`~sb3_mprs.baselines.benchmarl_bridge.torchrl_env.SearchTorchEnv` of ``n_envs_per_worker`` copies on the
+batched engine; ``"pettingzoo"``, the first path: BenchMARL's ``SerialEnv`` of one-copy TorchRL
+``PettingZooWrapper`` envs (kept for comparison, ``benchmarks/benchmarl_speed.py``)."""
+
+CRITIC_INPUTS = ("state", "observations", "augmented")
+"""What the task gives the centralised parts (QMIX's mixer, the MASAC and MAPPO critics): ``"state"`` (the
+default), the global state; ``"observations"``, no state, so that BenchMARL's critics and mixer read the agents'
+local observations with their agent dimension (a centralised critic concatenates them); ``"augmented"``, the
+global state followed by every UAV's local observation in index order
+(:func:`~sb3_mprs.baselines.benchmarl_bridge.env.critic_state_of`)."""
+
+N_ENVS_FIELDS = ("on_policy_n_envs_per_worker", "off_policy_n_envs_per_worker")
+"""``ExperimentConfig`` fields that set how many env copies are collected together (the batch ``B``)."""
 
 
 def check_reward_scale(value: Any, name: str = "reward_scale") -> float:
@@ -57,16 +73,41 @@ def check_reward_scale(value: Any, name: str = "reward_scale") -> float:
     return cast(float, check_real(name, value, 0, low_open=True))  # not None: allow_none is off
 
 
+def check_critic_input(value: Any, name: str = "critic_input") -> str:
+    """``value`` checked as one of :data:`CRITIC_INPUTS`.
+
+    :param value: the choice
+    :param name: how the message names it
+    :return: ``value``
+    :raises ValueError: not one of :data:`CRITIC_INPUTS`
+    """
+    return cast(str, check_choice(name, value, CRITIC_INPUTS))
+
+
+def check_env_backend(value: Any, name: str = "env_backend") -> str:
+    """``value`` checked as one of :data:`ENV_BACKENDS`.
+
+    :param value: the choice
+    :param name: how the message names it
+    :return: ``value``
+    :raises ValueError: not one of :data:`ENV_BACKENDS`
+    """
+    return cast(str, check_choice(name, value, ENV_BACKENDS))
+
+
 def check_experiment_overrides(overrides: Mapping[str, Any] | None) -> dict[str, Any]:
     """Validate the ``experiment_overrides`` of ``train_benchmarl`` before any training starts.
 
-    The budget fields (:data:`BUDGET_FIELDS`) are always refused: the budget is ``agent_steps``.
+    The budget fields (:data:`BUDGET_FIELDS`) are always refused: the budget is ``agent_steps``; the
+    batch fields (:data:`N_ENVS_FIELDS`) must be ints >= 1, checked with or without the extra.
     Unknown keys are refused when BenchMARL is installed (without it there is nothing to check
     them against, and the runs that would use them cannot start anyway).
 
     :param overrides: ``ExperimentConfig`` field -> value
     :return: the overrides as a dict
-    :raises ValueError: a budget field, or (with the extra) a name that is not an ``ExperimentConfig`` field
+    :raises ValueError: a budget field, a batch of fewer than 1 env, or (with the extra) a name that is not an
+        ``ExperimentConfig`` field
+    :raises TypeError: a batch that is not an int
     """
     out = dict(overrides or {})
     budget_keys = sorted(set(out) & set(BUDGET_FIELDS))
@@ -75,6 +116,9 @@ def check_experiment_overrides(overrides: Mapping[str, Any] | None) -> dict[str,
             f"experiment_overrides may not set {budget_keys}: the budget is set by agent_steps; drop them and pass "
             f"agent_steps instead"
         )
+    for key in N_ENVS_FIELDS:
+        if key in out:
+            check_int(f"experiment_overrides[{key!r}] (env copies collected together)", out[key], 1)
     if out and benchmarl_available():
         from benchmarl.experiment import ExperimentConfig
 
