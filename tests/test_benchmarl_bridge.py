@@ -306,8 +306,16 @@ def test_without_the_extra() -> None:
             bb.check_experiment_overrides({"max_n_frames": 1})
         with pytest.raises(ValueError, match="algorithm must be one of"):  # arguments first
             bb.train_benchmarl("vdn", "2v3", 100)
+        with pytest.raises(ValueError, match="env_backend must be one of"):  # the task's choices too
+            bb.train_benchmarl("qmix", "2v3", 100, env_backend="vmas")
+        with pytest.raises(ValueError, match="critic_input must be one of"):
+            bb.task_for("2v3", critic_input="global")
+        with pytest.raises(ValueError, match="off_policy_n_envs_per_worker.*got 0"):
+            bb.train_benchmarl("masac", "2v3", 100, experiment_overrides={"off_policy_n_envs_per_worker": 0})
         with pytest.raises(ImportError, match=r'optional extra .benchmarl. \\(ModuleNotFoundError: No module named'):
             bb.train_benchmarl("qmix", "2v3", 100)
+        with pytest.raises(ImportError, match=r'pip install "sb3_mprs\\[benchmarl\\]"'):
+            import sb3_mprs.baselines.benchmarl_bridge.torchrl_env  # noqa: F401
         with pytest.raises(ImportError, match=r'pip install "sb3_mprs\\[benchmarl\\]"') as info:
             import sb3_mprs.baselines.benchmarl_bridge.backend  # noqa: F401
         assert isinstance(info.value.__cause__, ModuleNotFoundError)
@@ -316,6 +324,26 @@ def test_without_the_extra() -> None:
         block_extra=True,
     )
     assert proc.stdout.strip() == "ok"
+
+
+@pytest.mark.parametrize("critic_input", bb.CRITIC_INPUTS)
+def test_critic_state_of_the_views(critic_input: str) -> None:
+    """The state a critic input reports: the global state, or it followed by each UAV's local observation."""
+    from sb3_mprs.baselines.benchmarl_bridge.env import critic_state_of, critic_state_size
+
+    env = parallel_env("2v3", **WORLD)
+    obs, _ = env.reset(seed=0)
+    local = np.stack([obs[a]["local"] for a in env.possible_agents])
+    view = bb.LocalObservationEnv(parallel_env("2v3", **WORLD), critic_input=critic_input)
+    view.reset(seed=0)
+    state, n, size = env.state(), len(env.possible_agents), local.shape[1]
+    want = np.concatenate([state, local.ravel()]) if critic_input == "augmented" else state
+    np.testing.assert_array_equal(view.state(), want)
+    np.testing.assert_array_equal(critic_state_of(critic_input, state, local), want)
+    assert view.state_space.shape == want.shape and view.state_space.contains(view.state())
+    assert critic_state_size(critic_input, state.size, n, size) == (0 if critic_input == "observations" else want.size)
+    batch = critic_state_of(critic_input, np.stack([state, state]), np.stack([local, local]))  # (B, ...) too
+    np.testing.assert_array_equal(batch, np.stack([want, want]))
 
 
 def test_env_seeds_distinct_and_reproducible() -> None:
