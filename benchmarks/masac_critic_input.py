@@ -6,7 +6,9 @@ every UAV's local observation), evaluating every ``--eval-every`` agent-steps on
 and at the end on ``--final-episodes`` episodes, all seeded from ``--eval-seed`` (the runner's protocol:
 ``eval_every=150000``, 50 episodes, a final 200, seed 10000), beside the random team on the same final
 episodes (seeded as the runner seeds the random method's run 0). Writes ``curve.csv`` and ``final.json`` to
-``--out`` and prints the final rows and whether MASAC's CI lies above the random team's.
+``--out`` (with ``--keep-benchmarl``, BenchMARL's own CSV logs, e.g. the critic's loss and the policy's
+entropy, and its checkpoint under ``OUT/benchmarl``) and prints the final rows and whether MASAC's CI lies
+above the random team's.
 
     python benchmarks/masac_critic_input.py --critic-input observations --agent-steps 1000000 \\
         --experiment lr=0.0003 --algorithm alpha_init=0.05 --out results-scratch/masac_obs
@@ -58,6 +60,9 @@ def main() -> None:
     parser.add_argument("--algorithm", nargs="*", default=[], metavar="KEY=VALUE", help="MasacConfig fields")
     parser.add_argument("--reward-scale", type=float, default=1.0)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument(
+        "--keep-benchmarl", action="store_true", help="keep BenchMARL's CSV logs and checkpoint under OUT/benchmarl"
+    )
     args = parser.parse_args()
     if not benchmarl_available():
         raise SystemExit("needs the benchmarl extra (pip install 'sb3_mprs[benchmarl]')")
@@ -92,6 +97,7 @@ def main() -> None:
         critic_input=args.critic_input,
         on_eval=on_eval,
         eval_every=args.eval_every,
+        save_dir=args.out / "benchmarl" if args.keep_benchmarl else None,
     )
     final = evaluate(policy, args.scenario, n_episodes=args.final_episodes, seed=args.eval_seed)
     rnd = evaluate(
