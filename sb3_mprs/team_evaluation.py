@@ -148,6 +148,19 @@ class TeamEvalCallback(EvalCallback):
     >>> model.learn(200_000, callback=TeamEvalCallback(eval_env, n_eval_episodes=20, eval_freq=2_000))
     """
 
+    def __init__(self, eval_env: gym.Env | VecEnv, *args: Any, **kwargs: Any) -> None:
+        super().__init__(eval_env, *args, **kwargs)
+        check_int("TeamEvalCallback.n_eval_episodes", self.n_eval_episodes, 1)
+
+    def _init_callback(self) -> None:
+        super()._init_callback()
+        have, need = self.model.observation_space, self.eval_env.observation_space
+        if have != need:  # else SB3 fails at the first evaluation, mid-training, naming neither
+            raise ValueError(
+                f"TeamEvalCallback's eval env observes {need}, the model {have}: build the eval env as the training "
+                f"env (same scenario, config or env factory)"
+            )
+
     def _on_step(self) -> bool:
         with _team_evaluation():
             return super()._on_step()

@@ -154,3 +154,40 @@ def test_an_out_file_that_cannot_be_written_is_refused_before_scoring(capsys):
 
     assert main(["evaluate", "scanline", "--scenario", "2v3", "--episodes", "1", "--out", "/proc/x.csv"]) == 2
     assert "--out '/proc/x.csv' cannot be written" in capsys.readouterr().err
+
+
+def test_a_spec_json_that_does_not_fit_the_model_is_not_advised(model, tmp_path, capsys):
+    import json
+
+    from sb3_mprs.cli import main
+
+    folder = tmp_path / "m"
+    model.save(folder / "model.zip")  # 2v3 on a 6 x 6 grid, beside a spec.json that claims 4v6 on 6 x 6
+    (folder / "spec.json").write_text(json.dumps({"scenario": "4v6", "env_overrides": {"grid_size": 6}}))
+    assert main(["evaluate", str(folder / "model.zip"), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "--scenario 4v6" not in err and "--scenario 2v3" in err
+
+
+def test_a_foreign_env_without_render_mode_and_an_env_instead_of_a_factory(tmp_path):
+    class Bare(NaNs):
+        pass
+
+    del NaNs.render_mode  # PettingZoo's API has it; an env without one used to fail inside SuperSuit
+    try:
+        venv = make_vec_env(Bare, n_envs=1, seed=0)
+        assert venv.reset()["local"].shape == (1, 2)
+    finally:
+        NaNs.render_mode = None
+    with pytest.raises(TypeError, match=r"pass a zero-argument callable that makes one .*not the env itself \(NaNs\)"):
+        make_vec_env(NaNs(), n_envs=1)
+
+
+def test_team_eval_callback_refuses_an_eval_env_of_another_world_before_training(model):
+    from sb3_mprs import TeamEvalCallback
+
+    callback = TeamEvalCallback(make_vec_env("2v3", n_envs=1, seed=1), eval_freq=10)  # a 15 x 15 world
+    with pytest.raises(ValueError, match=r"TeamEvalCallback's eval env observes .* the model .*build the eval env"):
+        model.learn(32, callback=callback)
+    with pytest.raises(ValueError, match=r"TeamEvalCallback.n_eval_episodes must be an int in \[1, inf\)"):
+        TeamEvalCallback(make_vec_env("2v3", n_envs=1, seed=1, grid_size=6), n_eval_episodes=0)

@@ -116,6 +116,19 @@ def _recorded_world(path: Path) -> str | None:
     return text
 
 
+def _fits_recorded(path: Path, local: Any, state: Any) -> bool:
+    """Whether the world the ``spec.json`` beside a model records gives the model's observation sizes."""
+    from sb3_mprs.envs import make_config
+
+    try:
+        spec = json.loads((path.parent / "spec.json").read_text())
+        config = make_config(str(spec["scenario"]), **(spec.get("env_overrides") or {}))
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    need_local, need_state = _sizes(model_spaces(config)[0])
+    return bool(local == need_local and (state is None or state == need_state))
+
+
 def _matching_worlds(local: Any, state: Any) -> list[str]:
     """The scenarios (with a ``grid_size``, when the default does not fit) whose UAVs see ``local``/``state`` sizes."""
     from sb3_mprs.envs import SCENARIOS, make_config
@@ -187,8 +200,8 @@ def check_model(path: str | Path, config: SearchConfig | None = None, world: str
     else:
         what = f"action space {action_space}; {world} needs {want_action}"
     recorded = _recorded_world(path)
-    if recorded is not None and world in (recorded, f"scenario {recorded}"):  # that spec.json is not this model's
-        recorded = None
+    if recorded is not None and (world in (recorded, f"scenario {recorded}") or not _fits_recorded(path, local, state)):
+        recorded = None  # that spec.json is not this model's (another run's, or edited): the sizes say so
     if recorded is not None:
         raise ModelFileError(
             f"{path} was trained on {recorded} (its {path.parent / 'spec.json'}) with {what}; run it "

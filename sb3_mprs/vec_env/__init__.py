@@ -120,6 +120,11 @@ def make_vec_env(
     :raises ValueError: above ``max_memory_bytes``, with the estimate (and the other values out of range)
     :raises TypeError: a foreign env given search-world options, or search-world options given a foreign env
     """
+    if _is_parallel_env(scenario_or_config):
+        raise TypeError(
+            f"make_vec_env builds its own copies of a foreign env: pass a zero-argument callable that makes one "
+            f"(e.g. lambda: simple_spread_v4.parallel_env()), not the env itself ({type(scenario_or_config).__name__})"
+        )
     if callable(scenario_or_config) and not isinstance(scenario_or_config, (str, SearchConfig)):
         return _foreign_vec_env(
             scenario_or_config, n_envs, seed, num_cpus, render_mode, backend, state, agent_id, black_death, overrides
@@ -150,6 +155,14 @@ def make_vec_env(
 
     env_fn = functools.partial(UAVSearchEnv, config, render_mode=render_mode)
     return PettingZooVecEnv(env_fn, n_envs=n_envs, num_cpus=num_cpus, seed=seed, config=config)
+
+
+def _is_parallel_env(value: Any) -> bool:
+    """Whether ``value`` is a PettingZoo ``ParallelEnv`` instance (PettingZoo imported only if it is loaded)."""
+    import sys
+
+    pettingzoo = sys.modules.get("pettingzoo")
+    return pettingzoo is not None and isinstance(value, pettingzoo.ParallelEnv)
 
 
 def _foreign_vec_env(

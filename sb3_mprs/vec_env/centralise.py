@@ -65,6 +65,8 @@ class CentralisedObservations(BaseParallelWrapper):
                 f"pettingzoo.utils.conversions.aec_to_parallel"
             )
         super().__init__(env)
+        if not hasattr(env.unwrapped, "render_mode"):  # PettingZoo's API has it; SuperSuit reads it and fails without
+            env.unwrapped.render_mode = None
         check_choice("state", state, STATE_SOURCES)
         self.agent_id = check_bool("agent_id", agent_id)
         self.black_death = check_bool("black_death", black_death)

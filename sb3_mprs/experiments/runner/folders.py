@@ -173,8 +173,9 @@ def damage(directory: str | os.PathLike) -> str | None:
 
 
 def damaged_line(directory: str | os.PathLike, problem: str) -> str:
-    """The one line that reports a damaged run folder (see :class:`DamagedRunWarning`)."""
-    directory = Path(directory)
+    """The one line that reports a damaged run folder (see :class:`DamagedRunWarning`), its path absolute (one
+    text for one folder, however it was reached)."""
+    directory = Path(directory).resolve()
     return (
         f"damaged run {directory}: {problem}; not taken as finished (reproduce redoes it, keeping this folder "
         f"as {directory.name}{DAMAGED_SUFFIX}<time>; with --keep-damaged it is left as it is)"
