@@ -28,12 +28,13 @@ return of an episode is the sum of the agents' rewards), against a random team o
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
+import tyro
 
 from sb3_mprs import MPRSPPO, ShapingConfig, evaluate_policy, make_vec_env
 from sb3_mprs.shaping import Potential
@@ -70,13 +71,25 @@ class RandomTeam:
         return self.rng.integers(self.space.n, size=len(obs["local"])), None
 
 
+@dataclass
+class Args:
+    timesteps: int = 30_000
+    """agent-steps per model"""
+    n_envs: int = 8
+    """env copies (3 agent slots each)"""
+    episodes: int = 20
+    """team episodes of the final evaluation"""
+    seed: int = 0
+    """seed of the training runs"""
+
+
+def parse_args(argv: Sequence[str] | None = None) -> Args:
+    """``--help`` and flags from the dataclass fields and their docstrings (tyro)."""
+    return tyro.cli(Args, args=argv, description=__doc__)
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, tuple[float, float]]:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--timesteps", type=int, default=30_000, help="agent-steps per model")
-    parser.add_argument("--n-envs", type=int, default=8, help="env copies (3 agent slots each)")
-    parser.add_argument("--episodes", type=int, default=20, help="team episodes of the final evaluation")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
+    args = parse_args(None if argv is None else list(argv))
     torch.set_num_threads(1)
 
     models = {
