@@ -191,3 +191,9 @@ def test_team_eval_callback_refuses_an_eval_env_of_another_world_before_training
         model.learn(32, callback=callback)
     with pytest.raises(ValueError, match=r"TeamEvalCallback.n_eval_episodes must be an int in \[1, inf\)"):
         TeamEvalCallback(make_vec_env("2v3", n_envs=1, seed=1, grid_size=6), n_eval_episodes=0)
+
+
+def test_a_foreign_env_with_too_many_copies_is_refused_before_any_is_made():
+    with pytest.raises(ValueError, match=r"n_envs=10000000 copies of this env would hold about .*use at most \d+"):
+        make_vec_env(NaNs, n_envs=10**7)
+    assert make_vec_env(NaNs, n_envs=3, max_memory_bytes=None).num_envs == 3

@@ -107,8 +107,8 @@ def make_vec_env(
     :param backend: ``"batched"`` or ``"supersuit"``; ``None``: ``"batched"`` for the search world,
         ``"supersuit"`` for a foreign env
     :param max_memory_bytes: refuse ``n_envs`` copies that would hold more than this many bytes
-        (:func:`~sb3_mprs.vec_env.memory.estimate_nbytes`: the worlds' arrays and the observations), before
-        allocating any; default 4 GiB, ``None``: no limit (the search world only)
+        (:func:`~sb3_mprs.vec_env.memory.estimate_nbytes`: the worlds' arrays and the observations; for a foreign
+        env, one copy's pickled size and its observations), before allocating any; default 4 GiB, ``None``: no limit
     :param state: a foreign env's ``obs["state"]``: ``"auto"`` (``env.state()`` if the env has a ``state_space``,
         else the agents' observations concatenated), ``"env"`` (``env.state()``, an error without one) or
         ``"concat"``; the search world's is the ``SearchConfig`` field ``critic_state``
@@ -127,7 +127,17 @@ def make_vec_env(
         )
     if callable(scenario_or_config) and not isinstance(scenario_or_config, (str, SearchConfig)):
         return _foreign_vec_env(
-            scenario_or_config, n_envs, seed, num_cpus, render_mode, backend, state, agent_id, black_death, overrides
+            scenario_or_config,
+            n_envs,
+            seed,
+            num_cpus,
+            render_mode,
+            backend,
+            state,
+            agent_id,
+            black_death,
+            overrides,
+            max_memory_bytes,
         )
     for name, value, default in (
         ("state", state, "auto"),
@@ -176,6 +186,7 @@ def _foreign_vec_env(
     agent_id: bool,
     black_death: bool,
     overrides: dict[str, Any],
+    max_memory_bytes: int | None,
 ) -> PettingZooVecEnv:
     """:func:`make_vec_env` for a callable returning a foreign ``ParallelEnv`` (its checks, then SuperSuit)."""
     if overrides:
@@ -197,7 +208,7 @@ def _foreign_vec_env(
     from sb3_mprs.vec_env.supersuit import PettingZooVecEnv
 
     env_fn = centralised_env_fn(env_fn, state=state, agent_id=agent_id, black_death=black_death)
-    return PettingZooVecEnv(env_fn, n_envs=n_envs, num_cpus=num_cpus, seed=seed)
+    return PettingZooVecEnv(env_fn, n_envs=n_envs, num_cpus=num_cpus, seed=seed, max_memory_bytes=max_memory_bytes)
 
 
 def __getattr__(name: str) -> Any:

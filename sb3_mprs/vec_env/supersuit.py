@@ -84,6 +84,8 @@ class PettingZooVecEnv(SlotVecEnv):
         process ``ceil(n_envs / num_cpus)`` consecutive copies, so fewer processes may start
     :param seed: if given, the first :meth:`reset` seeds copy ``i`` with ``seed + i`` (as :meth:`seed`)
     :param config: the :class:`~sb3_mprs.envs.SearchConfig` behind ``env_fn``, exposed as :attr:`config`
+    :param max_memory_bytes: refuse ``n_envs`` copies whose estimate (one copy's pickled size, SuperSuit's clones
+        being pickled copies of :attr:`template`, plus its agents' observations) is above it; ``None``: no limit
     """
 
     def __init__(
@@ -93,6 +95,7 @@ class PettingZooVecEnv(SlotVecEnv):
         num_cpus: int = 1,
         seed: int | None = None,
         config: SearchConfig | None = None,
+        max_memory_bytes: int | None = None,
     ) -> None:
         if not callable(env_fn):
             raise TypeError(f"env_fn must be a callable returning a PettingZoo ParallelEnv, got {env_fn!r}")
@@ -121,6 +124,7 @@ class PettingZooVecEnv(SlotVecEnv):
                     f"{agent!r} differs from {agents[0]!r} (pad them with supersuit.pad_observations_v0 / "
                     f"pad_action_space_v0)"
                 )
+        _check_copies_fit(template, agents, n_envs, max_memory_bytes)
         self.template = template
         """The env built by ``env_fn`` in this process (never stepped; the copies are clones of it)."""
         self.config = config
@@ -265,7 +269,11 @@ class PettingZooVecEnv(SlotVecEnv):
 
 
 def pettingzoo_to_vec_env(
-    env_fn: Callable[[], ParallelEnv], n_envs: int = 8, num_cpus: int = 1, seed: int | None = None
+    env_fn: Callable[[], ParallelEnv],
+    n_envs: int = 8,
+    num_cpus: int = 1,
+    seed: int | None = None,
+    max_memory_bytes: int | None = 4 * 1024**3,
 ) -> PettingZooVecEnv:
     """SB3 ``VecEnv`` with one slot per agent over ``n_envs`` copies of any PettingZoo ``ParallelEnv``.
 
@@ -279,12 +287,37 @@ def pettingzoo_to_vec_env(
     :param n_envs: number of env copies; the VecEnv has ``n_envs * n_agents`` slots
     :param num_cpus: SuperSuit worker processes, in ``[1, n_envs]`` (1: no subprocess)
     :param seed: base seed: copy ``i`` is seeded with ``seed + i`` at the first reset (``None``: random)
+    :param max_memory_bytes: refuse copies estimated above this many bytes (4 GiB; ``None``: no limit)
     :return: a :class:`PettingZooVecEnv` (``config`` is ``None``)
     """
-    return PettingZooVecEnv(env_fn, n_envs=n_envs, num_cpus=num_cpus, seed=seed)
+    return PettingZooVecEnv(env_fn, n_envs=n_envs, num_cpus=num_cpus, seed=seed, max_memory_bytes=max_memory_bytes)
 
 
 # ---------------------------------------------------------------------- helpers
+def _check_copies_fit(template: ParallelEnv, agents: list[str], n_envs: int, max_memory_bytes: int | None) -> None:
+    """``ValueError`` when ``n_envs`` copies of ``template`` would take more than ``max_memory_bytes`` (an estimate)."""
+    if max_memory_bytes is None:
+        return
+    import cloudpickle
+    from gymnasium import spaces
+
+    try:
+        one = len(cloudpickle.dumps(template))
+    except Exception:  # noqa: BLE001 - an env that does not pickle: SuperSuit says so when it clones it
+        return
+    obs = sum(int(spaces.flatdim(template.observation_space(a))) * 4 for a in agents)
+    total = n_envs * (one + obs)
+    if total > max_memory_bytes:
+        from sb3_mprs.vec_env.memory import format_bytes
+
+        raise ValueError(
+            f"n_envs={n_envs} copies of this env would hold about {format_bytes(total)} ({format_bytes(one + obs)} a "
+            f"copy, its pickled size and observations), above max_memory_bytes={max_memory_bytes} "
+            f"({format_bytes(max_memory_bytes)}); use at most {max(1, max_memory_bytes // (one + obs))} copies, or "
+            f"pass max_memory_bytes=<bytes> (None: no limit)"
+        )
+
+
 def _copy_obs(obs: Any) -> Any:
     if isinstance(obs, dict):
         return {key: _copy_obs(value) for key, value in obs.items()}
