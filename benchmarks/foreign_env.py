@@ -125,12 +125,11 @@ class SimpleSpreadV4(PettingZooClass):  # type: ignore[misc,valid-type]
 class _BenchMARLTeam:
     """SB3's ``predict`` for BenchMARL's policy on a slot VecEnv (each copy's agents as one team)."""
 
-    def __init__(self, module: Any) -> None:
-        self.module = module
+    def __init__(self, module: Any, act: Callable[..., np.ndarray]) -> None:
+        self.module, self.act = module, act
 
     def predict(self, obs: dict, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> tuple:
-        from sb3_mprs.baselines.benchmarl_bridge.backend import act
-
+        act = self.act
         local = np.asarray(obs["local"], dtype=np.float32)
         teams = local.reshape(-1, N_AGENTS, local.shape[-1])
         return act(self.module, teams, deterministic=deterministic).reshape(-1), None
@@ -142,6 +141,8 @@ def train_benchmarl(budget: int, seed: int) -> tuple[Any, float, Callable[[], An
     import benchmarl.algorithms
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
+
+    from sb3_mprs.baselines.benchmarl_bridge.backend import act  # now, not after an hour of training
 
     exp = ExperimentConfig.get_from_yaml()
     exp.sampling_device = exp.train_device = exp.buffer_device = "cpu"
@@ -162,7 +163,7 @@ def train_benchmarl(budget: int, seed: int) -> tuple[Any, float, Callable[[], An
         start = time.perf_counter()
         experiment.run()
         seconds = time.perf_counter() - start
-    team = _BenchMARLTeam(copy.deepcopy(experiment.policy).eval())
+    team = _BenchMARLTeam(copy.deepcopy(experiment.policy).eval(), act)
     return team, seconds, lambda: make_vec_env(simple_spread, n_envs=10, seed=EVAL_SEED)
 
 
