@@ -183,7 +183,11 @@ def done_lines(path: Path) -> list[dict[str, Any]]:
 
 def table(lines: Sequence[dict[str, Any]]) -> str:
     out = ["| learner | seeds | final team return | agent-steps/s | vs BenchMARL |", "|---|---|---|---|---|"]
-    speed = {n: np.mean([r["agent_steps_per_s"] for r in lines if r["learner"] == n]) for n in LEARNERS}
+    speed = {
+        n: float(np.mean([r["agent_steps_per_s"] for r in lines if r["learner"] == n]))
+        for n in LEARNERS
+        if any(r["learner"] == n for r in lines)
+    }
     for name in LEARNERS:
         rows = [r for r in lines if r["learner"] == name]
         if not rows:
