@@ -17,7 +17,7 @@ Errors are one line on stderr, ``sb3-mprs: error: <what is wrong and what to do>
 traceback: a usage error (an unknown method, scenario, experiment or override key, a value of the
 wrong type or out of range, an unreadable or mismatched model file, an ``--out-dir`` that is a file
 or not writable, another spec under ``train``'s ``--out-dir``) exits with status 2, a failure while
-running (a run that crashed, a file that could not be written) with 1, Ctrl-C with 130.  ``--debug``
+running (a run that crashed, a file that could not be written) with 1, Ctrl-C (or SIGTERM) with 130.  ``--debug``
 anywhere on the line (or ``SB3_MPRS_DEBUG=1`` in the environment) prints the traceback too.
 
 Trust boundary: a model ``.zip`` is unpickled when it is loaded, which can run code; the command
