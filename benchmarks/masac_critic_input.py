@@ -17,7 +17,6 @@ above the random team's.
 from __future__ import annotations
 
 import argparse
-import ast
 import csv
 import json
 import logging
@@ -30,20 +29,7 @@ from sb3_mprs.baselines import RandomPolicy
 from sb3_mprs.baselines.benchmarl_bridge import benchmarl_available, train_benchmarl
 from sb3_mprs.baselines.benchmarl_bridge.options import CRITIC_INPUTS
 from sb3_mprs.evaluation import evaluate
-
-
-def key_values(items: list[str]) -> dict:
-    """``["lr=1e-4", "num_cells=[64, 64]"]`` -> ``{"lr": 1e-4, "num_cells": [64, 64]}``."""
-    out = {}
-    for item in items:
-        key, sep, raw = item.partition("=")
-        if not sep:
-            raise SystemExit(f"expected key=value, got {item!r}")
-        try:
-            out[key] = ast.literal_eval(raw)
-        except (ValueError, SyntaxError):
-            out[key] = raw
-    return out
+from sb3_mprs.experiments.overrides import parse_overrides
 
 
 def main() -> None:
@@ -91,8 +77,8 @@ def main() -> None:
         args.scenario,
         agent_steps=args.agent_steps,
         seed=args.seed,
-        experiment_overrides=key_values(args.experiment),
-        algorithm_overrides=key_values(args.algorithm),
+        experiment_overrides=parse_overrides(args.experiment, "--experiment"),
+        algorithm_overrides=parse_overrides(args.algorithm, "--algorithm"),
         reward_scale=args.reward_scale,
         critic_input=args.critic_input,
         on_eval=on_eval,

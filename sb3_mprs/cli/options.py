@@ -88,15 +88,13 @@ def _checks(method: _F) -> _F:
 def _check_copies_fit(config: SearchConfig, n_envs: int, n_steps: int | None = None) -> None:
     """A usage error when ``--n-envs`` copies of the world, or a rollout of ``--algo n_steps``, would not fit the
     memory limits the library applies (the VecEnv's, the rollout buffer's)."""
-    from sb3_mprs.envs.uav_search import UAVSearchEnv
+    from sb3_mprs.experiments.model_file import model_spaces
     from sb3_mprs.mprs_ppo.arguments import check_rollout_memory
     from sb3_mprs.vec_env.memory import DEFAULT_MAX_MEMORY_BYTES, estimate_nbytes, format_bytes
 
     if n_steps is not None:
-        env = UAVSearchEnv(config)
-        space = env.observation_space(env.possible_agents[0])
         try:
-            check_rollout_memory(n_steps, n_envs * config.n_uavs, space)
+            check_rollout_memory(n_steps, n_envs * config.n_uavs, model_spaces(config)[0])
         except ValueError as err:
             raise ValueError(f"--algo {err}") from None
 

@@ -102,31 +102,21 @@ def read_model_data(path: Path) -> dict[str, Any]:
         ) from err
 
 
-def _recorded_world(path: Path) -> str | None:
-    """``"2v3 --env grid_size=6"`` from the ``spec.json`` beside a model (train and reproduce write one)."""
-    spec_file = path.parent / "spec.json"
-    try:
-        spec = json.loads(spec_file.read_text())
-        text = str(spec["scenario"])
-        overrides = spec.get("env_overrides") or {}
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-    if overrides:
-        text += " --env " + " ".join(f"{k}={json.dumps(v)}" for k, v in sorted(overrides.items()))
-    return text
-
-
-def _fits_recorded(path: Path, local: Any, state: Any) -> bool:
-    """Whether the world the ``spec.json`` beside a model records gives the model's observation sizes."""
+def _recorded_world(path: Path) -> tuple[str, SearchConfig] | None:
+    """The world the ``spec.json`` beside a model records (train and reproduce write one): its command-line text
+    (``"2v3 --env grid_size=6"``) and its config; ``None`` when there is none, or it does not read as a spec."""
     from sb3_mprs.envs import make_config
 
     try:
         spec = json.loads((path.parent / "spec.json").read_text())
-        config = make_config(str(spec["scenario"]), **(spec.get("env_overrides") or {}))
+        text = str(spec["scenario"])
+        overrides = spec.get("env_overrides") or {}
+        config = make_config(text, **overrides)
     except (OSError, ValueError, KeyError, TypeError):
-        return False
-    need_local, need_state = _sizes(model_spaces(config)[0])
-    return bool(local == need_local and (state is None or state == need_state))
+        return None
+    if overrides:
+        text += " --env " + " ".join(f"{k}={json.dumps(v)}" for k, v in sorted(overrides.items()))
+    return text, config
 
 
 def _matching_worlds(local: Any, state: Any) -> list[str]:
@@ -199,9 +189,12 @@ def check_model(path: str | Path, config: SearchConfig | None = None, world: str
         what = f"local observation size {have}; {world} needs {need}"
     else:
         what = f"action space {action_space}; {world} needs {want_action}"
-    recorded = _recorded_world(path)
-    if recorded is not None and (world in (recorded, f"scenario {recorded}") or not _fits_recorded(path, local, state)):
-        recorded = None  # that spec.json is not this model's (another run's, or edited): the sizes say so
+    found = _recorded_world(path)
+    recorded = None
+    if found is not None and world not in (found[0], f"scenario {found[0]}"):
+        rec_local, rec_state = _sizes(model_spaces(found[1])[0])
+        if local == rec_local and (state is None or state == rec_state):  # else another run's spec.json, or edited
+            recorded = found[0]
     if recorded is not None:
         raise ModelFileError(
             f"{path} was trained on {recorded} (its {path.parent / 'spec.json'}) with {what}; run it "
