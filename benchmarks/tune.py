@@ -6,9 +6,21 @@ the experiment runner's 10000.., so the study does not tune on the episodes the 
 evaluation every ``--eval-every`` agent-steps is reported to Optuna, whose median pruner stops a trial
 that sits below the median of the earlier trials at the same step.  The search space:
 
-- ``learning_rate`` (log-uniform), ``n_steps``, ``batch_size``, ``n_epochs``, ``ent_coef`` (log-uniform),
-  ``gae_lambda``, ``clip_range``;
-- the network: ``net_arch`` (actor and critic MLPs of the same shape) and ``value_norm`` (PopArt).
+``--space learner`` (the default): the learner's input options and the PPO arguments they interact with,
+at trials long enough (3M agent-steps by default) not to pick a configuration that is fast early and
+low late (the 400k-step ``legacy`` study did exactly that):
+
+- ``feature_norm``, ``action_prior`` (0 = no prior), ``warm_start`` (``none`` or ``greedy``: behaviour
+  cloning of the greedy planner, its demonstrations counted in the budget);
+- ``learning_rate`` (log-uniform), ``ent_coef`` (log-uniform), ``batch_size``, ``n_epochs``, ``n_steps``.
+
+The map encoder is left out: it costs 4-6x the flat MLP per agent-step (docs/algorithm.md), beyond the
+2x a default may cost. The first trial is the current default learner (enqueued), so every study holds
+its baseline on the same seeds and episodes.
+
+``--space legacy``: the first study's space, for the old learner (``feature_norm=False``, no prior):
+``learning_rate``, ``n_steps``, ``batch_size``, ``n_epochs``, ``ent_coef``, ``gae_lambda``, ``clip_range``,
+``net_arch`` (actor and critic MLPs of the same shape) and ``value_norm`` (PopArt).
 
 The study lives in an SQLite file (Optuna's RDB storage), so a killed study resumes where it stopped
 and several processes can work on one study at once (start the script again, on another core).
@@ -17,8 +29,9 @@ trial the whole study is written, atomically, to ``--csv`` (one row per trial: n
 the parameters, each evaluation), and the best trial to ``--best`` (JSON).
 
     pip install "sb3_mprs[tune]"
-    python benchmarks/tune.py [--trials 24] [--budget 400000] [--eval-every 100000] [--eval-episodes 30]
-        [--storage results/tuning/mappo_4v6.db] [--csv results/tuning/mappo_4v6_trials.csv] [--env KEY=VALUE ...]
+    python benchmarks/tune.py [--space learner] [--trials 24] [--budget 3000000] [--eval-every 500000]
+        [--eval-episodes 30] [--storage results/tuning/learner_4v6.db] [--env KEY=VALUE ...]
+    python benchmarks/tune.py --space legacy --budget 400000 --eval-every 100000   # the first study
 
 The SQLite file is not committed (``.gitignore``); the CSV and the JSON are.  Rerunning with the same
 storage adds trials until ``--trials`` are done; ``--trials 0`` only rewrites the CSV and the JSON.
@@ -37,9 +50,12 @@ import torch
 
 from sb3_mprs import MPRSPPO, make_vec_env
 from sb3_mprs._files import atomic_write
+from sb3_mprs.baselines import GreedyBeliefPolicy
 from sb3_mprs.envs.config import make_config
 from sb3_mprs.experiments.callbacks import PeriodicEvalCallback
 from sb3_mprs.experiments.overrides import parse_overrides
+from sb3_mprs.mprs_ppo.defaults import DEFAULT_ACTION_PRIOR, LEGACY
+from sb3_mprs.mprs_ppo.warm_start import WarmStartConfig
 
 try:
     import optuna
@@ -50,8 +66,8 @@ EVAL_SEED = 20_000
 NET_ARCHS = {"64x2": [64, 64], "128x2": [128, 128], "256x2": [256, 256], "256x3": [256, 256, 256]}
 
 
-def sample(trial: optuna.Trial) -> dict[str, Any]:
-    """The MPRSPPO arguments of one trial (the search space of the module docstring)."""
+def sample_legacy(trial: optuna.Trial, budget: int) -> dict[str, Any]:
+    """The MPRSPPO arguments of one trial of the first study (the old learner, ``--space legacy``)."""
     n_steps = trial.suggest_categorical("n_steps", [64, 128, 256])
     arch = trial.suggest_categorical("net_arch", list(NET_ARCHS))
     return {
@@ -64,7 +80,42 @@ def sample(trial: optuna.Trial) -> dict[str, Any]:
         "clip_range": trial.suggest_categorical("clip_range", [0.1, 0.2, 0.3]),
         "value_norm": trial.suggest_categorical("value_norm", [False, True]),
         "policy_kwargs": {"net_arch": list(NET_ARCHS[arch])},
+        **LEGACY,
     }
+
+
+#: the default learner, the first trial of a ``learner`` study (its parameters as :func:`sample_learner` names them)
+DEFAULT_LEARNER = {
+    "feature_norm": True,
+    "action_prior": DEFAULT_ACTION_PRIOR,
+    "warm_start": "none",
+    "learning_rate": 5e-4,
+    "ent_coef": 0.01,
+    "batch_size": 512,
+    "n_epochs": 5,
+    "n_steps": 128,
+}
+
+
+def sample_learner(trial: optuna.Trial, budget: int) -> dict[str, Any]:
+    """The MPRSPPO arguments of one trial over the learner's options (``--space learner``).
+
+    The warm start is a choice only where its demonstrations take at most half of ``budget``.
+    """
+    warm_starts = ["none", "greedy"] if 2 * WarmStartConfig().steps <= budget else ["none"]
+    return {
+        "feature_norm": trial.suggest_categorical("feature_norm", [False, True]),
+        "action_prior": trial.suggest_categorical("action_prior", [0.0, 1.0, 2.0, 4.0]),
+        "warm_start": trial.suggest_categorical("warm_start", warm_starts),
+        "learning_rate": trial.suggest_float("learning_rate", 3e-5, 1e-3, log=True),
+        "ent_coef": trial.suggest_float("ent_coef", 1e-4, 3e-2, log=True),
+        "batch_size": trial.suggest_categorical("batch_size", [256, 512, 1024, 2048]),
+        "n_epochs": trial.suggest_categorical("n_epochs", [3, 5, 10]),
+        "n_steps": trial.suggest_categorical("n_steps", [128, 256]),
+    }
+
+
+SPACES = {"learner": sample_learner, "legacy": sample_legacy}
 
 
 class ReportingEval(PeriodicEvalCallback):
@@ -88,9 +139,14 @@ class ReportingEval(PeriodicEvalCallback):
 def objective(trial: optuna.Trial, args: argparse.Namespace) -> float:
     """Train one seed with the trial's arguments; the mean detection rate of its last evaluation."""
     torch.set_num_threads(1)
-    kwargs = sample(trial)
+    kwargs = SPACES[args.space](trial, args.budget)
     seed = 100 + trial.number  # fresh seeds, none of them the tables' 0..9
-    env = make_vec_env(make_config(args.scenario, **args.env_overrides), n_envs=8, seed=seed)
+    config = make_config(args.scenario, **args.env_overrides)
+    if kwargs.get("warm_start") == "none":
+        kwargs["warm_start"] = None
+    elif kwargs.get("warm_start") == "greedy":
+        kwargs["warm_start"] = GreedyBeliefPolicy(config, seed=seed)
+    env = make_vec_env(config, n_envs=8, seed=seed)
     model = MPRSPPO("MlpPolicy", env, shaping="none", seed=seed, **kwargs)
     evaluation = ReportingEval(
         trial,
@@ -153,6 +209,7 @@ def write_outputs(study: optuna.Study, csv_path: Path, best_path: Path, args: ar
         "budget": args.budget,
         "eval_episodes": args.eval_episodes,
         "eval_seed": EVAL_SEED,
+        "space": args.space,
         "objective": "mean detection rate of the last evaluation",
         "env_overrides": best.user_attrs.get("env_overrides", {}),
         "critic_state": best.user_attrs.get("critic_state", "global"),
@@ -168,18 +225,31 @@ def write_outputs(study: optuna.Study, csv_path: Path, best_path: Path, args: ar
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--space", choices=sorted(SPACES), default="learner", help="the search space (docstring)")
     parser.add_argument("--trials", type=int, default=24, help="trials in all (complete + pruned), every process")
-    parser.add_argument("--budget", type=int, default=400_000, help="agent-steps per trial")
-    parser.add_argument("--eval-every", type=int, default=100_000, help="agent-steps between evaluations")
+    parser.add_argument("--budget", type=int, default=None, help="agent-steps per trial (learner 3M, legacy 400k)")
+    parser.add_argument("--eval-every", type=int, default=None, help="agent-steps between evaluations (500k / 100k)")
     parser.add_argument("--eval-episodes", type=int, default=30, help="episodes per evaluation")
     parser.add_argument("--scenario", default="4v6")
-    parser.add_argument("--study", default="mappo-4v6", help="study name inside the storage")
-    parser.add_argument("--storage", type=Path, default=Path("results/tuning/mappo_4v6.db"))
-    parser.add_argument("--csv", type=Path, default=Path("results/tuning/mappo_4v6_trials.csv"))
-    parser.add_argument("--best", type=Path, default=Path("results/tuning/mappo_4v6_best.json"))
+    parser.add_argument("--study", default=None, help="study name inside the storage (learner-4v6 / mappo-4v6)")
+    parser.add_argument("--storage", type=Path, default=None, help="results/tuning/<learner|mappo>_4v6.db")
+    parser.add_argument("--csv", type=Path, default=None, help="results/tuning/<learner|mappo>_4v6_trials.csv")
+    parser.add_argument("--best", type=Path, default=None, help="results/tuning/<learner|mappo>_4v6_best.json")
     parser.add_argument("--sampler-seed", type=int, default=0)
     parser.add_argument("--env", nargs="*", default=[], help="SearchConfig overrides KEY=VALUE for every trial")
     args = parser.parse_args()
+    stem = "learner_4v6" if args.space == "learner" else "mappo_4v6"  # the legacy study keeps its files' names
+    defaults = {
+        "budget": 3_000_000 if args.space == "learner" else 400_000,
+        "eval_every": 500_000 if args.space == "learner" else 100_000,
+        "study": stem.replace("_", "-"),
+        "storage": Path(f"results/tuning/{stem}.db"),
+        "csv": Path(f"results/tuning/{stem}_trials.csv"),
+        "best": Path(f"results/tuning/{stem}_best.json"),
+    }
+    for name, value in defaults.items():
+        if getattr(args, name) is None:
+            setattr(args, name, value)
     try:
         args.env_overrides = parse_overrides(args.env, "--env")
         make_config(args.scenario, **args.env_overrides)
@@ -204,9 +274,11 @@ def main() -> None:
         direction="maximize",
         # seeded by the trials already there: a resumed (or second) process does not repeat the first proposals
         sampler=optuna.samplers.TPESampler(seed=args.sampler_seed + n_before, n_startup_trials=8),
-        pruner=optuna.pruners.MedianPruner(n_startup_trials=5, n_warmup_steps=0),
+        pruner=optuna.pruners.MedianPruner(n_startup_trials=5 if args.space == "legacy" else 3, n_warmup_steps=0),
     )
     finished = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
+    if args.space == "learner" and not study.trials:
+        study.enqueue_trial(DEFAULT_LEARNER)  # the baseline, on the study's own seeds and episodes
     remaining = args.trials - sum(t.state in finished for t in study.trials)
     if remaining > 0:
         study.optimize(

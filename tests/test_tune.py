@@ -29,7 +29,7 @@ def _rows(tmp_path: Path) -> list[dict[str, str]]:
 
 
 def test_a_study_runs_resumes_and_records_every_trial(tmp_path):
-    first = _run(tmp_path, "--trials", "2")
+    first = _run(tmp_path, "--space", "legacy", "--trials", "2")
     assert first.returncode == 0, first.stdout + first.stderr
     rows = _rows(tmp_path)
     assert [r["number"] for r in rows] == ["0", "1"]
@@ -43,7 +43,7 @@ def test_a_study_runs_resumes_and_records_every_trial(tmp_path):
     best = json.loads((tmp_path / "b.json").read_text())
     assert best["n_complete"] == 2 and best["best_value"] == max(float(r["value"]) for r in rows)
     # resumed: the same storage gets one more trial, the earlier two are kept, and the new one is not a repeat
-    second = _run(tmp_path, "--trials", "3")
+    second = _run(tmp_path, "--space", "legacy", "--trials", "3")
     assert second.returncode == 0, second.stdout + second.stderr
     rows_after = _rows(tmp_path)
     assert [r["number"] for r in rows_after] == ["0", "1", "2"]
@@ -51,8 +51,20 @@ def test_a_study_runs_resumes_and_records_every_trial(tmp_path):
     params = [{k: v for k, v in r.items() if k.startswith("params_")} for r in rows_after]
     assert params[2] not in params[:2]
     # nothing left to do: --trials 3 again trains nothing and rewrites the same records
-    third = _run(tmp_path, "--trials", "3")
+    third = _run(tmp_path, "--space", "legacy", "--trials", "3")
     assert third.returncode == 0 and _rows(tmp_path) == rows_after
+
+
+def test_a_learner_study_starts_from_the_default_learner(tmp_path):
+    out = _run(tmp_path, "--trials", "2")
+    assert out.returncode == 0, out.stdout + out.stderr
+    first, second = _rows(tmp_path)
+    # trial 0 is the default learner, enqueued; the next is sampled from the learner's space
+    assert first["params_feature_norm"] == "True" and float(first["params_action_prior"]) == 2.0
+    assert float(first["params_learning_rate"]) == 5e-4 and first["params_warm_start"] == "none"
+    assert "params_net_arch" not in first
+    assert second["params_warm_start"] == "none"  # a 4096-step budget cannot hold the warm start's demonstrations
+    assert json.loads((tmp_path / "b.json").read_text())["space"] == "learner"
 
 
 @pytest.mark.parametrize(
