@@ -211,6 +211,28 @@ def test_benchmarl_algorithm_and_model_overrides_reach_their_runs():
     assert train.run_spec().benchmarl_algorithm_overrides == {"coupled_discrete_values": False, "alpha_init": 0.5}
 
 
+def test_benchmarl_task_options_reach_their_algorithm_s_runs(capsys):
+    """--benchmarl-task masac.critic_input=observations makes new MASAC runs only; a default names the same run."""
+    default = {r.method: r for r in cli.Reproduce("table3").experiment_spec().runs() if r.seed == 0}
+    args, code = parse_args(["reproduce", "table3", "--benchmarl-task", "masac.critic_input=observations"])
+    assert code is None
+    tuned = {r.method: r for r in args.experiment_spec().runs() if r.seed == 0}
+    assert {m for m in default if tuned[m].run_id != default[m].run_id} == {"masac"}
+    assert tuned["masac"].benchmarl_task_overrides == {"critic_input": "observations"}
+    spelled = cli.Reproduce("table3", benchmarl_task=("qmix.critic_input=state",)).experiment_spec()
+    assert [r.run_id for r in spelled.runs()] == [r.run_id for r in cli.Reproduce("table3").experiment_spec().runs()]
+    train = cli.Train(method="masac", benchmarl_task=("critic_input=augmented",)).run_spec()
+    assert train.benchmarl_task_overrides == {"critic_input": "augmented"}
+    for argv, message in (
+        (["train", "--method", "masac", "--benchmarl-task", "critic_input=obs"], "critic_input must be one of"),
+        (["train", "--method", "none", "--benchmarl-task", "critic_input=state"], "--benchmarl-task applies to"),
+        (["reproduce", "table3", "--benchmarl-task", "critic_input=state"], "name the algorithm"),
+        (["reproduce", "table3", "--benchmarl-task", "masac.mixer=x"], "unknown task option 'mixer'"),
+    ):
+        assert main(argv) == 2, argv
+        assert message in " ".join(output(capsys).split()), argv
+
+
 def test_benchmarl_reward_scale_reaches_only_the_benchmarl_runs():
     """--benchmarl-reward-scale is parsed into the specs: new qmix/masac runs, every other id unchanged."""
     default = {r.method: r for r in cli.Reproduce("table3").experiment_spec().runs() if r.seed == 0}

@@ -569,7 +569,9 @@ def test_benchmarl_runs_get_their_algorithm_and_model_overrides_and_a_final_eval
 
     def fake_train(algorithm, config, agent_steps, seed, save_dir, **kwargs):
         calls[algorithm] = {
-            k: kwargs[k] for k in ("experiment_overrides", "algorithm_overrides", "model_overrides", "reward_scale")
+            k: kwargs[k]
+            for k in ("experiment_overrides", "algorithm_overrides", "model_overrides", "reward_scale", "critic_input")
+            if k in kwargs  # the task's options are passed only when the spec sets them
         }
         policy = RandomPolicy(config, seed=seed)
         for step in (0, 1000, 2000):
@@ -586,6 +588,7 @@ def test_benchmarl_runs_get_their_algorithm_and_model_overrides_and_a_final_eval
         benchmarl_model_overrides={"num_cells": [32]},
         final_eval_episodes=3,
         benchmarl_reward_scale=0.1,
+        benchmarl_task_overrides={"masac": {"critic_input": "observations"}},
     )
     result = run_experiment(spec, tmp_path, workers=0, progress=False)
     assert calls == {
@@ -594,6 +597,7 @@ def test_benchmarl_runs_get_their_algorithm_and_model_overrides_and_a_final_eval
             "algorithm_overrides": {"alpha_init": 0.1, "discrete_target_entropy_weight": 0.5},
             "model_overrides": {"num_cells": [32]},
             "reward_scale": 0.1,
+            "critic_input": "observations",
         },
         "qmix": {
             "experiment_overrides": {"lr": 1e-4},

@@ -242,8 +242,9 @@ def test_new_fields_change_only_the_runs_they_apply_to():
         RunSpec("none", "2v3", 0, 1000, 100, 5, final_eval_episodes=6),
         RunSpec("greedy", "4v6", 0, 1000, 100, 5, final_eval_episodes=200),
         RunSpec("scanline", "4v6", 0, 1000, 100, 5, heuristic_overrides={"inset": 1}),
+        RunSpec("masac", "4v6", 0, 1000, 100, 5, benchmarl_task_overrides={"critic_input": "observations"}),
     ],
-    ids=["masac", "learned", "heuristic", "heuristic-options"],
+    ids=["masac", "learned", "heuristic", "heuristic-options", "benchmarl-task"],
 )
 def test_new_fields_round_trip_through_spec_json(spec):
     record = json.loads(json.dumps(spec.record()))
@@ -255,6 +256,33 @@ def test_new_fields_round_trip_through_spec_json(spec):
     assert set_fields and set_fields <= set(spec.to_dict())  # a field that is set is hashed
     for name in set_fields:  # and each of them makes another run
         assert spec.replace(**{name: defaults[name]}).run_id != spec.run_id
+
+
+def test_task_options_at_their_default_name_the_same_run_and_others_are_refused():
+    base = RunSpec("masac", "4v6", 0, 1000, 100, 5)
+    spelled = base.replace(benchmarl_task_overrides={"critic_input": "state", "env_backend": "batched"})
+    assert spelled == base and spelled.run_id == base.run_id and "benchmarl_task_overrides" not in spelled.to_dict()
+    observed = base.replace(benchmarl_task_overrides={"critic_input": "observations", "env_backend": "pettingzoo"})
+    assert observed.benchmarl_task_overrides == {"critic_input": "observations", "env_backend": "pettingzoo"}
+    assert (
+        len({base.run_id, observed.run_id, base.replace(benchmarl_task_overrides={"critic_input": "augmented"}).run_id})
+        == 3
+    )
+    with pytest.raises(
+        ValueError, match=r"critic_input must be one of \['augmented', 'observations', 'state'\], got 'obs'"
+    ):
+        base.replace(benchmarl_task_overrides={"critic_input": "obs"})
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['mixer'\]; allowed: \['critic_input', 'env_backend'\]"):
+        base.replace(benchmarl_task_overrides={"mixer": "state"})
+    with pytest.raises(ValueError, match="benchmarl_task_overrides applies to BenchMARL methods only"):
+        RunSpec("none", "4v6", 0, 1000, 100, 5, benchmarl_task_overrides={"critic_input": "observations"})
+    grid = experiment("table3", seeds=1, benchmarl_task_overrides={"masac": {"critic_input": "observations"}})
+    before = {r.method: r.run_id for r in experiment("table3", seeds=1).runs()}
+    changed = {r.method for r in grid.runs() if r.run_id != before[r.method]}
+    assert changed == {"masac"}
+    assert ("BenchMARL task", {"masac.critic_input": "observations"}) in grid.labelled_overrides()
+    with pytest.raises(ValueError, match="sets 'qmix', which is not one of the experiment's methods"):
+        experiment("table3", seeds=1, methods=("masac",), benchmarl_task_overrides={"qmix": {"critic_input": "state"}})
 
 
 def test_experiment_spec_to_dict_leaves_the_new_fields_out_at_their_defaults():

@@ -13,10 +13,9 @@ No torch or Stable-Baselines3 import: parsing and checking the options loads nei
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, TypeVar
@@ -24,15 +23,11 @@ from typing import TYPE_CHECKING, Any, Literal, TypeVar
 from tyro.conf import Positional
 
 from sb3_mprs._validation import check_int
-from sb3_mprs.baselines.benchmarl_bridge.options import check_experiment_overrides as check_benchmarl_overrides
-from sb3_mprs.baselines.benchmarl_bridge.options import check_model_overrides, check_reward_scale
 from sb3_mprs.cli.inputs import check_out_dir, check_out_file, check_policy
+from sb3_mprs.cli.overrides import OverrideOptions, heuristic_options, world_config
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.experiments import methods
 from sb3_mprs.experiments.overrides import (
-    check_algo_overrides,
-    parse_algorithm_overrides,
-    parse_overrides,
     parse_scenario_budgets,
 )
 from sb3_mprs.experiments.spec import (
@@ -107,100 +102,7 @@ def _check_copies_fit(config: SearchConfig, n_envs: int, n_steps: int | None = N
         )
 
 
-def world_config(scenario: str, env: Sequence[str]) -> SearchConfig:
-    """The world of ``--scenario`` with the ``--env`` pairs (``ValueError`` for a bad pair)."""
-    from sb3_mprs.envs.config import make_config
-
-    try:
-        return make_config(scenario, **parse_overrides(env, "--env"))
-    except TypeError as err:
-        raise ValueError(str(err)) from err
-
-
-def heuristic_options(policy: str, pairs: Sequence[str]) -> dict[str, Any]:
-    """The ``--heuristic`` pairs of ``policy``, parsed and checked (``ValueError``; none for a model zip)."""
-    options = parse_overrides(pairs, "--heuristic")
-    if not options:
-        return options
-    if policy not in methods.keys(methods.HEURISTIC):
-        raise ValueError(
-            f"--heuristic applies to a heuristic ({', '.join(methods.keys(methods.HEURISTIC))}), not to {policy!r}"
-        )
-    methods.get(policy).check_options(options, "--heuristic {key}")
-    return options
-
-
 # ------------------------------------------------------------------------------ the subcommands
-@dataclass(frozen=True, kw_only=True)
-class OverrideOptions:
-    """The ``KEY=VALUE`` options of the subcommands that make runs (``train``, ``reproduce``): their spec's overrides.
-
-    Values are JSON (``--env grid_size=6 motion=uniform``, ``--benchmarl lr=0.0003``); a value that is not
-    JSON is a string.  An override makes runs of their own, with other run ids.
-    """
-
-    env: tuple[str, ...] = ()
-    """SearchConfig overrides of the runs, KEY=VALUE (grid_size=6, motion=uniform, ...): new runs, other ids"""
-    algo: tuple[str, ...] = ()
-    """MPRSPPO arguments of the SB3 runs, KEY=VALUE (learning_rate, n_steps, batch_size, feature_norm=true, action_prior=2, features_extractor=map, warm_start=greedy, ...): new runs, other ids"""  # noqa: E501
-    shaping: tuple[str, ...] = ()
-    """ShapingConfig overrides of the SB3 runs, KEY=VALUE (warmup_rollouts, eta, scale, ...): new runs, other ids"""
-    benchmarl: tuple[str, ...] = ()
-    """BenchMARL ExperimentConfig fields of the qmix/masac runs, KEY=VALUE (lr, gamma, off_policy_n_optimizer_steps, ...): new runs, other ids"""  # noqa: E501
-    benchmarl_algo: tuple[str, ...] = ()
-    """BenchMARL algorithm config fields of the qmix/masac runs (QmixConfig, MasacConfig), [ALGO.]KEY=VALUE (masac.alpha_init=0.1, masac.discrete_target_entropy_weight=0.5, qmix.mixing_embed_dim=64; ALGO. may be left out when the runs hold one BenchMARL method): new runs of that algorithm, other ids"""  # noqa: E501
-    benchmarl_model: tuple[str, ...] = ()
-    """BenchMARL MlpConfig fields of the qmix/masac runs, KEY=VALUE (num_cells=[64,64], activation_class=ReLU, ...): new runs, other ids"""  # noqa: E501
-    benchmarl_reward_scale: float = 1.0
-    """factor on every UAV's training reward for the qmix/masac runs only (> 0; e.g. 0.1 for smaller Q-targets); their evaluations are unscaled, in the world's units; not 1: new runs, other ids"""  # noqa: E501
-    heuristic: tuple[str, ...] = ()
-    """options of the heuristic runs' policies, KEY=VALUE, each for the methods that take it (scanline: pattern=rings|rows, inset=2; pattern=rows names the Scanline runs made before the rings): new runs, other ids"""  # noqa: E501
-
-    def reward_scale(self) -> float:
-        """``--benchmarl-reward-scale``, checked."""
-        return check_reward_scale(self.benchmarl_reward_scale, "--benchmarl-reward-scale")
-
-    def benchmarl_option_given(self) -> str | None:
-        """The first BenchMARL option given (a reward scale other than 1 counts), or ``None``."""
-        scale = self.reward_scale()
-        for option, given in (
-            ("--benchmarl", self.benchmarl),
-            ("--benchmarl-algo", self.benchmarl_algo),
-            ("--benchmarl-model", self.benchmarl_model),
-            ("--benchmarl-reward-scale", scale != 1.0),
-        ):
-            if given:
-                return option
-        return None
-
-    def spec_overrides(self, algorithms: Sequence[str]) -> dict[str, Any]:
-        """The override fields of the spec, parsed and checked (``env_overrides``, ``algo_overrides``, ...).
-
-        :param algorithms: the BenchMARL methods of the runs (``--benchmarl-algo``'s keys name one of them)
-        :return: keyword arguments of an :class:`~sb3_mprs.experiments.ExperimentSpec`, whose
-            ``benchmarl_algorithm_overrides`` are per algorithm (a :class:`~sb3_mprs.experiments.RunSpec` takes its
-            method's entry)
-        """
-        return {
-            "env_overrides": parse_overrides(self.env, "--env"),
-            "algo_overrides": check_algo_overrides(parse_overrides(self.algo, "--algo"), "--algo {key}"),
-            "shaping_overrides": parse_overrides(self.shaping, "--shaping"),
-            "benchmarl_overrides": check_benchmarl_overrides(parse_overrides(self.benchmarl, "--benchmarl")),
-            "benchmarl_algorithm_overrides": parse_algorithm_overrides(
-                self.benchmarl_algo, "--benchmarl-algo", algorithms
-            ),
-            "benchmarl_model_overrides": check_model_overrides(
-                parse_overrides(self.benchmarl_model, "--benchmarl-model"), "--benchmarl-model"
-            ),
-            "benchmarl_reward_scale": self.reward_scale(),
-            "heuristic_overrides": parse_overrides(self.heuristic, "--heuristic"),
-        }
-
-
-KEY_VALUE_OPTIONS: tuple[str, ...] = tuple(
-    "--" + f.name.replace("_", "-") for f in dataclasses.fields(OverrideOptions) if f.default == ()
-)
-"""The options that take KEY=VALUE pairs.  Given twice, tyro would keep only the last one's pairs, silently."""
 
 
 @dataclass(frozen=True)
@@ -268,7 +170,8 @@ class Train(OverrideOptions):
                 f"{option} applies to the BenchMARL methods ({', '.join(BENCHMARL_METHODS)}), not to {self.method!r}"
             )
         overrides = self.spec_overrides((self.method,))
-        overrides["benchmarl_algorithm_overrides"] = overrides["benchmarl_algorithm_overrides"].get(self.method, {})
+        for name in ("benchmarl_algorithm_overrides", "benchmarl_task_overrides"):  # per algorithm: this run's entry
+            overrides[name] = overrides[name].get(self.method, {})
         return RunSpec(
             method=self.method,
             scenario=self.scenario,

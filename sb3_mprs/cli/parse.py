@@ -19,7 +19,8 @@ from typing import Annotated, Any, Union
 
 import tyro
 
-from sb3_mprs.cli.options import KEY_VALUE_OPTIONS, SUBCOMMANDS
+from sb3_mprs.cli.options import SUBCOMMANDS
+from sb3_mprs.cli.overrides import KEY_VALUE_OPTIONS
 
 DEBUG_FLAG = "--debug"
 """Anywhere on the command line: print the traceback of an error too."""
@@ -75,7 +76,7 @@ def one_line(text: str) -> str:
 
 
 def repeated_option(argv: list[str]) -> str | None:
-    """The first of :data:`~sb3_mprs.cli.options.KEY_VALUE_OPTIONS` that ``argv`` gives more than once, or ``None``."""
+    """The first of :data:`~sb3_mprs.cli.overrides.KEY_VALUE_OPTIONS` that ``argv`` gives twice or more, or ``None``."""
     return next((option for option in KEY_VALUE_OPTIONS if argv.count(option) > 1), None)
 
 

@@ -7,8 +7,8 @@ tests a kind's name:
 - :data:`LEARNED`: trained by :class:`~sb3_mprs.MPRSPPO` (SB3), its policy is ``runs/<id>/model.zip``, it takes
   ``algo_overrides`` and ``shaping_overrides``;
 - :data:`BENCHMARL`: trained by BenchMARL (optional extra), its policy is ``runs/<id>/benchmarl/``, it takes
-  ``benchmarl_overrides``, ``benchmarl_algorithm_overrides``, ``benchmarl_model_overrides`` and
-  ``benchmarl_reward_scale``;
+  ``benchmarl_overrides``, ``benchmarl_algorithm_overrides``, ``benchmarl_model_overrides``,
+  ``benchmarl_reward_scale`` and ``benchmarl_task_overrides``;
 - :data:`HEURISTIC`: not trained (evaluated once), its policy is rebuilt from the spec, it takes
   ``heuristic_overrides`` (the options a method lists in :attr:`Method.options`: Scanline's ``pattern`` and
   ``inset``).  One of them, ``"oracle"``, is a privileged ceiling (it sees the targets; :data:`CEILINGS`).
@@ -87,6 +87,8 @@ class Run(Protocol):
     def benchmarl_reward_scale(self) -> float: ...
     @property
     def heuristic_overrides(self) -> Mapping[str, Any]: ...
+    @property
+    def benchmarl_task_overrides(self) -> Mapping[str, Any]: ...
     def identity(self) -> dict[str, Any]: ...
     def search_config(self) -> SearchConfig: ...
     def shaping_config(self) -> tuple[ShapingConfig, bool]: ...
@@ -300,6 +302,7 @@ class _BenchMARL(Kind):
             on_eval=on_eval,
             eval_every=spec.eval_every,
             reward_scale=spec.benchmarl_reward_scale,
+            **dict(spec.benchmarl_task_overrides),
         )
         return rows, policy
 
@@ -336,6 +339,7 @@ BENCHMARL: Kind = _BenchMARL(
         "benchmarl_algorithm_overrides",
         "benchmarl_model_overrides",
         "benchmarl_reward_scale",
+        "benchmarl_task_overrides",
     ),
 )
 """BenchMARL algorithms (optional extra ``sb3_mprs[benchmarl]``; skipped when it is not installed)."""

@@ -120,7 +120,10 @@ def parse_overrides(items: Sequence[str], option: str) -> dict[str, Any]:
 
 
 def parse_algorithm_overrides(
-    items: Sequence[str], option: str, algorithms: Sequence[str]
+    items: Sequence[str],
+    option: str,
+    algorithms: Sequence[str],
+    check: Callable[[Mapping[str, Any], str], dict[str, Any]] | None = None,
 ) -> dict[str, dict[str, Any]]:
     """``["[ALGO.]KEY=VALUE", ...]`` -> ``{algo: {key: value}}``, each checked against ``algo``'s config.
 
@@ -130,7 +133,10 @@ def parse_algorithm_overrides(
     :param items: the pairs
     :param option: the option's name, for the messages (``--benchmarl-algo``)
     :param algorithms: the BenchMARL methods of the runs the option applies to
-    :return: per algorithm, its overrides
+    :param check: ``check(fields, name) -> fields`` for each algorithm's fields (``None``: against the
+        algorithm's config, :func:`~sb3_mprs.baselines.benchmarl_bridge.options.check_algorithm_overrides`;
+        :func:`~sb3_mprs.baselines.benchmarl_bridge.options.check_task_overrides` for the task's options)
+    :return: per algorithm, its overrides (as ``check`` returns them)
     """
     out: dict[str, dict[str, Any]] = {}
     for item in items:
@@ -156,7 +162,10 @@ def parse_algorithm_overrides(
             )
         out.setdefault(algorithm, {})[name] = value
     for algorithm, fields in out.items():
-        check_algorithm_overrides(algorithm, fields, f"{option} {algorithm}")
+        if check is None:
+            check_algorithm_overrides(algorithm, fields, f"{option} {algorithm}")
+        else:
+            out[algorithm] = check(fields, f"{option} {algorithm}")
     return out
 
 

@@ -95,6 +95,33 @@ def check_env_backend(value: Any, name: str = "env_backend") -> str:
     return cast(str, check_choice(name, value, ENV_BACKENDS))
 
 
+TASK_OPTIONS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "critic_input": ("state", CRITIC_INPUTS),
+    "env_backend": ("batched", ENV_BACKENDS),
+}
+"""The task's own options (of :func:`~sb3_mprs.baselines.benchmarl_bridge.train_benchmarl`, not BenchMARL's configs)
+a spec may set per algorithm: name -> (default, allowed values)."""
+
+
+def check_task_overrides(overrides: Mapping[str, Any] | None, name: str = "task_overrides") -> dict[str, Any]:
+    """``overrides`` checked as task options (:data:`TASK_OPTIONS`), with the entries at their default left out.
+
+    >>> check_task_overrides({"critic_input": "observations", "env_backend": "batched"})
+    {'critic_input': 'observations'}
+
+    :param overrides: option -> value
+    :param name: how the message names the overrides (``"--benchmarl-task masac"``)
+    :return: the options that differ from their default (so that spelling out a default names the same run)
+    :raises ValueError: an unknown option or a value that is not one of its choices
+    """
+    out = _as_dict(overrides, name)
+    for key, value in out.items():
+        if key not in TASK_OPTIONS:
+            raise ValueError(f"{name}: unknown task option {key!r}; the task's options: {list(TASK_OPTIONS)}")
+        check_choice(f"{name} {key}", value, TASK_OPTIONS[key][1])
+    return {key: value for key, value in out.items() if value != TASK_OPTIONS[key][0]}
+
+
 def check_experiment_overrides(overrides: Mapping[str, Any] | None) -> dict[str, Any]:
     """Validate the ``experiment_overrides`` of ``train_benchmarl`` before any training starts.
 

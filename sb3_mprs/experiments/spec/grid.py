@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sb3_mprs._validation import check_choice, check_int
-from sb3_mprs.baselines.benchmarl_bridge.options import ALGORITHM_CONFIGS, check_reward_scale
+from sb3_mprs.baselines.benchmarl_bridge.options import ALGORITHM_CONFIGS, TASK_OPTIONS, check_reward_scale
 from sb3_mprs.envs.config import SCENARIOS
 from sb3_mprs.experiments import methods as registry
 from sb3_mprs.experiments.overrides import Overrides
@@ -30,7 +30,7 @@ from sb3_mprs.experiments.spec.run import (
     check_final_eval_episodes,
 )
 
-_PER_ALGORITHM = ("benchmarl_algorithm_overrides",)
+_PER_ALGORITHM = ("benchmarl_algorithm_overrides", "benchmarl_task_overrides")
 """ExperimentSpec fields keyed by BenchMARL method (``{"masac": {...}}``); the RunSpec gets its method's entry."""
 
 
@@ -74,6 +74,9 @@ class ExperimentSpec:
     :param heuristic_overrides: options of the heuristics' policies (:attr:`.RunSpec.heuristic_overrides`): each
         heuristic run gets the keys its method takes (:attr:`.Method.options`); every key must be taken by one of
         the experiment's methods. ``{"pattern": "rows"}`` names the Scanline runs made before the rings
+    :param benchmarl_task_overrides: per BenchMARL method, the task's own options
+        (:attr:`.RunSpec.benchmarl_task_overrides`): ``{"masac": {"critic_input": "observations"}}``; each key must be
+        one of the experiment's methods
     """
 
     name: str
@@ -98,6 +101,7 @@ class ExperimentSpec:
     scenario_budgets: Mapping[str, int] = Overrides()
     benchmarl_reward_scale: float = 1.0
     heuristic_overrides: Mapping[str, Any] = Overrides()
+    benchmarl_task_overrides: Mapping[str, Any] = Overrides()
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name or not all(c.isalnum() or c in "-_" for c in self.name):
@@ -139,20 +143,23 @@ class ExperimentSpec:
                 f"({', '.join(self.methods)}); the heuristics' options: "
                 f"{ {k: list(m.options) for k, m in registry.REGISTRY.items() if m.options} }"
             )
-        name = "benchmarl_algorithm_overrides"
-        per_algorithm = Overrides.build("ExperimentSpec", name, getattr(self, name), frozenset(BENCHMARL_METHODS))
-        for method in per_algorithm:
-            if not isinstance(per_algorithm[method], dict):
-                raise TypeError(
-                    f"ExperimentSpec.{name}[{method!r}] must be a mapping of "
-                    f"{ALGORITHM_CONFIGS[method]} fields, got {per_algorithm[method]!r}"
-                )
-            if method not in self.methods:
-                raise ValueError(
-                    f"ExperimentSpec.{name} sets {method!r}, which is not one of the experiment's methods "
-                    f"({', '.join(self.methods)}); drop it, or add {method!r} to the methods"
-                )
-        object.__setattr__(self, name, per_algorithm)
+        for name, what in (
+            ("benchmarl_algorithm_overrides", "{config} fields"),
+            ("benchmarl_task_overrides", f"task options ({', '.join(TASK_OPTIONS)})"),
+        ):
+            per_algorithm = Overrides.build("ExperimentSpec", name, getattr(self, name), frozenset(BENCHMARL_METHODS))
+            for method in per_algorithm:
+                if not isinstance(per_algorithm[method], dict):
+                    raise TypeError(
+                        f"ExperimentSpec.{name}[{method!r}] must be a mapping of "
+                        f"{what.format(config=ALGORITHM_CONFIGS[method])}, got {per_algorithm[method]!r}"
+                    )
+                if method not in self.methods:
+                    raise ValueError(
+                        f"ExperimentSpec.{name} sets {method!r}, which is not one of the experiment's methods "
+                        f"({', '.join(self.methods)}); drop it, or add {method!r} to the methods"
+                    )
+            object.__setattr__(self, name, per_algorithm)
         name = "benchmarl_reward_scale"
         object.__setattr__(self, name, check_reward_scale(getattr(self, name), f"ExperimentSpec.{name}"))
         check_final_eval_episodes("ExperimentSpec", self.final_eval_episodes, self.eval_episodes)
@@ -239,8 +246,9 @@ class ExperimentSpec:
         ``[("SearchConfig", env_overrides), ("MPRSPPO", algo_overrides), ("ShapingConfig", shaping_overrides),
         ("BenchMARL ExperimentConfig", benchmarl_overrides), ("BenchMARL QmixConfig", ...),
         ("BenchMARL MasacConfig", ...), ("BenchMARL MlpConfig", benchmarl_model_overrides),
-        ("BenchMARL task", {"reward_scale": benchmarl_reward_scale}), ("heuristics", heuristic_overrides)]``, one
-        entry per BenchMARL method of the registry; the task's entry is empty while the scale is 1.
+        ("BenchMARL task", {"reward_scale": ..., "masac.critic_input": ...}), ("heuristics", heuristic_overrides)]``,
+        one entry per BenchMARL method of the registry; the task's entry holds the reward scale when it is not 1
+        and each algorithm's task options (``benchmarl_task_overrides``) as ``<algorithm>.<option>``.
         """
         out: list[tuple[str, Mapping[str, Any]]] = [
             ("SearchConfig", self.env_overrides),
@@ -252,7 +260,10 @@ class ExperimentSpec:
             out.append((f"BenchMARL {ALGORITHM_CONFIGS[method]}", self.benchmarl_algorithm_overrides.get(method, {})))
         out.append(("BenchMARL MlpConfig", self.benchmarl_model_overrides))
         scale = self.benchmarl_reward_scale
-        out.append(("BenchMARL task", {} if scale == 1.0 else {"reward_scale": scale}))
+        task: dict[str, Any] = {} if scale == 1.0 else {"reward_scale": scale}
+        for method, options in self.benchmarl_task_overrides.items():
+            task.update({f"{method}.{key}": value for key, value in options.items()})
+        out.append(("BenchMARL task", task))
         out.append(("heuristics", self.heuristic_overrides))
         return out
 

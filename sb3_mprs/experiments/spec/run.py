@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sb3_mprs._validation import check_choice, check_int
-from sb3_mprs.baselines.benchmarl_bridge.options import check_reward_scale
+from sb3_mprs.baselines.benchmarl_bridge.options import TASK_OPTIONS, check_reward_scale, check_task_overrides
 from sb3_mprs.envs.config import SCENARIOS, SearchConfig, make_config
 from sb3_mprs.experiments import methods as registry
 from sb3_mprs.experiments.overrides import ALGO_FIELDS, Overrides, check_algo_overrides
@@ -76,6 +76,7 @@ _RUN_OVERRIDES = (  # env_overrides: every kind; a kind that does not take one r
     "benchmarl_model_overrides",
     "benchmarl_reward_scale",
     "heuristic_overrides",
+    "benchmarl_task_overrides",
 )
 LATER_FIELDS = frozenset(
     {
@@ -85,6 +86,7 @@ LATER_FIELDS = frozenset(
         "scenario_budgets",
         "benchmarl_reward_scale",
         "heuristic_overrides",
+        "benchmarl_task_overrides",
     }
 )
 """Spec fields (of :class:`RunSpec` or :class:`.ExperimentSpec`) added after runs were stored under ids hashed without
@@ -166,6 +168,10 @@ class RunSpec:
     :param heuristic_overrides: options of the heuristic's policy class (:attr:`.Method.options`: Scanline's
         ``pattern`` and ``inset``), heuristic methods only; ``{"pattern": "rows"}`` names the Scanline runs made
         before the rings became its default (their ids)
+    :param benchmarl_task_overrides: the task's own options
+        (:data:`~sb3_mprs.baselines.benchmarl_bridge.options.TASK_OPTIONS`: ``critic_input``, what QMIX's mixer and
+        the MASAC critic read; ``env_backend``), BenchMARL methods only; an option at its default is dropped, so
+        spelling one out names the same run
 
     The fields after ``benchmarl_overrides`` came after the first runs were stored: :meth:`to_dict` (and
     so :attr:`run_id`) leaves each of them out while it has its default, so a spec that does not set
@@ -191,6 +197,7 @@ class RunSpec:
     final_eval_episodes: int | None = None
     benchmarl_reward_scale: float = 1.0
     heuristic_overrides: Mapping[str, Any] = Overrides()
+    benchmarl_task_overrides: Mapping[str, Any] = Overrides()
 
     def __post_init__(self) -> None:
         check_choice("RunSpec.method", self.method, METHODS)
@@ -212,8 +219,12 @@ class RunSpec:
             ("benchmarl_algorithm_overrides", None),
             ("benchmarl_model_overrides", None),
             ("heuristic_overrides", None),
+            ("benchmarl_task_overrides", frozenset(TASK_OPTIONS)),
         ):
             object.__setattr__(self, name, Overrides.build("RunSpec", name, getattr(self, name), allowed))
+        name = "benchmarl_task_overrides"
+        task = check_task_overrides(getattr(self, name), f"RunSpec.{name}")  # defaults dropped: the same run
+        object.__setattr__(self, name, Overrides.build("RunSpec", name, task, None))
         name = "benchmarl_reward_scale"
         object.__setattr__(self, name, check_reward_scale(getattr(self, name), f"RunSpec.{name}"))
         defaults = {f.name: f.default for f in dataclasses.fields(self)}
