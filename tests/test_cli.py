@@ -75,7 +75,7 @@ def test_help_exits_0(argv, capsys):
         (["train", "--method", "foo"], ["foo", "mprs", "none", "qmix"]),
         (["train", "--scenario", "9v9"], ["9v9", "2v3", "4v6", "6v9"]),
         (["train", "--method", "scanline"], ["scanline", "mprs"]),  # heuristics are not trained
-        (["train", "--budget", "0"], ["RunSpec.budget must be an int in [1, inf), got 0"]),
+        (["train", "--budget", "0"], ["--budget must be an int in [1, inf), got 0"]),
         (["train", "--env", "gridsize=6"], ["gridsize", "grid_size"]),
         (["train", "--env", "grid_size"], ["KEY=VALUE"]),
         (["reproduce", "table9"], ["table9", "table3", "table5", "table6", "fig10", "fig12"]),
@@ -85,12 +85,12 @@ def test_help_exits_0(argv, capsys):
         (["evaluate", "missing.zip"], ["missing.zip", "scanline", "greedy", "random"]),
         (
             ["evaluate", "scanline", "--cooperative", "7"],
-            ["Evaluate.cooperative (UAVs of 4v6) must be None or an int in [0, 4], got 7"],
+            ["--cooperative (UAVs of 4v6) must be None or an int in [0, 4], got 7"],
         ),
-        (["evaluate", "scanline", "--episodes", "0"], ["Evaluate.episodes must be an int in [1, inf), got 0"]),
+        (["evaluate", "scanline", "--episodes", "0"], ["--episodes must be an int in [1, inf), got 0"]),
         (["render", "scanline", "--gif", "None", "--png", "None"], ["--gif or --png"]),
-        (["bench", "--workers", "0"], ["Bench.workers must be an int in [1, inf), got 0"]),
-        (["reproduce", "table3", "--workers", "-1"], ["Reproduce.workers must be None or an int in [0, inf)"]),
+        (["bench", "--workers", "0"], ["--workers must be an int in [1, inf), got 0"]),
+        (["reproduce", "table3", "--workers", "-1"], ["--workers must be None or an int in [0, inf)"]),
         (["train", "--method", "mprs", "--benchmarl", "lr=0.001"], ["--benchmarl applies to the BenchMARL methods"]),
         (["train", "--method", "masac", "--benchmarl", "max_n_frames=5"], ["may not set ['max_n_frames']"]),
         (["reproduce", "table3", "--benchmarl", "lr"], ["--benchmarl takes KEY=VALUE"]),
@@ -98,7 +98,7 @@ def test_help_exits_0(argv, capsys):
         (["reproduce", "table3", "--methods", "scanline", "--shaping", "scale=3"], ["table3 runs none of them"]),
         (["reproduce", "table3", "--shaping", "scal=3"], ["scal"]),
         (["reproduce", "table3", "--algo", "n_steps=0"], ["n_steps", "got 0"]),
-        (["reproduce", "table3", "--checkpoint-every", "-5"], ["Reproduce.checkpoint_every", "got -5"]),
+        (["reproduce", "table3", "--checkpoint-every", "-5"], ["--checkpoint-every", "got -5"]),
         (
             ["reproduce", "table3", "--benchmarl-algo", "alpha_init=0.1"],
             ["--benchmarl-algo 'alpha_init=0.1': name the algorithm, as <algorithm>.alpha_init=VALUE", "masac, qmix"],
@@ -147,11 +147,11 @@ def test_help_exits_0(argv, capsys):
         (["train", "--method", "qmix", "--benchmarl-reward-scale", "small"], ["--benchmarl-reward-scale", "small"]),
         (
             ["train", "--final-eval-episodes", "20"],
-            ["RunSpec.final_eval_episodes must be None or an int in [21, inf) (more than eval_episodes=20", "got 20"],
+            ["--final-eval-episodes must be None or an int in [21, inf) (more than eval_episodes=20", "got 20"],
         ),
         (
             ["reproduce", "table3", "--eval-episodes", "50", "--final-eval-episodes", "50"],
-            ["ExperimentSpec.final_eval_episodes must be None or an int in [51, inf)", "got 50"],
+            ["--final-eval-episodes must be None or an int in [51, inf)", "got 50"],
         ),
         ([], ["train", "reproduce"]),
         (["fly"], ["fly", "train", "evaluate"]),

@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -28,6 +29,8 @@ torch.set_num_threads(1)
 TRACEBACK = "Traceback (most recent call last)"
 SB3_MPRS = str(Path(sys.executable).with_name("sb3-mprs"))
 WORLD = ["--scenario", "2v3", "--env", "grid_size=6"]
+INTERNAL_NAME = r"\b(RunSpec|ExperimentSpec|SearchConfig|ShapingConfig|Train|Evaluate|Render|Reproduce|Bench)\.\w"
+"""A field as the library names it (``RunSpec.env_overrides``, ``Reproduce.workers``): no message of the CLI says it."""
 
 
 @pytest.fixture(autouse=True)
@@ -158,17 +161,17 @@ BAD = [
     (["fly"], 2, ["fly", "train"]),
     # values of the wrong type or out of range
     (["train", "--budget", "abc"], 2, ["--budget", "'abc'"]),
-    (["train", "--budget", "0"], 2, ["RunSpec.budget", "got 0"]),
+    (["train", "--budget", "0"], 2, ["--budget must be", "got 0"]),
     (["train", "--algo", "learning_rate=-1"], 2, ["--algo learning_rate", "(0, inf)", "got -1"]),
     (["train", "--algo", "n_steps=1.5"], 2, ["--algo n_steps", "got 1.5"]),
     (["train", "--algo", "gamma=2"], 2, ["--algo gamma", "(0, 1]", "got 2"]),
     (["train", "--algo", "normalize_advantage=yes"], 2, ["--algo normalize_advantage", "'yes'"]),
     (["train", "--shaping", "eta=abc"], 2, ["eta", "'abc'"]),
     (["evaluate", "scanline", "--env", "grid_size=abc"], 2, ["grid_size", "'abc'"]),
-    (["evaluate", "scanline", "--env", "grid_size=-3"], 2, ["SearchConfig.grid_size", "got -3"]),
-    (["evaluate", "scanline", "--episodes", "-1"], 2, ["Evaluate.episodes", "got -1"]),
+    (["evaluate", "scanline", "--env", "grid_size=-3"], 2, ["--env grid_size must be", "got -3"]),
+    (["evaluate", "scanline", "--episodes", "-1"], 2, ["--episodes must be", "got -1"]),
     (["evaluate", "scanline", "--seed", "x"], 2, ["--seed", "'x'"]),
-    (["evaluate", "scanline", "--cooperative", "9"], 2, ["Evaluate.cooperative", "got 9"]),
+    (["evaluate", "scanline", "--cooperative", "9"], 2, ["--cooperative (UAVs of 4v6)", "got 9"]),
     (
         ["evaluate", "scanline", "--heuristic", "pattern=spiral"],
         2,
@@ -186,9 +189,24 @@ BAD = [
         2,
         ["'pattern', an option of none"],
     ),
-    (["train", "--heuristic", "pattern=rows"], 2, ["heuristic_overrides applies to heuristic methods only"]),
-    (["reproduce", "table3", "--workers", "-1"], 2, ["Reproduce.workers", "-1"]),
-    (["bench", "--timesteps", "0"], 2, ["Bench.timesteps", "got 0"]),
+    (["train", "--heuristic", "pattern=rows"], 2, ["--heuristic applies to heuristic methods only"]),
+    (["reproduce", "table3", "--workers", "-1"], 2, ["--workers must be", "-1"]),
+    (["reproduce", "table3", "--workers", "0", "--backend", "ray"], 2, ["--workers 0 (in this process)", "--backend"]),
+    (["reproduce", "table3", "--checkpoint-every", "-1"], 2, ["--checkpoint-every must be", "got -1"]),
+    (["bench", "--timesteps", "0"], 2, ["--timesteps must be", "got 0"]),
+    # the library's messages name the flags the user typed, not the spec's fields (RunSpec.env_overrides)
+    (["train", "--env", "foo=1"], 2, ["--env: unknown key(s) ['foo']", "grid_size"]),
+    (["train", "--env", "grid_size=abc"], 2, ["--env grid_size must be an int", "'abc'"]),
+    (["train", "--n-envs", "0"], 2, ["--n-envs must be an int in [1, inf), got 0"]),
+    (["train", "--final-eval-episodes", "1"], 2, ["--final-eval-episodes must be None or an int in [21, inf)"]),
+    (["train", "--shaping", "eta=-1"], 2, ["--shaping eta must be", "got -1"]),
+    (["train", "--algo", "warm_start=greedy", "--env", "local_obs=paper"], 2, ["--algo warm_start='greedy' flies"]),
+    (["reproduce", "table3", "--seeds", "-1"], 2, ["--seeds must be an int", "got -1"]),
+    (["reproduce", "table3", "--seeds", "0", "0"], 2, ["--seeds has duplicates"]),
+    (["reproduce", "table3", "--budget", "0"], 2, ["--budget must be", "got 0"]),
+    (["reproduce", "table3", "--eval-episodes", "0"], 2, ["--eval-episodes must be", "got 0"]),
+    (["reproduce", "table3", "--env", "grid_size=-3"], 2, ["--env grid_size must be", "got -3"]),
+    (["render", "scanline", "--seed", "-1"], 2, ["--seed must be", "got -1"]),
     # output paths that are files, folders or cannot be created
     (["train", "--out-dir", "{root}/a_file"], 2, ["a_file", "is a file, not a folder"]),
     (["train", "--out-dir", "{root}/a_file/sub"], 2, ["a_file/sub", "cannot be created", "is a file"]),
@@ -215,6 +233,7 @@ def test_bad_invocation_is_one_line_without_traceback(files, argv, code, pieces,
     assert len(lines) == 1 and lines[0].startswith("sb3-mprs: error: "), err
     for piece in pieces:
         assert piece.replace("{root}", str(files)) in lines[0], (piece, lines[0])
+    assert not re.search(INTERNAL_NAME, lines[0]), lines[0]  # the flag the user typed, not the field behind it
     assert "---" not in lines[0] and "│" not in lines[0] and "For full helptext" not in lines[0]  # no box left
 
 
@@ -388,3 +407,22 @@ def test_a_signal_to_reproduce_alone_stops_its_workers(tmp_path, sig):
         time.sleep(0.5)
     assert not [pid for pid in workers if Path(f"/proc/{pid}").exists()]  # no orphan left training
     assert not list((out / "runs").glob("*.lock")) and len(list((out / "runs").glob("*.partial"))) == 2
+
+
+def test_the_cli_names_the_flag_and_the_library_keeps_its_field(capsys):
+    """The library's message names the Python field; the CLI's, the flag the user typed (at the CLI boundary)."""
+    from sb3_mprs.cli.flags import as_flags
+    from sb3_mprs.experiments import RunSpec
+
+    with pytest.raises(ValueError, match=r"^RunSpec.env_overrides: unknown key\(s\) \['foo'\]"):
+        RunSpec("none", "2v3", 0, 128, 0, 1, env_overrides={"foo": 1})
+    with pytest.raises(TypeError, match=r"^RunSpec.algo_overrides\['gamma'\] must be a finite number"):
+        RunSpec("none", "2v3", 0, 128, 0, 1, algo_overrides={"gamma": "x"})
+    code, _, err = run_cli(["train", "--env", "foo=1"], capsys)
+    assert code == 2 and err.startswith("sb3-mprs: error: --env: unknown key(s) ['foo']") and "RunSpec" not in err
+    from sb3_mprs.cli import Evaluate, Reproduce, Train
+
+    assert as_flags("RunSpec.algo_overrides['gamma'] must be", Train) == "--algo gamma must be"
+    assert as_flags("ExperimentSpec.seeds[...] must be", Reproduce) == "--seeds must be"
+    assert as_flags("RunSpec.seed must be", Reproduce) == "RunSpec.seed must be"  # no --seed: left as it is
+    assert as_flags("ShapingConfig.eta must be", Evaluate) == "ShapingConfig.eta must be"  # evaluate has no --shaping

@@ -37,9 +37,10 @@ evaluations stay in the world's units).
 
 The package, one job per module: :mod:`~sb3_mprs.cli.options` (the options of each subcommand, checked, and
 the spec they build), :mod:`~sb3_mprs.cli.inputs` (the checks of the paths they name),
-:mod:`~sb3_mprs.cli.parse` (tyro, and its boxed errors as one line), :mod:`~sb3_mprs.cli.commands` (what each
-subcommand does: call the library) and :func:`main` (the exit statuses).  The ``KEY=VALUE`` parsing and the
-checks of model files are the library's (:mod:`sb3_mprs.experiments.overrides`,
+:mod:`~sb3_mprs.cli.parse` (tyro, and its boxed errors as one line), :mod:`~sb3_mprs.cli.flags` (the library's
+messages naming the flags the user typed: ``--n-envs``, ``--env grid_size``, not ``RunSpec.n_envs``),
+:mod:`~sb3_mprs.cli.commands` (what each subcommand does: call the library) and :func:`main` (the exit statuses).
+The ``KEY=VALUE`` parsing and the checks of model files are the library's (:mod:`sb3_mprs.experiments.overrides`,
 :mod:`sb3_mprs.experiments.model_file`).  torch and Stable-Baselines3 are imported once the command line is
 parsed, so ``sb3-mprs --help`` and a usage error are quick.
 """

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any, Literal, TypeVar
 from tyro.conf import Positional
 
 from sb3_mprs._validation import check_int
+from sb3_mprs.cli.flags import as_flags
 from sb3_mprs.cli.inputs import check_out_dir, check_out_file, check_policy
 from sb3_mprs.cli.overrides import OverrideOptions, heuristic_options, world_config
 from sb3_mprs.envs.config import SearchConfig
@@ -68,14 +69,15 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 
 
 def _checks(method: _F) -> _F:
-    """Wrap a ``__post_init__``: a ``TypeError`` of a check becomes a ``ValueError`` (tyro reports those as usage)."""
+    """Wrap a ``__post_init__``: a ``TypeError`` of a check becomes a ``ValueError`` (tyro reports those as usage),
+    and the library's names of the fields in its message the flags of these options (:func:`~.flags.as_flags`)."""
 
     @functools.wraps(method)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
+    def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
         try:
-            return method(*args, **kwargs)
-        except TypeError as err:
-            raise ValueError(str(err)) from err
+            return method(self, *args, **kwargs)
+        except (TypeError, ValueError) as err:
+            raise ValueError(as_flags(str(err), type(self))) from err
 
     return wrapper  # type: ignore[return-value]
 
@@ -214,12 +216,10 @@ class Evaluate:
         check_policy(self.policy)
         heuristic_options(self.policy, self.heuristic)
         check_out_file("--out", self.out)
-        check_int("Evaluate.episodes", self.episodes, 1)
-        check_int("Evaluate.seed", self.seed, 0)
+        check_int("--episodes", self.episodes, 1)
+        check_int("--seed", self.seed, 0)
         config = world_config(self.scenario, self.env)
-        check_int(
-            f"Evaluate.cooperative (UAVs of {self.scenario})", self.cooperative, 0, config.n_uavs, allow_none=True
-        )
+        check_int(f"--cooperative (UAVs of {self.scenario})", self.cooperative, 0, config.n_uavs, allow_none=True)
 
 
 @dataclass(frozen=True)
@@ -245,10 +245,10 @@ class Render:
     def __post_init__(self) -> None:
         check_policy(self.policy)
         heuristic_options(self.policy, self.heuristic)
-        check_int("Render.seed", self.seed, 0)
+        check_int("--seed", self.seed, 0)
         world_config(self.scenario, self.env)
         if self.gif is None and self.png is None:
-            raise ValueError("Render needs --gif or --png (both are None)")
+            raise ValueError("render needs --gif or --png (both are None)")
         check_out_file("--gif", self.gif)
         check_out_file("--png", self.png)
 
@@ -325,12 +325,16 @@ class Reproduce(OverrideOptions):
                 f"--algo and --shaping apply to the SB3 runs, and {self.target} runs none of them "
                 f"(methods {', '.join(spec.methods)})"
             )
-        check_int("Reproduce.workers", self.workers, 0, allow_none=True)
-        check_int("Reproduce.checkpoint_every", self.checkpoint_every, 0, allow_none=True)
+        check_int("--workers", self.workers, 0, allow_none=True)
+        check_int("--checkpoint-every", self.checkpoint_every, 0, allow_none=True)
         if self.backend == "ray" and self.workers == 0:
-            raise ValueError("Reproduce.workers=0 (in this process) is for --backend local; give Ray workers >= 1")
+            raise ValueError(
+                "--workers 0 (in this process) is for --backend local; give --workers 1 or more with --backend ray"
+            )
         if self.address is not None and self.backend != "ray":
-            raise ValueError(f"Reproduce.address is for --backend ray, got --address {self.address}")
+            raise ValueError(
+                f"--address is for --backend ray, got --address {self.address} with --backend {self.backend}"
+            )
 
     def experiment_spec(self) -> ExperimentSpec:
         """The :class:`~sb3_mprs.experiments.ExperimentSpec`."""
@@ -344,6 +348,7 @@ class Reproduce(OverrideOptions):
             )
         if self.full and self.paper:
             raise ValueError("--full and --paper are two budgets: give one of them")
+        check_int("--budget", self.budget, 1, allow_none=True)  # (the library names it "experiment budget")
         extra: dict[str, Any] = {}
         if self.final_eval_episodes is not None or not self.paper:  # the paper budget brings its own
             extra["final_eval_episodes"] = self.final_eval_episodes
@@ -385,9 +390,9 @@ class Bench:
 
     @_checks
     def __post_init__(self) -> None:
-        check_int("Bench.workers", self.workers, 1)
-        check_int("Bench.timesteps", self.timesteps, 1)
-        check_int("Bench.episodes", self.episodes, 1)
+        check_int("--workers", self.workers, 1)
+        check_int("--timesteps", self.timesteps, 1)
+        check_int("--episodes", self.episodes, 1)
 
 
 SUBCOMMANDS: dict[str, type] = {
