@@ -197,3 +197,36 @@ def test_a_foreign_env_with_too_many_copies_is_refused_before_any_is_made():
     with pytest.raises(ValueError, match=r"n_envs=10000000 copies of this env would hold about .*use at most \d+"):
         make_vec_env(NaNs, n_envs=10**7)
     assert make_vec_env(NaNs, n_envs=3, max_memory_bytes=None).num_envs == 3
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "piece"),
+    [
+        ('{"net_arch": "x"}', "--algo policy_kwargs['net_arch'] must be a list of layer sizes"),
+        ('{"foo": 1}', "--algo policy_kwargs: unknown key(s) ['foo']"),
+        ('{"ortho_init": "yes"}', "--algo policy_kwargs['ortho_init'] must be a bool"),
+    ],
+)
+def test_bad_policy_kwargs_are_a_usage_error_before_anything_is_written(kwargs, piece, capsys, tmp_path):
+    from sb3_mprs.cli import main
+
+    out = tmp_path / "run"
+    tiny = ["--scenario", "2v3", "--env", "grid_size=6", "--budget", "128", "--n-envs", "1", "--eval-episodes", "1"]
+    argv = ["train", *tiny, "--no-progress", "--algo", "n_steps=64", "batch_size=64", f"policy_kwargs={kwargs}"]
+    assert main([*argv, "--out-dir", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert piece in err and len(err.splitlines()) == 1 and "Traceback" not in err
+    assert not out.exists()  # refused before spec.json (or anything) is written
+
+
+def test_every_policy_kwarg_a_spec_may_set_is_an_argument_of_the_policy():
+    import inspect
+
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    from sb3_mprs.mprs_ppo.arguments import POLICY_KWARGS_CHECKS
+    from sb3_mprs.policies import CentralisedCriticPolicy
+
+    taken = {*inspect.signature(ActorCriticPolicy.__init__).parameters}
+    taken |= {*inspect.signature(CentralisedCriticPolicy.__init__).parameters}
+    assert set(POLICY_KWARGS_CHECKS) <= taken - {"self", "observation_space", "action_space", "lr_schedule"}

@@ -28,7 +28,7 @@ from typing import Any
 
 from sb3_mprs._validation import check_bool, check_choice, check_int, check_real
 from sb3_mprs.baselines.benchmarl_bridge.options import check_algorithm_overrides
-from sb3_mprs.mprs_ppo.arguments import PPO_CHECKS
+from sb3_mprs.mprs_ppo.arguments import PPO_CHECKS, check_json_object, check_policy_kwargs
 
 
 class Overrides(Mapping[str, Any]):
@@ -208,11 +208,6 @@ WARM_START_PLANNERS = ("greedy", "scanline")
 observation alone (the oracle does not)."""
 
 
-def _json_object(name: str, value: Any) -> None:
-    if not isinstance(value, dict):
-        raise TypeError(f"{name} must be a JSON object, got {value!r} ({type(value).__name__})")
-
-
 ALGO_CHECKS: dict[str, Callable[[str, Any], object]] = {
     **PPO_CHECKS,  # the algorithm's own table: MPRSPPO checks its arguments with it
     "value_norm": check_bool,
@@ -220,8 +215,8 @@ ALGO_CHECKS: dict[str, Callable[[str, Any], object]] = {
     "action_prior": lambda n, v: check_real(n, v, 0),
     "features_extractor": lambda n, v: check_choice(n, v, FEATURES_EXTRACTOR_NAMES),
     "warm_start": lambda n, v: None if v is None else check_choice(n, v, WARM_START_PLANNERS),
-    "policy_kwargs": _json_object,
-    "warm_start_kwargs": _json_object,
+    "policy_kwargs": check_policy_kwargs,
+    "warm_start_kwargs": check_json_object,
 }
 """The :class:`~sb3_mprs.MPRSPPO` (and SB3 ``PPO``) arguments a spec may set (``algo_overrides``), each with the
 check of its value: ``check(name, value)`` raises ``TypeError`` for a wrong type, ``ValueError`` outside the range.

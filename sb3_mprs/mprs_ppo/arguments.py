@@ -20,7 +20,7 @@ import numbers
 from collections.abc import Callable, Mapping
 from typing import Any, cast
 
-from sb3_mprs._validation import check_bool, check_int, check_real, interval
+from sb3_mprs._validation import check_bool, check_choice, check_int, check_real, interval
 
 SCHEDULE = "a schedule (a callable of the remaining progress, 1 -> 0)"
 """How the messages name SB3's alternative to a constant ``learning_rate`` / ``clip_range``."""
@@ -117,11 +117,8 @@ def check_rollout_memory(n_steps: int, num_envs: int, observation_space: Any) ->
         )
 
 
-def check_net_arch(policy_kwargs: Mapping[str, Any]) -> None:
-    """``TypeError`` unless ``policy_kwargs["net_arch"]`` (if given) is SB3's: a list of ints or ``dict(pi=, vf=)``."""
-    if "net_arch" not in policy_kwargs or policy_kwargs["net_arch"] is None:
-        return
-    arch = policy_kwargs["net_arch"]
+def check_layers(name: str, arch: Any) -> None:
+    """``TypeError`` unless ``arch`` is an SB3 ``net_arch``: a list of layer sizes or ``dict(pi=[...], vf=[...])``."""
 
     def layers(value: Any) -> bool:
         return isinstance(value, (list, tuple)) and all(
@@ -131,6 +128,77 @@ def check_net_arch(policy_kwargs: Mapping[str, Any]) -> None:
     if layers(arch) or (isinstance(arch, dict) and set(arch) <= {"pi", "vf"} and all(map(layers, arch.values()))):
         return
     raise TypeError(
-        f"policy_kwargs['net_arch'] must be a list of layer sizes (ints > 0, e.g. [64, 64]) or "
-        f"dict(pi=[...], vf=[...]), got {arch!r}"
+        f"{name} must be a list of layer sizes (ints > 0, e.g. [64, 64]) or dict(pi=[...], vf=[...]), got {arch!r}"
     )
+
+
+def check_net_arch(policy_kwargs: Mapping[str, Any]) -> None:
+    """``TypeError`` unless ``policy_kwargs["net_arch"]`` (if given) is SB3's: a list of ints or ``dict(pi=, vf=)``."""
+    if policy_kwargs.get("net_arch") is not None:
+        check_layers("policy_kwargs['net_arch']", policy_kwargs["net_arch"])
+
+
+def check_json_object(name: str, value: Any) -> None:
+    """``TypeError`` unless ``value`` is a JSON object (a ``dict``)."""
+    if not isinstance(value, dict):
+        raise TypeError(f"{name} must be a JSON object, got {value!r} ({type(value).__name__})")
+
+
+def _check_false(name: str, value: Any) -> None:
+    if check_bool(name, value):
+        raise ValueError(f"{name} must be false (the actor and the critic read different keys), got {value!r}")
+
+
+def _index_pair(name: str, value: Any) -> None:
+    if value is not None and not (
+        isinstance(value, (list, tuple)) and len(value) == 2 and all(check_int(name, v, 0) is not None for v in value)
+    ):
+        raise TypeError(f"{name} must be None or [start, stop], two ints, got {value!r}")
+
+
+POLICY_KWARGS_CHECKS: dict[str, Callable[[str, Any], object]] = {
+    # SB3's ActorCriticPolicy
+    "net_arch": lambda n, v: None if v is None else check_layers(n, v),
+    "ortho_init": check_bool,
+    "use_sde": check_bool,
+    "log_std_init": check_real,
+    "full_std": check_bool,
+    "use_expln": check_bool,
+    "squash_output": check_bool,
+    "features_extractor_kwargs": check_json_object,
+    "share_features_extractor": _check_false,
+    "normalize_images": check_bool,
+    "optimizer_kwargs": check_json_object,
+    # CentralisedCriticPolicy's own
+    "actor_key": lambda n, v: check_choice(n, v, ("local", "state")),
+    "critic_key": lambda n, v: check_choice(n, v, ("local", "state")),
+    "value_normalization": check_bool,
+    "feature_norm": check_bool,
+    "action_prior": lambda n, v: check_real(n, v, 0),
+    "prior_block": _index_pair,
+}
+"""The keyword arguments of the policy (:class:`~sb3_mprs.policies.CentralisedCriticPolicy` and SB3's
+``ActorCriticPolicy``) that a JSON value can give, each with the check of its value (``check(name, value)``).
+The others (``activation_fn``, ``features_extractor_class``, ``optimizer_class``) take a Python class: give them
+to :class:`~sb3_mprs.MPRSPPO` from Python.  tests/test_faults.py checks that every key is an argument of the
+policy, so a key the policy does not take is refused here rather than when the model is built."""
+
+
+def check_policy_kwargs(name: str, value: Any) -> None:
+    """Check ``policy_kwargs`` as a spec gives them (JSON): an object whose keys and values :data:`POLICY_KWARGS_CHECKS`
+    takes.
+
+    :param name: how the message names them (``"--algo policy_kwargs"``)
+    :param value: the policy's keyword arguments
+    :raises TypeError: not a JSON object, or a value of the wrong type
+    :raises ValueError: a key the policy does not take from a spec, or a value outside its range
+    """
+    check_json_object(name, value)
+    unknown = sorted(set(value) - set(POLICY_KWARGS_CHECKS))
+    if unknown:
+        raise ValueError(
+            f"{name}: unknown key(s) {unknown} (a key that takes a Python class, such as activation_fn, is given "
+            f"to MPRSPPO from Python); allowed: {sorted(POLICY_KWARGS_CHECKS)}"
+        )
+    for key, item in value.items():
+        POLICY_KWARGS_CHECKS[key](f"{name}[{key!r}]", item)
