@@ -230,3 +230,23 @@ def test_every_policy_kwarg_a_spec_may_set_is_an_argument_of_the_policy():
     taken = {*inspect.signature(ActorCriticPolicy.__init__).parameters}
     taken |= {*inspect.signature(CentralisedCriticPolicy.__init__).parameters}
     assert set(POLICY_KWARGS_CHECKS) <= taken - {"self", "observation_space", "action_space", "lr_schedule"}
+
+
+def test_a_folder_where_train_writes_a_file_is_a_usage_error_before_training(capsys, tmp_path):
+    from sb3_mprs.cli import main
+
+    out = tmp_path / "run"
+    (out / "model.zip").mkdir(parents=True)  # a folder under the model's name: SB3's save failed after training
+    tiny = ["--scenario", "2v3", "--env", "grid_size=6", "--budget", "128", "--n-envs", "1", "--eval-episodes", "1"]
+    argv = ["train", "--method", "none", *tiny, "--no-progress", "--algo", "n_steps=64", "batch_size=64"]
+    assert main([*argv, "--out-dir", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"sb3-mprs: error: --out-dir {str(out)!r} holds a folder named model.zip") and "\n" == err[-1]
+    assert str(out / "model.zip") in err and len(err.splitlines()) == 1
+    assert sorted(p.name for p in out.iterdir()) == ["model.zip"]  # nothing written, nothing trained
+
+    from sb3_mprs.cli.options import TRAIN_FILES
+    from sb3_mprs.experiments import methods, progress_log
+    from sb3_mprs.experiments.runner.folders import RESULTS, SPEC, TRAJECTORY
+
+    assert set(TRAIN_FILES) == {methods.MODEL, SPEC, RESULTS, progress_log.PLAIN, TRAJECTORY}  # the runner's names

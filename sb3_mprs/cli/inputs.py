@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
 
 from sb3_mprs.experiments.spec import HEURISTIC_METHODS
@@ -79,3 +80,20 @@ def check_out_file(option: str, path: Path | None) -> None:
             ) from None
         os.close(fd)
         os.unlink(probe)
+
+
+def check_no_folders(option: str, path: Path, names: Sequence[str]) -> None:
+    """``ValueError`` if the folder ``path`` holds a folder under one of ``names``, the files a command writes there.
+
+    Such a folder fails the write only once the work is done (``train``'s ``model.zip``, after the training).
+
+    :param option: the option's name, for the message (``--out-dir``)
+    :param path: the folder
+    :param names: the files the command writes into it
+    """
+    for name in names:
+        if (path / name).is_dir():
+            raise ValueError(
+                f"{option} {str(path)!r} holds a folder named {name}, where this command writes its {name} file; "
+                f"move or delete {str(path / name)!r}, or give another {option}"
+            )

@@ -24,7 +24,7 @@ from tyro.conf import Positional
 
 from sb3_mprs._validation import check_int
 from sb3_mprs.cli.flags import as_flags
-from sb3_mprs.cli.inputs import check_out_dir, check_out_file, check_policy
+from sb3_mprs.cli.inputs import check_no_folders, check_out_dir, check_out_file, check_policy
 from sb3_mprs.cli.overrides import OverrideOptions, heuristic_options, world_config
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.experiments import methods
@@ -66,6 +66,9 @@ else:  # tyro reads the choices from the Literal
     ExperimentName = Literal[tuple(EXPERIMENTS)]
 
 _F = TypeVar("_F", bound=Callable[..., Any])
+
+TRAIN_FILES = (methods.MODEL, "spec.json", "results.csv", "progress.csv", "trajectory.json")
+"""The files ``train`` writes into its ``--out-dir`` (the runner's names: tests/test_faults.py checks them)."""
 
 
 def _checks(method: _F) -> _F:
@@ -143,6 +146,7 @@ class Train(OverrideOptions):
         spec = self.run_spec()  # validate every value now, so a bad one is a usage error (exit 2)
         _check_copies_fit(spec.search_config(), self.n_envs, spec.algo_overrides.get("n_steps"))
         check_out_dir("--out-dir", self.out_dir)
+        check_no_folders("--out-dir", self.out_dir, TRAIN_FILES)
         recorded = self.out_dir / "spec.json"
         if not self.overwrite and recorded.is_file():
             from sb3_mprs.experiments.runner import spec_differences
