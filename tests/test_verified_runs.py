@@ -29,6 +29,7 @@ from sb3_mprs.experiments.runner import (
     run_dir,
     run_experiment,
 )
+from sb3_mprs.experiments.runner.folders import damaged_line
 from sb3_mprs.experiments.storage import DamagedFileError
 
 TINY = {
@@ -324,3 +325,23 @@ def test_a_lock_that_does_not_read_as_one_is_named_with_what_to_do(tmp_path):
     result = run_experiment(spec, out, workers=0, progress=False, wait=False)
     assert first.run_id in result.pending and len(result.executed) == 1
     assert "does not read as a lock" in result.pending[first.run_id] and "delete it" in result.pending[first.run_id]
+
+
+def test_a_marker_that_is_a_folder_is_a_damaged_run_not_silence(finished):
+    spec, out, by_run = finished
+    damaged_id, whole_id = list(by_run)
+    folder = out / "runs" / damaged_id
+    (folder / MARKER).unlink()
+    (folder / MARKER).mkdir()  # a done.json that is a folder: was taken for a run not yet done, without a word
+    problem = f"{MARKER} is not a file (a folder or a broken link)"
+    assert damage(folder) == problem
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("default")
+        rows = collect(spec, out)  # what --report-only does
+    assert damaged_lines(record) == [damaged_line(folder, problem)]  # one line naming the run and the file
+    assert {r["run_id"] for r in rows} == {whole_id}
+    with pytest.warns(DamagedRunWarning, match=r"done.json is not a file"):
+        result = run_experiment(spec, out, workers=0, progress=False)
+    assert result.executed == [damaged_id] and is_finished(out, spec.runs()[0])
+    (kept,) = (out / "runs").glob(f"{damaged_id}{DAMAGED_SUFFIX}*")  # set aside, as every damaged run
+    assert (kept / MARKER).is_dir()

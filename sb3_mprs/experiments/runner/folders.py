@@ -126,6 +126,11 @@ def _n_rows(data: bytes) -> int:
     return data.count(b"\n") - 1
 
 
+def has_marker(directory: str | os.PathLike) -> bool:
+    """Whether ``directory/done.json`` is there, as a file or not (a folder under its name is a damaged marker)."""
+    return os.path.lexists(Path(directory) / MARKER)
+
+
 def damage(directory: str | os.PathLike) -> str | None:
     """What is wrong with a finished run folder: ``None`` when its files match its ``done.json`` (or it has none).
 
@@ -136,8 +141,10 @@ def damage(directory: str | os.PathLike) -> str | None:
     """
     directory = Path(directory)
     marker = directory / MARKER
-    if not marker.is_file():
+    if not has_marker(directory):
         return None
+    if not marker.is_file():
+        return f"{MARKER} is not a file (a folder or a broken link)"
     try:
         recorded = json.loads(marker.read_bytes())
     except (OSError, ValueError) as err:
@@ -202,7 +209,7 @@ def is_finished(out_dir: str | os.PathLike, spec: RunSpec) -> bool:
     (issued from one place, so Python's default filter shows it once however many callers ask).
     """
     folder = run_dir(out_dir, spec)
-    if not (folder / MARKER).is_file():
+    if not has_marker(folder):
         return False
     problem = damage(folder)
     if problem is not None:

@@ -16,7 +16,7 @@ from typing import Any
 
 from sb3_mprs._validation import check_bool, check_choice, check_int
 from sb3_mprs.experiments.lock import holder
-from sb3_mprs.experiments.runner.folders import MARKER, finished_rows, is_finished, lock_path, run_dir
+from sb3_mprs.experiments.runner.folders import finished_rows, has_marker, is_finished, lock_path, run_dir
 from sb3_mprs.experiments.runner.local import run_local
 from sb3_mprs.experiments.runner.ray_backend import import_ray, run_ray
 from sb3_mprs.experiments.runner.resume import plan, write_experiment
@@ -172,7 +172,7 @@ def run_experiment(
             continue
         run_rows = None if run.run_id in failures else finished_rows(out_dir, run)
         if run_rows is None:
-            damaged = (run_dir(out_dir, run) / MARKER).is_file()  # reported in one line by finished_rows
+            damaged = has_marker(run_dir(out_dir, run))  # reported in one line by finished_rows
             failures.setdefault(run.run_id, "its folder is damaged" if damaged else "its training run failed")
             continue
         rows.extend(run_rows)

@@ -14,12 +14,12 @@ from typing import Any
 
 from sb3_mprs.experiments import methods
 from sb3_mprs.experiments.runner.folders import (
-    MARKER,
     RESULT_FIELDS,
     RESULTS,
     DamagedRunWarning,
     damage,
     finished_rows,
+    has_marker,
     is_finished,
     run_dir,
 )
@@ -46,7 +46,7 @@ def plan(spec: ExperimentSpec, out_dir: Path, keep_damaged: bool = False) -> tup
             skipped[run.run_id] = f"{run.method}: {reason}"
             continue
         folder = run_dir(out_dir, run)
-        broken = damage(folder) if keep_damaged and (folder / MARKER).is_file() else None
+        broken = damage(folder) if keep_damaged and has_marker(folder) else None
         if broken is not None:
             is_finished(out_dir, run)  # reports it, in the one line every damaged run gets
             skipped[run.run_id] = f"{run.run_id}: damaged, kept as it is (--keep-damaged): {broken}"

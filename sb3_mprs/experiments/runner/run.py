@@ -30,6 +30,7 @@ from sb3_mprs.experiments.runner.folders import (
     check_recorded_spec,
     checksums,
     damage,
+    has_marker,
     is_finished,
     lock_path,
     read_results,
@@ -163,11 +164,11 @@ def claim_and_run(
     """
     out_dir = Path(out_dir)
     final = run_dir(out_dir, spec)
-    if (final / MARKER).is_file() and damage(final) is None:
+    if has_marker(final) and damage(final) is None:
         check_recorded_spec(final, spec)
         return FINISHED
     with RunLock(lock_path(out_dir, spec)) as lock:  # Claimed if a live runner holds it
-        if (final / MARKER).is_file():
+        if has_marker(final):
             if damage(final) is None:  # finished by another runner between the look and the claim
                 return FINISHED
             set_aside(final)  # damaged (reported by is_finished): kept aside, and the run is redone
