@@ -426,3 +426,18 @@ def test_the_cli_names_the_flag_and_the_library_keeps_its_field(capsys):
     assert as_flags("ExperimentSpec.seeds[...] must be", Reproduce) == "--seeds must be"
     assert as_flags("RunSpec.seed must be", Reproduce) == "RunSpec.seed must be"  # no --seed: left as it is
     assert as_flags("ShapingConfig.eta must be", Evaluate) == "ShapingConfig.eta must be"  # evaluate has no --shaping
+
+
+def test_a_run_of_another_spec_is_named_by_its_first_differences_on_a_short_line(files, capsys):
+    """The differences run to thousands of characters (the resolved world, the algorithm's arguments): the line
+    names the run's identity first, a few fields, each cut short, and how many more."""
+    argv = ["train", "--method", "none", "--scenario", "4v6", "--seed", "3", "--out-dir", str(files / "trained")]
+    code, _, err = run_cli(argv, capsys)
+    line = err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and len(line) < 500, line
+    assert "(scenario: '2v3' -> '4v6'; seed: 0 -> 3; budget: 128 -> 1000000; and " in line
+    assert re.search(r"; and \d+ more\); give a new --out-dir", line)
+    from sb3_mprs.cli.options import first_differences
+
+    resolved = "resolved: {" + "'x': 1, " * 100 + "} -> {}"
+    assert first_differences([resolved, "n_envs: 1 -> 8"]) == f"n_envs: 1 -> 8; {resolved[:97]}..."

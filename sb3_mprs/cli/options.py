@@ -85,6 +85,30 @@ def _checks(method: _F) -> _F:
     return wrapper  # type: ignore[return-value]
 
 
+SHOWN_DIFFERENCES = 3
+"""How many of the fields in which two specs differ a message shows (then ``and N more``)."""
+DIFFERENCE_WIDTH = 100
+"""Characters of one difference a message shows (a field's whole value, the resolved world, runs to thousands)."""
+_FIRST_FIELDS = ("method", "scenario", "seed", "budget")
+
+
+def first_differences(diff: list[str]) -> str:
+    """The differences of :func:`~sb3_mprs.experiments.runner.folders.spec_differences` (``"field: old -> new"``)
+    for a one-line message: the run's identity first (method, scenario, seed, budget) and ``resolved``, derived
+    from the others, last; :data:`SHOWN_DIFFERENCES` of them, each cut to :data:`DIFFERENCE_WIDTH` characters,
+    then ``and N more``."""
+
+    def rank(entry: str) -> int:
+        field = entry.partition(":")[0]
+        return _FIRST_FIELDS.index(field) if field in _FIRST_FIELDS else len(_FIRST_FIELDS) + (field == "resolved")
+
+    ordered = sorted(diff, key=rank)  # stable: the other fields keep their (sorted) order
+    cut = DIFFERENCE_WIDTH - 3
+    shown = [d if len(d) <= DIFFERENCE_WIDTH else d[:cut] + "..." for d in ordered[:SHOWN_DIFFERENCES]]
+    rest = len(ordered) - len(shown)
+    return "; ".join(shown) + (f"; and {rest} more" if rest else "")
+
+
 def _check_copies_fit(config: SearchConfig, n_envs: int, n_steps: int | None = None) -> None:
     """A usage error when ``--n-envs`` copies of the world, or a rollout of ``--algo n_steps``, would not fit the
     memory limits the library applies (the VecEnv's, the rollout buffer's)."""
@@ -161,7 +185,7 @@ class Train(OverrideOptions):
             diff = spec_differences(old if isinstance(old, dict) else {}, spec)
             if diff:
                 raise ValueError(
-                    f"--out-dir {str(self.out_dir)!r} holds a run of another spec ({'; '.join(diff)}); "
+                    f"--out-dir {str(self.out_dir)!r} holds a run of another spec ({first_differences(diff)}); "
                     f"give a new --out-dir, or --overwrite to replace it"
                 )
 
