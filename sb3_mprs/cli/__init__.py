@@ -29,7 +29,7 @@ fields, ``--algo`` :class:`~sb3_mprs.MPRSPPO` arguments, ``--shaping``
 :class:`~sb3_mprs.ShapingConfig` fields, and for the ``qmix``/``masac`` runs ``--benchmarl`` BenchMARL
 ``ExperimentConfig`` fields, ``--benchmarl-algo`` the algorithm's config (``QmixConfig``,
 ``MasacConfig``; ``[ALGO.]KEY=VALUE``, e.g. ``masac.alpha_init=0.1``) and ``--benchmarl-model``
-``MlpConfig`` fields; values are JSON (``--env grid_size=6 motion=uniform``, ``--benchmarl lr=0.0003``).
+``MlpConfig`` fields; values are JSON (``--env grid_size=6 outward_bias=0``, ``--benchmarl lr=0.0003``).
 ``--benchmarl-reward-scale FLOAT`` multiplies the training rewards of the ``qmix``/``masac`` runs (their
 evaluations stay in the world's units).
 ``reproduce --scenario-budget SCENARIO=AGENT_STEPS ...`` gives scenarios their own budgets (``fig12`` scales

@@ -46,12 +46,12 @@ def heuristic_options(policy: str, pairs: Sequence[str]) -> dict[str, Any]:
 class OverrideOptions:
     """The ``KEY=VALUE`` options of the subcommands that make runs (``train``, ``reproduce``): their spec's overrides.
 
-    Values are JSON (``--env grid_size=6 motion=uniform``, ``--benchmarl lr=0.0003``); a value that is not
+    Values are JSON (``--env grid_size=6 outward_bias=0``, ``--benchmarl lr=0.0003``); a value that is not
     JSON is a string.  An override makes runs of their own, with other run ids.
     """
 
     env: tuple[str, ...] = ()
-    """SearchConfig overrides of the runs, KEY=VALUE (grid_size=6, motion=uniform, ...): new runs, other ids"""
+    """SearchConfig overrides of the runs, KEY=VALUE (grid_size=6, outward_bias=0, ...): new runs, other ids"""
     algo: tuple[str, ...] = ()
     """MPRSPPO arguments of the SB3 runs, KEY=VALUE (learning_rate, n_steps, batch_size, feature_norm=true, action_prior=2, features_extractor=map, warm_start=greedy, ...): new runs, other ids"""  # noqa: E501
     shaping: tuple[str, ...] = ()

@@ -10,8 +10,8 @@
   specs and the command line alike; its PPO part is the algorithm's own table
   (:data:`sb3_mprs.mprs_ppo.arguments.PPO_CHECKS`), which ``MPRSPPO`` checks its arguments with.
 
->>> parse_overrides(["grid_size=6", "motion=uniform"], "--env")
-{'grid_size': 6, 'motion': 'uniform'}
+>>> parse_overrides(["grid_size=6", "outward_bias=0"], "--env")
+{'grid_size': 6, 'outward_bias': 0}
 >>> check_algo_overrides({"gamma": 2.0}, "RunSpec.algo_overrides[{key!r}]")
 Traceback (most recent call last):
 ...
