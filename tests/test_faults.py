@@ -250,3 +250,33 @@ def test_a_folder_where_train_writes_a_file_is_a_usage_error_before_training(cap
     from sb3_mprs.experiments.runner.folders import RESULTS, SPEC, TRAJECTORY
 
     assert set(TRAIN_FILES) == {methods.MODEL, SPEC, RESULTS, progress_log.PLAIN, TRAJECTORY}  # the runner's names
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "piece"),
+    [
+        ('{"foo": 1}', "--algo warm_start_kwargs: unknown key(s) ['foo']; allowed: ['batch_size', 'bc_coef'"),
+        ('{"steps": 0}', "--algo warm_start_kwargs['steps'] must be an int in [1, inf), got 0"),
+        ('{"learning_rate": 0}', "--algo warm_start_kwargs['learning_rate'] must be a finite number in (0, inf)"),
+        ("[1]", "--algo warm_start_kwargs must be a JSON object"),
+    ],
+)
+def test_bad_warm_start_kwargs_are_a_usage_error_before_anything_is_written(kwargs, piece, capsys, tmp_path):
+    from sb3_mprs.cli import main
+
+    out = tmp_path / "run"
+    tiny = ["--scenario", "2v3", "--env", "grid_size=6", "--budget", "128", "--n-envs", "1", "--eval-episodes", "1"]
+    algo = ["n_steps=64", "batch_size=64", "warm_start=greedy", f"warm_start_kwargs={kwargs}"]
+    assert main(["train", *tiny, "--no-progress", "--algo", *algo, "--out-dir", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert piece in err and len(err.splitlines()) == 1 and "Traceback" not in err
+    assert not out.exists()  # refused before spec.json (or anything) is written
+
+
+def test_the_torch_free_warm_start_checks_are_the_configs_fields():
+    import dataclasses
+
+    from sb3_mprs.mprs_ppo.arguments import WARM_START_CHECKS
+    from sb3_mprs.mprs_ppo.warm_start import WarmStartConfig
+
+    assert list(WARM_START_CHECKS) == [f.name for f in dataclasses.fields(WarmStartConfig)]

@@ -28,7 +28,7 @@ from typing import Any
 
 from sb3_mprs._validation import check_bool, check_choice, check_int, check_real
 from sb3_mprs.baselines.benchmarl_bridge.options import check_algorithm_overrides
-from sb3_mprs.mprs_ppo.arguments import PPO_CHECKS, check_json_object, check_policy_kwargs
+from sb3_mprs.mprs_ppo.arguments import PPO_CHECKS, check_policy_kwargs, check_warm_start_kwargs
 
 
 class Overrides(Mapping[str, Any]):
@@ -216,7 +216,7 @@ ALGO_CHECKS: dict[str, Callable[[str, Any], object]] = {
     "features_extractor": lambda n, v: check_choice(n, v, FEATURES_EXTRACTOR_NAMES),
     "warm_start": lambda n, v: None if v is None else check_choice(n, v, WARM_START_PLANNERS),
     "policy_kwargs": check_policy_kwargs,
-    "warm_start_kwargs": check_json_object,
+    "warm_start_kwargs": check_warm_start_kwargs,
 }
 """The :class:`~sb3_mprs.MPRSPPO` (and SB3 ``PPO``) arguments a spec may set (``algo_overrides``), each with the
 check of its value: ``check(name, value)`` raises ``TypeError`` for a wrong type, ``ValueError`` outside the range.

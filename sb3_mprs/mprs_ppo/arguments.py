@@ -202,3 +202,40 @@ def check_policy_kwargs(name: str, value: Any) -> None:
         )
     for key, item in value.items():
         POLICY_KWARGS_CHECKS[key](f"{name}[{key!r}]", item)
+
+
+WARM_START_CHECKS: dict[str, Callable[[str, Any], object]] = {
+    "steps": lambda n, v: check_int(n, v, 1),
+    "epochs": lambda n, v: check_int(n, v, 1),
+    "batch_size": lambda n, v: check_int(n, v, 1),
+    "learning_rate": lambda n, v: check_real(n, v, 0, low_open=True),
+    "critic_rollouts": lambda n, v: check_int(n, v, 0),
+    "bc_coef": lambda n, v: check_real(n, v, 0),
+    "decay_steps": lambda n, v: check_int(n, v, 1),
+}
+"""The fields of :class:`~sb3_mprs.mprs_ppo.warm_start.WarmStartConfig` (``warm_start_kwargs``), each with the
+check of its value: ``steps``, ``epochs``, ``batch_size``, ``decay_steps`` ints >= 1, ``critic_rollouts`` an int
+>= 0, ``learning_rate`` > 0, ``bc_coef`` >= 0.  ``WarmStartConfig`` checks itself with this table (it imports
+torch), and a spec's ``algo_overrides['warm_start_kwargs']`` (``sb3-mprs train --algo warm_start_kwargs=...``)
+is checked with it before anything is written; tests/test_faults.py checks that its keys are the config's fields."""
+
+
+def check_warm_start_kwargs(name: str, value: Any, field: str = "{name}[{key!r}]") -> None:
+    """Check ``warm_start_kwargs`` as a spec gives them (JSON): an object whose keys and values
+    :data:`WARM_START_CHECKS` takes (``None``: the defaults).
+
+    :param name: how the message names them (``"--algo warm_start_kwargs"``, ``"warm_start_kwargs"``)
+    :param value: the warm start's fields
+    :param field: how a message names one value, a format string of ``name`` and ``key``
+        (``"WarmStartConfig.{key}"``)
+    :raises TypeError: not a JSON object, or a value of the wrong type
+    :raises ValueError: a key that is not a field of the warm start, or a value outside its range
+    """
+    if value is None:
+        return
+    check_json_object(name, value)
+    unknown = sorted(set(value) - set(WARM_START_CHECKS))
+    if unknown:
+        raise ValueError(f"{name}: unknown key(s) {unknown}; allowed: {sorted(WARM_START_CHECKS)}")
+    for key, item in value.items():
+        WARM_START_CHECKS[key](field.format(name=name, key=key), item)

@@ -24,6 +24,7 @@ package's (SB3 2.3+, Gymnasium 1.x), and its BC trainer adds nothing that the fe
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,7 +32,7 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from sb3_mprs._validation import check_int, check_real
+from sb3_mprs.mprs_ppo.arguments import WARM_START_CHECKS, check_warm_start_kwargs
 
 __all__ = ["WarmStartConfig", "behaviour_clone", "collect_demonstrations", "planner_actions"]
 
@@ -56,23 +57,15 @@ class WarmStartConfig:
     """agent-steps after the warm start over which the imitation weight falls linearly to 0"""
 
     def __post_init__(self) -> None:
-        check_int("WarmStartConfig.steps", self.steps, 1)
-        check_int("WarmStartConfig.epochs", self.epochs, 1)
-        check_int("WarmStartConfig.batch_size", self.batch_size, 1)
-        check_real("WarmStartConfig.learning_rate", self.learning_rate, 0.0, low_open=True)
-        check_int("WarmStartConfig.critic_rollouts", self.critic_rollouts, 0)
-        check_real("WarmStartConfig.bc_coef", self.bc_coef, 0.0)
-        check_int("WarmStartConfig.decay_steps", self.decay_steps, 1)
+        for f in dataclasses.fields(self):  # the one table of checks, torch-free (the command line's too)
+            WARM_START_CHECKS[f.name](f"WarmStartConfig.{f.name}", getattr(self, f.name))
 
     @classmethod
     def build(cls, kwargs: dict[str, Any] | None) -> WarmStartConfig:
         """From ``warm_start_kwargs``; an unknown key is a ``ValueError`` naming the allowed ones."""
-        kwargs = dict(kwargs or {})
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(kwargs) - names)
-        if unknown:
-            raise ValueError(f"warm_start_kwargs: unknown key(s) {unknown}; allowed: {sorted(names)}")
-        return cls(**kwargs)
+        kwargs = dict(kwargs) if isinstance(kwargs, Mapping) else kwargs
+        check_warm_start_kwargs("warm_start_kwargs", kwargs, field="WarmStartConfig.{key}")
+        return cls(**(kwargs or {}))
 
     def bc_weight(self, steps_since: int) -> float:
         """The imitation term's weight ``steps_since`` agent-steps after the warm start."""
