@@ -280,3 +280,25 @@ def test_the_torch_free_warm_start_checks_are_the_configs_fields():
     from sb3_mprs.mprs_ppo.warm_start import WarmStartConfig
 
     assert list(WARM_START_CHECKS) == [f.name for f in dataclasses.fields(WarmStartConfig)]
+
+
+@pytest.mark.parametrize("name", ["experiment.json", "results.csv"])
+@pytest.mark.parametrize("only", [True, False], ids=["report-only", "runs"])
+def test_a_folder_where_reproduce_writes_its_summary_is_a_usage_error_before_any_run(name, only, capsys, tmp_path):
+    from sb3_mprs.cli import main
+
+    out = tmp_path / "out"
+    (out / "table3" / name).mkdir(parents=True)  # experiment.json: silent, then failed once every run was done
+    tiny = ["--methods", "scanline", "--seeds", "0", "--budget", "2048", "--eval-every", "1024", "--eval-episodes", "2"]
+    argv = ["reproduce", "table3", *tiny, "--env", "grid_size=6", "--workers", "0", "--no-progress"]
+    argv += ["--report-only" if only else "--no-report", "--out-dir", str(out), "--report-dir", str(tmp_path / "rep")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"sb3-mprs: error: --out-dir {str(out)!r} holds a folder named table3/{name}")
+    assert f"move or delete {str(out / 'table3' / name)!r}" in err and len(err.splitlines()) == 1
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*")) == ["table3", f"table3/{name}"]  # nothing else
+
+    from sb3_mprs.cli.options import EXPERIMENT_FILES
+    from sb3_mprs.experiments.runner import resume
+
+    assert EXPERIMENT_FILES == resume.EXPERIMENT_FILES  # the runner's names

@@ -345,3 +345,23 @@ def test_a_marker_that_is_a_folder_is_a_damaged_run_not_silence(finished):
     assert result.executed == [damaged_id] and is_finished(out, spec.runs()[0])
     (kept,) = (out / "runs").glob(f"{damaged_id}{DAMAGED_SUFFIX}*")  # set aside, as every damaged run
     assert (kept / MARKER).is_dir()
+
+
+def test_an_experiment_json_that_is_a_folder_is_named_before_any_run(finished):
+    from sb3_mprs.experiments.runner.resume import experiment_notes
+
+    spec, out, by_run = finished
+    first = next(iter(by_run))
+    shutil.rmtree(out / "runs" / first)  # a run to do: it must not run before the summary fails to be written
+    info = out / spec.name / "experiment.json"
+    info.unlink()
+    info.mkdir()  # was silent (experiment_notes asked is_file()), and failed only when written, after the runs
+    message = rf"{info} is a folder, where the experiment {spec.name} writes its experiment.json file; move or delete"
+    with pytest.raises(IsADirectoryError, match=message):
+        run_experiment(spec, out, workers=0, progress=False)
+    assert not (out / "runs" / first).exists() and not list((out / "runs").glob(f"{first}*"))
+    with pytest.raises(IsADirectoryError, match=message):
+        collect(spec, out)  # what --report-only does first
+    with pytest.raises(IsADirectoryError, match=rf"{info} is a folder, .* move or delete it"):
+        experiment_notes(info)
+    assert info.is_dir() and not list(info.iterdir())

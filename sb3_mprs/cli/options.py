@@ -69,6 +69,9 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 
 TRAIN_FILES = (methods.MODEL, "spec.json", "results.csv", "progress.csv", "trajectory.json")
 """The files ``train`` writes into its ``--out-dir`` (the runner's names: tests/test_faults.py checks them)."""
+EXPERIMENT_FILES = ("results.csv", "experiment.json")
+"""The files ``reproduce`` writes into ``--out-dir/<experiment>/``, last (the runner's
+:data:`~sb3_mprs.experiments.runner.resume.EXPERIMENT_FILES`: tests/test_faults.py checks them)."""
 
 
 def _checks(method: _F) -> _F:
@@ -346,6 +349,7 @@ class Reproduce(OverrideOptions):
         if self.report or self.report_only:
             check_out_dir("--report-dir", self.report_dir)
         spec = self.experiment_spec()
+        check_no_folders("--out-dir", self.out_dir, [f"{spec.name}/{name}" for name in EXPERIMENT_FILES])
         if (self.algo or self.shaping) and not any(
             "algo_overrides" in methods.get(m).kind.overrides for m in spec.methods
         ):

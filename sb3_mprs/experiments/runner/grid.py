@@ -19,7 +19,7 @@ from sb3_mprs.experiments.lock import holder
 from sb3_mprs.experiments.runner.folders import finished_rows, has_marker, is_finished, lock_path, run_dir
 from sb3_mprs.experiments.runner.local import run_local
 from sb3_mprs.experiments.runner.ray_backend import import_ray, run_ray
-from sb3_mprs.experiments.runner.resume import plan, write_experiment
+from sb3_mprs.experiments.runner.resume import check_experiment_files, plan, write_experiment
 from sb3_mprs.experiments.runner.run import EXECUTED, FINISHED, POLL_S
 from sb3_mprs.experiments.spec import ExperimentSpec, RunSpec
 
@@ -123,6 +123,7 @@ def run_experiment(
         raise ValueError(f"address is for the Ray backend, got address={address!r} with backend={backend!r}")
     out_dir = Path(out_dir).resolve()  # workers (Ray's especially) may not share this process's cwd
     out_dir.mkdir(parents=True, exist_ok=True)
+    check_experiment_files(spec, out_dir)  # (written last: a folder in their place would fail after every run)
     phases, skipped = plan(spec, out_dir, keep_damaged)
     total = sum(len(p) for p in phases)
     executed: list[str] = []

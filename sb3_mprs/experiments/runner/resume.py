@@ -26,6 +26,25 @@ from sb3_mprs.experiments.runner.folders import (
 from sb3_mprs.experiments.spec import ExperimentSpec, RunSpec
 from sb3_mprs.experiments.storage import DamagedFileError, atomic_write_json, read_json, write_rows
 
+EXPERIMENT_INFO = "experiment.json"
+"""An experiment's summary under ``<out_dir>/<name>/``, beside its ``results.csv``: the spec, its run ids, the runs
+skipped, failed and pending (:func:`write_experiment`)."""
+EXPERIMENT_FILES = (RESULTS, EXPERIMENT_INFO)
+"""The files an experiment writes under ``<out_dir>/<name>/`` (:func:`write_experiment`)."""
+
+
+def check_experiment_files(spec: ExperimentSpec, out_dir: Path) -> None:
+    """``IsADirectoryError`` naming the path when ``<out_dir>/<name>/results.csv`` or ``experiment.json`` is a
+    folder: writing them is the last thing an experiment does, so such a folder would fail it only after every run.
+    """
+    for name in EXPERIMENT_FILES:
+        path = Path(out_dir) / spec.name / name
+        if path.is_dir():
+            raise IsADirectoryError(
+                f"{path} is a folder, where the experiment {spec.name} writes its {name} file; move or delete it "
+                f"and rerun"
+            )
+
 
 def plan(spec: ExperimentSpec, out_dir: Path, keep_damaged: bool = False) -> tuple[list[list[RunSpec]], dict[str, str]]:
     """Phases of runs still to do (training runs, then cooperation runs), and the runs skipped with why.
@@ -75,7 +94,7 @@ def write_experiment(
     folder = out_dir / spec.name
     write_rows(folder / RESULTS, rows, RESULT_FIELDS)
     atomic_write_json(
-        folder / "experiment.json",
+        folder / EXPERIMENT_INFO,
         {
             "spec": spec.to_dict(),
             "runs": [run.run_id for run in spec.runs()],
@@ -101,8 +120,9 @@ def collect(spec: ExperimentSpec, out_dir: str | os.PathLike, keep_damaged: bool
     :return: the rows of the finished runs
     """
     out_dir = Path(out_dir).resolve()
+    check_experiment_files(spec, out_dir)
     _, skipped = plan(spec, out_dir, keep_damaged)
-    info = out_dir / spec.name / "experiment.json"
+    info = out_dir / spec.name / EXPERIMENT_INFO
     previous = experiment_notes(info)
     unfinished = [run.run_id for run in spec.runs() if not is_finished(out_dir, run)]
     failed = {k: v for k, v in previous.get("failed", {}).items() if k in unfinished and k not in skipped}
@@ -117,7 +137,13 @@ def experiment_notes(info: Path) -> dict[str, Any]:
 
     The file is a summary that every ``reproduce`` rewrites from the run folders; a damaged one loses only the
     notes of the runs that failed last time, so it is reported and replaced, never a reason to stop.
+
+    :raises IsADirectoryError: ``info`` is a folder (it could not be replaced either: :func:`check_experiment_files`)
     """
+    if info.is_dir():
+        raise IsADirectoryError(
+            f"{info} is a folder, where the experiment writes its summary; move or delete it and rerun"
+        )
     if not info.is_file():
         return {}
     try:
