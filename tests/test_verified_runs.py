@@ -7,6 +7,7 @@ a row cut mid-line, a ``spec.json`` edited by hand inside a finished run.
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import warnings
 from pathlib import Path
@@ -365,3 +366,22 @@ def test_an_experiment_json_that_is_a_folder_is_named_before_any_run(finished):
     with pytest.raises(IsADirectoryError, match=rf"{info} is a folder, .* move or delete it"):
         experiment_notes(info)
     assert info.is_dir() and not list(info.iterdir())
+
+
+def test_a_recorded_spec_of_another_run_is_named_by_its_first_differences(tmp_path):
+    from sb3_mprs.experiments.runner import check_recorded_spec
+    from sb3_mprs.experiments.spec.differences import first_differences, spec_differences
+
+    recorded = experiment("table3", **TINY).runs()[0]
+    other = experiment("table3", **{**TINY, "env_overrides": {"grid_size": 8}, "budget": 4096, "eval_every": 2048})
+    spec = other.runs()[1]
+    (tmp_path / SPEC).write_text(json.dumps(recorded.record()))
+    diff = spec_differences(recorded.record(), spec)
+    assert len("; ".join(diff)) > 1000  # the whole diff (the resolved world among it) was the message
+    with pytest.raises(ValueError) as caught:
+        check_recorded_spec(tmp_path, spec)
+    message = str(caught.value)
+    assert len(message) < 500 and "\n" not in message, message
+    assert f"({first_differences(diff)}): the folder was made by another version" in message
+    assert message.startswith(f"{tmp_path / SPEC} records another spec than this run's (seed: 0 -> 1; budget: ")
+    assert re.search(r"; and \d+ more\): .*delete ", message)

@@ -39,6 +39,7 @@ from sb3_mprs.experiments.spec import (
     RunSpec,
     experiment,
 )
+from sb3_mprs.experiments.spec.differences import first_differences, spec_differences
 
 # The choices, spelled out for the type checker and the help; tests/test_cli.py checks that they match
 # SCENARIOS, METHODS and TRAINABLE_METHODS.  The experiments' are the catalogue's names (EXPERIMENTS).
@@ -86,30 +87,6 @@ def _checks(method: _F) -> _F:
             raise ValueError(as_flags(str(err), type(self))) from err
 
     return wrapper  # type: ignore[return-value]
-
-
-SHOWN_DIFFERENCES = 3
-"""How many of the fields in which two specs differ a message shows (then ``and N more``)."""
-DIFFERENCE_WIDTH = 100
-"""Characters of one difference a message shows (a field's whole value, the resolved world, runs to thousands)."""
-_FIRST_FIELDS = ("method", "scenario", "seed", "budget")
-
-
-def first_differences(diff: list[str]) -> str:
-    """The differences of :func:`~sb3_mprs.experiments.runner.folders.spec_differences` (``"field: old -> new"``)
-    for a one-line message: the run's identity first (method, scenario, seed, budget) and ``resolved``, derived
-    from the others, last; :data:`SHOWN_DIFFERENCES` of them, each cut to :data:`DIFFERENCE_WIDTH` characters,
-    then ``and N more``."""
-
-    def rank(entry: str) -> int:
-        field = entry.partition(":")[0]
-        return _FIRST_FIELDS.index(field) if field in _FIRST_FIELDS else len(_FIRST_FIELDS) + (field == "resolved")
-
-    ordered = sorted(diff, key=rank)  # stable: the other fields keep their (sorted) order
-    cut = DIFFERENCE_WIDTH - 3
-    shown = [d if len(d) <= DIFFERENCE_WIDTH else d[:cut] + "..." for d in ordered[:SHOWN_DIFFERENCES]]
-    rest = len(ordered) - len(shown)
-    return "; ".join(shown) + (f"; and {rest} more" if rest else "")
 
 
 def _check_copies_fit(config: SearchConfig, n_envs: int, n_steps: int | None = None) -> None:
@@ -176,8 +153,6 @@ class Train(OverrideOptions):
         check_no_folders("--out-dir", self.out_dir, TRAIN_FILES)
         recorded = self.out_dir / "spec.json"
         if not self.overwrite and recorded.is_file():
-            from sb3_mprs.experiments.runner import spec_differences
-
             try:
                 old = json.loads(recorded.read_text())
             except (OSError, ValueError) as err:

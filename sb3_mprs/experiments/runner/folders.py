@@ -22,6 +22,7 @@ from typing import Any
 from sb3_mprs.experiments.lock import LOCK_SUFFIX
 from sb3_mprs.experiments.metrics import ROW_TYPES
 from sb3_mprs.experiments.spec import RunSpec
+from sb3_mprs.experiments.spec.differences import first_differences, spec_differences
 from sb3_mprs.experiments.storage import DamagedFileError, read_rows
 
 RESULTS = "results.csv"
@@ -75,21 +76,6 @@ def lock_path(out_dir: str | os.PathLike, spec: RunSpec) -> Path:
     return Path(out_dir) / "runs" / (spec.run_id + LOCK_SUFFIX)
 
 
-def spec_differences(recorded: dict[str, Any], spec: RunSpec) -> list[str]:
-    """The fields in which a recorded ``spec.json`` differs from ``spec``, as ``"field: old -> new"``.
-
-    ``spec.json`` holds :meth:`.RunSpec.record`: the spec's fields and what they resolved to (the whole world,
-    the shaping config, the algorithm's arguments), so a folder made under other defaults differs in
-    ``resolved`` (a ``spec.json`` written before that record existed too).
-    """
-    new = spec.record()
-    return [
-        f"{key}: {recorded.get(key)!r} -> {new.get(key)!r}"
-        for key in sorted(set(recorded) | set(new))
-        if recorded.get(key) != new.get(key)
-    ]
-
-
 def check_recorded_spec(directory: str | os.PathLike, spec: RunSpec) -> None:
     """``ValueError`` if ``directory/spec.json`` exists and records another spec than ``spec``."""
     path = Path(directory) / SPEC
@@ -102,7 +88,7 @@ def check_recorded_spec(directory: str | os.PathLike, spec: RunSpec) -> None:
     diff = spec_differences(recorded if isinstance(recorded, dict) else {}, spec)
     if diff:
         raise ValueError(
-            f"{path} records another spec than this run's ({'; '.join(diff)}): the folder was made by "
+            f"{path} records another spec than this run's ({first_differences(diff)}): the folder was made by "
             f"another version of sb3_mprs or edited; delete {Path(directory)} to redo the run"
         )
 

@@ -34,6 +34,7 @@ One module per job, their public names importable from here:
   resolves to, and the fields both specs share;
 - :mod:`~sb3_mprs.experiments.spec.grid`: :class:`~sb3_mprs.experiments.spec.grid.ExperimentSpec`, the grid;
 - :mod:`~sb3_mprs.experiments.spec.budgets`: the named budgets and the scaling by task size;
+- :mod:`~sb3_mprs.experiments.spec.differences`: how a recorded spec differs from a run's, on one line;
 - :mod:`~sb3_mprs.experiments.spec.catalogue`: the ready experiments and
   :func:`~sb3_mprs.experiments.spec.catalogue.experiment`.
 
