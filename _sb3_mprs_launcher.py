@@ -1,28 +1,66 @@
-"""The ``sb3-mprs`` console script: a Ctrl-C (or SIGTERM) from the first instant ends in one line and status 130.
+"""The ``sb3-mprs`` console script: a Ctrl-C (or SIGTERM) from the first instant to the last ends in one line and
+status 130.
 
 ``import sb3_mprs.cli`` takes about a second (the package loads NumPy, SciPy and PettingZoo), and a signal
 during an import would print the interpreter's traceback.  This module, outside the package so that importing
 it imports nothing heavy, catches the interrupt of those imports and hands over to :func:`sb3_mprs.cli.main`,
 which handles it from then on (``sb3-mprs: interrupted ...``, status 130).  SIGTERM is treated as a Ctrl-C
 here and, from then on, by the command itself (which also stops the runs of its worker processes).
+
+After the command the interpreter shuts down: it joins its threads and runs its ``atexit`` callbacks, where a
+signal gets the one line and status 130 too (:func:`_late_interrupt`); then it would restore the signals'
+default actions and free every module (half a second or more once torch is loaded), where a Ctrl-C killed the
+process without a word (the shell said 130).  The command's output is written and its status decided by then,
+so the last ``atexit`` callback (:func:`_exit_now`) flushes the standard streams and ends the process with that
+status, leaving the freeing to the system.
 """
 
 from __future__ import annotations
 
+import atexit
+import os
 import signal
 import sys
 from types import FrameType
 
 INTERRUPTED = 130
 """The exit status of an interrupted command (128 + SIGINT)."""
+LATE_LINE = "sb3-mprs: interrupted (while exiting: the command had finished)"
+"""What a signal after the command, during the interpreter's shutdown, prints (with the status 130)."""
+
+_status: int | None = None
+"""The command's exit status once it has returned (as the program's entry point): :func:`_exit_now` exits with it."""
 
 
 def _interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
+def _late_interrupt(signum: int, frame: FrameType | None) -> None:
+    """A signal after the command, while the interpreter still runs Python code (joining threads, ``atexit``)."""
+    print(LATE_LINE, file=sys.stderr, flush=True)
+    os._exit(INTERRUPTED)  # not through the rest of the shutdown, which would print a traceback
+
+
+def _exit_now() -> None:
+    """The last ``atexit`` callback: flush stdout and stderr and exit with the command's status, before the
+    interpreter restores the signals' default actions and frees its modules (no Python handler runs there)."""
+    if _status is None:  # main() was not the program's entry point, or it did not return
+        return
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more can be said on it
+            pass
+    os._exit(_status)
+
+
+atexit.register(_exit_now)  # registered first, so run last (atexit is last in, first out)
+
+
 def main() -> int:
     """Import the CLI with SIGINT and SIGTERM turned into ``KeyboardInterrupt``, then run it."""
+    global _status
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         from sb3_mprs.cli import main as cli_main
@@ -31,7 +69,16 @@ def main() -> int:
         return INTERRUPTED
     finally:
         signal.signal(signal.SIGTERM, previous)
-    return cli_main()
+    try:
+        code = cli_main()
+        if getattr(sys.modules.get("__main__"), "main", None) is main:  # the console script (not a test calling it)
+            for sig in (signal.SIGINT, signal.SIGTERM):  # the command is over: what is left is the shutdown
+                signal.signal(sig, _late_interrupt)
+            _status = code
+    except KeyboardInterrupt:  # after the command's own handling, before the line above
+        print(LATE_LINE, file=sys.stderr)
+        return INTERRUPTED
+    return code
 
 
 if __name__ == "__main__":

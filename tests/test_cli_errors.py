@@ -441,3 +441,47 @@ def test_a_run_of_another_spec_is_named_by_its_first_differences_on_a_short_line
 
     resolved = "resolved: {" + "'x': 1, " * 100 + "} -> {}"
     assert first_differences([resolved, "n_envs: 1 -> 8"]) == f"n_envs: 1 -> 8; {resolved[:97]}..."
+
+
+LATE_SIGNAL = """
+import atexit, os, signal, sys, time
+import sb3_mprs.cli
+sb3_mprs.cli.main = lambda argv=None: print("report: written") or 0  # the command, over
+from _sb3_mprs_launcher import main  # as the console script does
+
+
+def ctrl_c():
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(1.0)
+
+
+class Late:  # freed with the modules, after the interpreter has put the signals' default actions back
+    def __del__(self):
+        ctrl_c()
+
+
+if sys.argv[1] == "atexit":
+    atexit.register(ctrl_c)
+else:
+    sys.modules["late"] = Late()
+sys.exit(main())
+"""
+
+
+@pytest.mark.parametrize("when", ["atexit", "teardown"])
+def test_a_ctrl_c_while_the_interpreter_exits_is_one_line_and_130_or_nothing(tmp_path, when):
+    """A Ctrl-C just after the command (``reproduce --report-only``'s report written): the interpreter's shutdown
+    took half a second and more with torch loaded, and a Ctrl-C there killed the process without a word (the
+    shell said 130) or printed a traceback from an atexit callback."""
+    script = tmp_path / "console_script.py"
+    script.write_text(LATE_SIGNAL)
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run([sys.executable, str(script), when], capture_output=True, text=True, env=env, timeout=120)
+    assert proc.stdout == "report: written\n"
+    if when == "atexit":  # Python code still runs: the one line and 130
+        assert proc.returncode == 130 and proc.stderr.splitlines() == [
+            "sb3-mprs: interrupted (while exiting: the command had finished)"
+        ], proc
+    else:  # the process has ended with the command's status before the modules are freed
+        assert (proc.returncode, proc.stderr) == (0, ""), proc
