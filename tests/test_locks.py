@@ -249,3 +249,66 @@ def test_a_sigkilled_runners_claimed_run_is_finished_by_the_survivor(one_runner,
 
 def test_lock_module_constants():
     assert lock_mod.STALE_AFTER_S > 10 * lock_mod.HEARTBEAT_S > 0
+
+
+# ------------------------------------------------------------------------------ a lock that is no runner's
+def test_a_lock_that_cannot_be_read_is_named_at_once_not_waited_for(monkeypatch, tmp_path):
+    """chmod 000 as another user (the tests run as root, who reads anything): the read fails."""
+    path = tmp_path / "run.lock"
+    _write_lock(path, os.getpid())  # a live owner's, were it readable
+    real = Path.read_bytes
+
+    def denied(self: Path) -> bytes:
+        if self == path:
+            raise PermissionError(13, "Permission denied", str(self))
+        return real(self)
+
+    monkeypatch.setattr(Path, "read_bytes", denied)
+    with pytest.raises(lock_mod.UnreadableLock) as caught:
+        RunLock(path, heartbeat=0).acquire()
+    assert str(caught.value) == (
+        f"{path}: cannot be read (PermissionError: Permission denied), so it is not a lock a runner keeps (they are "
+        "whole JSON); delete it if no sb3-mprs command is running on this folder, and rerun"
+    )
+    assert holder(path) is None  # no evidence of a live runner: the waiting loop stops waiting for it
+    assert path.exists()  # left for the user: nothing proves that no runner made it
+
+
+@pytest.mark.parametrize(
+    ("content", "problem"),
+    [(b"\x00\xff\xfe", "does not read as a lock (3 bytes, not its JSON)"), (b'{"pid": 1}', "does not read as a lock")],
+)
+def test_a_lock_that_does_not_parse_is_named_at_once_unless_its_age_makes_it_stale(tmp_path, content, problem):
+    path = tmp_path / "run.lock"
+    path.write_bytes(content)
+    with pytest.raises(lock_mod.UnreadableLock, match=re.escape(f"{path}: {problem}")):
+        RunLock(path, heartbeat=0).acquire()
+    assert holder(path) is None and path.read_bytes() == content
+    old = time.time() - lock_mod.STALE_AFTER_S - 60
+    os.utime(path, (old, old))  # no heartbeat for longer than any live runner's: stale, taken over as before
+    with RunLock(path, heartbeat=0) as lock:
+        assert lock.took_over is not None and "no heartbeat" in lock.took_over
+
+
+def test_an_empty_lock_of_an_instant_is_being_written_and_later_named(tmp_path):
+    path = tmp_path / "run.lock"
+    path.write_bytes(b"")  # O_EXCL creates the file before its content (filesystems without hard links)
+    with pytest.raises(Claimed, match="an owner whose lock is still being written"):
+        RunLock(path, heartbeat=0).acquire()
+    assert holder(path) is not None and holder(path).pid == -1
+    past = time.time() - lock_mod.WRITING_S - 1
+    os.utime(path, (past, past))
+    with pytest.raises(lock_mod.UnreadableLock, match=re.escape(f"{path}: is empty, so it is not a lock")):
+        RunLock(path, heartbeat=0).acquire()
+
+
+def test_train_names_an_unreadable_lock_of_its_out_dir_as_a_usage_error(tmp_path, capsys):
+    from sb3_mprs.cli import TRAIN_LOCK, main
+
+    (tmp_path / TRAIN_LOCK).write_bytes(b"\x00binary")
+    argv = ["train", "--method", "none", "--scenario", "2v3", "--env", "grid_size=6", "--budget", "64"]
+    assert main([*argv, "--no-progress", "--out-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert f"{tmp_path / TRAIN_LOCK}: does not read as a lock" in err and "delete it if no sb3-mprs command" in err
+    assert not (tmp_path / "spec.json").exists()

@@ -317,15 +317,26 @@ def test_a_run_folder_without_a_marker_is_kept_aside_not_deleted(finished):
     assert len(kept) == 1 and (kept[0] / "NOTES.txt").read_text() == "mine" and is_finished(out, spec.runs()[0])
 
 
-def test_a_lock_that_does_not_read_as_one_is_named_with_what_to_do(tmp_path):
+def test_a_lock_that_does_not_read_as_one_is_named_with_what_to_do_at_once(tmp_path):
+    import time
+
+    from sb3_mprs.experiments.runner import ExperimentError
+
     spec = experiment("table3", **TINY)
     out = tmp_path / "out"
     first = spec.runs()[0]
-    (out / "runs").mkdir(parents=True)
-    (out / "runs" / f"{first.run_id}.lock").write_bytes(b"\x00\xffnot a lock")
-    result = run_experiment(spec, out, workers=0, progress=False, wait=False)
-    assert first.run_id in result.pending and len(result.executed) == 1
-    assert "does not read as a lock" in result.pending[first.run_id] and "delete it" in result.pending[first.run_id]
+    lock = out / "runs" / f"{first.run_id}.lock"
+    lock.parent.mkdir(parents=True)
+    lock.write_bytes(b"\x00\xffnot a lock")
+    start = time.monotonic()
+    with pytest.raises(ExperimentError) as caught:  # with wait=True: was a wait of STALE_AFTER_S (10 minutes)
+        run_experiment(spec, out, workers=0, progress=False)
+    assert time.monotonic() - start < 60
+    assert caught.value.failures == {
+        first.run_id: f"{lock}: does not read as a lock (12 bytes, not its JSON), so it is not a lock a runner keeps "
+        "(they are whole JSON); delete it if no sb3-mprs command is running on this folder, and rerun"
+    }
+    assert is_finished(out, spec.runs()[1]) and lock.read_bytes() == b"\x00\xffnot a lock"  # the others ran; kept
 
 
 def test_a_marker_that_is_a_folder_is_a_damaged_run_not_silence(finished):

@@ -58,7 +58,7 @@ TRAIN_LOCK = ".sb3-mprs-train.lock"
 
 def train(args: Train, argv: Sequence[str]) -> int:
     """``sb3-mprs train``: one run into ``--out-dir``, which it holds a lock on while it writes there."""
-    from sb3_mprs.experiments.lock import Claimed, RunLock
+    from sb3_mprs.experiments.lock import Claimed, RunLock, UnreadableLock
     from sb3_mprs.experiments.runner import execute
 
     spec = args.run_spec()
@@ -71,6 +71,8 @@ def train(args: Train, argv: Sequence[str]) -> int:
             f"--out-dir {str(args.out_dir)!r} is being written by another sb3-mprs train ({who}); "
             f"wait for it to finish, or give another --out-dir"
         ) from claimed
+    except UnreadableLock as err:  # not the lock of a live train: said at once
+        raise UsageError(f"--out-dir {str(args.out_dir)!r}: {err}") from err
     try:
         rows = execute(spec, args.out_dir, tensorboard=args.tensorboard, progress=args.progress)
     finally:

@@ -17,6 +17,13 @@ While the run works, a heartbeat thread touches the lock (its modification time)
 - its heartbeat is older than :data:`STALE_AFTER_S` (an owner on another host that died, or a
   recycled pid).
 
+A lock file that cannot be read (its permissions) or does not parse as a lock (binary, not JSON, other fields)
+is not a live runner's: this module writes every lock whole (an empty one is being written for at most
+:data:`WRITING_S`).  It is no evidence that a runner holds the run, and no proof that none does (the file was
+made or damaged by something else): :class:`RunLock` raises :class:`UnreadableLock` at once, naming the file and
+what to do, instead of waiting :data:`STALE_AFTER_S` for it.  One that parses but whose heartbeat is older than
+that is stale as any other, and taken over.
+
 Taking over a stale lock is serialised by a second, short-lived lock (``<lock>.break``): the breaker
 re-reads the lock under it and deletes it only if it still holds the same stale claim, so two
 runners that both find a lock stale cannot delete each other's fresh claims.
@@ -51,6 +58,9 @@ HEARTBEAT_S = 30.0
 """Seconds between two heartbeats (touches of the lock's modification time) of a working owner."""
 STALE_AFTER_S = 600.0
 """A lock whose heartbeat is older than this (seconds) is stale, whoever holds it."""
+WRITING_S = 5.0
+"""An empty lock younger than this (seconds) is being written (``O_EXCL`` creates it before its content, where a
+filesystem has no hard links): its owner counts as live."""
 BREAK_STALE_S = 30.0
 """A ``.break`` lock older than this (seconds) is left over by a breaker that died, and is removed."""
 
@@ -85,14 +95,31 @@ class Claimed(RuntimeError):
     """The lock is held by a live owner (another runner works on the run).
 
     :param path: the lock file
-    :param owner: its holder (``None``: the lock file could not be read yet)
+    :param owner: its holder (``None`` or ``pid=-1``: the lock file is still being written)
     """
 
     def __init__(self, path: Path, owner: Owner | None) -> None:
         self.path = path
         self.owner = owner
-        who = owner.describe() if owner is not None else "an owner whose lock is still being written"
+        # (None or pid -1: an empty lock of an instant, see WRITING_S)
+        who = owner.describe() if owner is not None and owner.pid >= 0 else "an owner whose lock is still being written"
         super().__init__(f"{path.name} is held by {who}")
+
+
+class UnreadableLock(RuntimeError):
+    """A lock file that cannot be read or does not read as a lock: not one a live runner keeps (see the module docs).
+
+    :param path: the lock file
+    :param problem: what is wrong with it
+    """
+
+    def __init__(self, path: Path, problem: str) -> None:
+        self.path = path
+        self.problem = problem
+        super().__init__(
+            f"{path}: {problem}, so it is not a lock a runner keeps (they are whole JSON); delete it if no sb3-mprs "
+            f"command is running on this folder, and rerun"
+        )
 
 
 def _pid_alive(pid: int) -> bool:
@@ -122,11 +149,40 @@ def _parse(text: str) -> Owner | None:
         return None
 
 
+def _read(path: Path) -> tuple[float, bytes] | None:
+    """The lock's modification time and content, ``None`` if there is none; :class:`UnreadableLock` if it cannot be
+    read."""
+    try:
+        return path.stat().st_mtime, path.read_bytes()
+    except (FileNotFoundError, IsADirectoryError):
+        return None
+    except OSError as err:  # a permission, an I/O error: no owner can be read from it
+        raise UnreadableLock(path, f"cannot be read ({type(err).__name__}: {err.strerror or err})") from None
+
+
+def _owner(path: Path, mtime: float, data: bytes, stale_after: float) -> Owner | None:
+    """The owner a lock's content names; ``None`` for a damaged lock that is stale by its age (taken over as any
+    stale lock), :class:`UnreadableLock` for a younger one; an empty one being written is a live ``pid=-1``."""
+    try:
+        owner = _parse(data.decode("utf-8"))
+    except UnicodeDecodeError:
+        owner = None
+    if owner is not None:
+        return owner
+    age = time.time() - mtime
+    if not data and age < WRITING_S:
+        return Owner(pid=-1, host="?", started=mtime, token="")
+    if age > stale_after:
+        return None
+    what = "is empty" if not data else f"does not read as a lock ({len(data)} bytes, not its JSON)"
+    raise UnreadableLock(path, what)
+
+
 def read_owner(path: str | os.PathLike) -> Owner | None:
-    """The holder of lock ``path``, or ``None`` if there is no lock (or it cannot be parsed)."""
+    """The holder of lock ``path``, or ``None`` if there is no lock (or it cannot be read or parsed)."""
     try:
         return _parse(Path(path).read_text(errors="replace"))
-    except (FileNotFoundError, IsADirectoryError):
+    except OSError:  # none, a folder, or unreadable
         return None
 
 
@@ -149,21 +205,23 @@ def stale_reason(
 
 
 def holder(path: str | os.PathLike, stale_after: float = STALE_AFTER_S) -> Owner | None:
-    """The live holder of lock ``path``: ``None`` if there is no lock or it is stale.
+    """The live holder of lock ``path``: ``None`` if there is no lock, it is stale, or it cannot be read or parsed
+    (no evidence of a live runner: claiming it raises :class:`UnreadableLock`).
 
-    An existing lock that cannot be parsed yet (being written) counts as live: its owner is then
+    A lock being written (empty, younger than :data:`WRITING_S`) counts as live: its owner is then
     ``Owner(pid=-1, host="?", ...)``.
     """
     path = Path(path)
     try:
-        mtime = path.stat().st_mtime
-        text = path.read_text(errors="replace")
-    except (FileNotFoundError, IsADirectoryError):
+        found = _read(path)
+        if found is None:
+            return None
+        owner = _owner(path, *found, stale_after)
+    except UnreadableLock:
         return None
-    owner = _parse(text)
-    if stale_reason(owner, mtime, stale_after) is not None:
+    if owner is None or stale_reason(owner, found[0], stale_after) is not None:
         return None
-    return owner if owner is not None else Owner(pid=-1, host="?", started=mtime, token="")
+    return owner
 
 
 def _create(path: Path, text: str) -> None:
@@ -208,7 +266,8 @@ class RunLock:
 
     # ------------------------------------------------------------------ claiming
     def acquire(self) -> RunLock:
-        """Claim the run; :class:`Claimed` if a live owner holds it.
+        """Claim the run; :class:`Claimed` if a live owner holds it, :class:`UnreadableLock` if the lock file cannot
+        be read or parsed (at once: it is not a live runner's).
 
         A stale lock is removed first (see the module docs); ``took_over`` then says why it was stale.
         """
@@ -229,13 +288,13 @@ class RunLock:
         raise Claimed(self.path, read_owner(self.path))
 
     def _break_if_stale(self) -> None:
-        """Remove the lock if it is stale (under the ``.break`` lock); :class:`Claimed` if it is live."""
-        try:
-            mtime = self.path.stat().st_mtime
-            text = self.path.read_text(errors="replace")
-        except FileNotFoundError:
+        """Remove the lock if it is stale (under the ``.break`` lock); :class:`Claimed` if it is live,
+        :class:`UnreadableLock` if it cannot be read or parsed (and is not stale by its age)."""
+        found = _read(self.path)
+        if found is None:
             return  # released meanwhile: try again
-        owner = _parse(text)
+        mtime, text = found
+        owner = _owner(self.path, mtime, text, self.stale_after)
         reason = stale_reason(owner, mtime, self.stale_after)
         if reason is None:
             raise Claimed(self.path, owner)
@@ -252,8 +311,8 @@ class RunLock:
             return
         try:
             try:
-                same = self.path.read_text(errors="replace") == text
-            except FileNotFoundError:
+                same = self.path.read_bytes() == text
+            except OSError:  # gone meanwhile (or unreadable now): try again
                 return
             if same:
                 self.path.unlink(missing_ok=True)

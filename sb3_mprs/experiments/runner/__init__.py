@@ -48,7 +48,9 @@ A run is claimed before its folder is touched: :func:`.claim_and_run` creates ``
 rename.  A runner that finds a run claimed by a live owner leaves it alone
 (:class:`~sb3_mprs.experiments.lock.Claimed`).  A lock whose owner died (its pid is gone on this
 host, or its heartbeat is older than :data:`~sb3_mprs.experiments.lock.STALE_AFTER_S`) is stale:
-the next runner takes the run over (and resumes it from its checkpoint, if it has one).
+the next runner takes the run over (and resumes it from its checkpoint, if it has one).  A lock file that cannot be
+read or does not parse as a lock is no runner's (they write theirs whole): the run fails at once with a line
+naming the file and what to do (:class:`~sb3_mprs.experiments.lock.UnreadableLock`), rather than being waited for.
 :func:`.run_experiment` runs every run it can claim, then (``wait=True``, the default) polls the
 runs other runners hold until they finish (or their owner dies, and it takes them over), so its rows are complete; with
 ``wait=False`` it returns at once and lists them in :attr:`.ExperimentResult.pending`.  So two

@@ -20,7 +20,7 @@ from sb3_mprs.experiments.runner.folders import finished_rows, has_marker, is_fi
 from sb3_mprs.experiments.runner.local import run_local
 from sb3_mprs.experiments.runner.ray_backend import import_ray, run_ray
 from sb3_mprs.experiments.runner.resume import check_experiment_files, plan, write_experiment
-from sb3_mprs.experiments.runner.run import EXECUTED, FINISHED, POLL_S
+from sb3_mprs.experiments.runner.run import EXECUTED, FINISHED, LOCK_FAULT, POLL_S
 from sb3_mprs.experiments.spec import ExperimentSpec, RunSpec
 
 BACKENDS = ("local", "ray")
@@ -133,6 +133,9 @@ def run_experiment(
     with _progress_bar(total, spec.name, progress) as bar:
 
         def on_done(run_id: str, seconds: float, status: str) -> None:
+            if status.startswith(LOCK_FAULT):  # a lock no runner keeps: a failure now, not a wait of 10 minutes
+                failures[run_id] = status.removeprefix(LOCK_FAULT)
+                return
             if status not in (EXECUTED, FINISHED):
                 held[run_id] = status
                 return

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_mprs.experiments import checkpoint, methods, progress_log, trajectory
-from sb3_mprs.experiments.lock import STALE_AFTER_S, Claimed, RunLock
+from sb3_mprs.experiments.lock import Claimed, RunLock, UnreadableLock
 from sb3_mprs.experiments.metrics import with_rolling_std
 from sb3_mprs.experiments.runner.folders import (
     FINAL,
@@ -49,6 +49,10 @@ EXECUTED = "executed"
 """Status of a run handed to a worker that ran it."""
 FINISHED = "finished"
 """Status of a run handed to a worker that found it finished (by another runner)."""
+LOCK_FAULT = "lock fault: "
+"""Prefix of the status of a run whose lock file cannot be read or parsed
+(:class:`~sb3_mprs.experiments.lock.UnreadableLock`; the rest is its message): the run fails at once, it is not
+waited for."""
 
 
 def _write_trajectory(spec: RunSpec, policy: Any, directory: Path) -> None:
@@ -256,19 +260,19 @@ def worker(
 ) -> tuple[str, float, str]:
     """Entry point of a pool / Ray worker: claim and run one spec.
 
-    :return: ``(run_id, seconds, status)``, the status :data:`EXECUTED`, :data:`FINISHED` or, when
-        another live runner holds the run, ``"claimed by <owner>"``
+    :return: ``(run_id, seconds, status)``, the status :data:`EXECUTED`, :data:`FINISHED`, ``"claimed by <owner>"``
+        when another live runner holds the run, or :data:`LOCK_FAULT` and the message when its lock file cannot be
+        read or parsed
     """
     spec = RunSpec.from_dict(spec_dict)
     start = time.perf_counter()
     try:
         status = claim_and_run(spec, out_dir, tensorboard=tensorboard, checkpoint_every=checkpoint_every)
     except Claimed as claimed:
-        if claimed.owner is None or claimed.owner.pid < 0:  # our locks are created whole: this one is not ours
-            status = (
-                f"held by {claimed.path}, which does not read as a lock: it is taken as stale {STALE_AFTER_S:.0f} s "
-                f"after its last change, or delete it to run now"
-            )
+        if claimed.owner is None or claimed.owner.pid < 0:  # created an instant ago, its content not yet written
+            status = f"claimed by a runner whose lock {claimed.path} is being written"
         else:
             status = f"claimed by {claimed.owner.describe()}"
+    except UnreadableLock as err:  # not a live runner's lock (they are whole): said at once, not waited for
+        status = LOCK_FAULT + str(err)
     return spec.run_id, time.perf_counter() - start, status
