@@ -396,3 +396,42 @@ def test_a_recorded_spec_of_another_run_is_named_by_its_first_differences(tmp_pa
     assert f"({first_differences(diff)}): the folder was made by another version" in message
     assert message.startswith(f"{tmp_path / SPEC} records another spec than this run's (seed: 0 -> 1; budget: ")
     assert re.search(r"; and \d+ more\): .*delete ", message)
+
+
+def test_a_cooperation_run_of_a_retrained_model_is_damaged(tmp_path):
+    import hashlib
+
+    from sb3_mprs.experiments.runner.folders import TRAINING_MODEL, TRAINING_RUN
+
+    spec = experiment(
+        "table6", budget=512, seeds=(0,), n_envs=1, eval_every=512, eval_episodes=1, env_overrides={"grid_size": 6}
+    )
+    spec = spec.replace(cooperative=(2,), algo_overrides={"n_steps": 64, "batch_size": 128})
+    out = tmp_path / "out"
+    run_experiment(spec, out, workers=0, progress=False)
+    (coop,) = spec.runs()
+    source, folder = run_dir(out, coop.training_spec()), run_dir(out, coop)
+    marker = json.loads((folder / MARKER).read_text())
+    trained = json.loads((source / MARKER).read_text())
+    assert marker[TRAINING_RUN] == source.name and marker[TRAINING_MODEL] == trained["model_sha256"]
+    assert damage(folder) is None
+    # retrained since (a model of other weights, its own done.json whole): the cooperation rows are of the old one
+    other = b"another model"
+    (source / "model.zip").write_bytes(other)
+    (source / MARKER).write_text(json.dumps({**trained, "model_sha256": hashlib.sha256(other).hexdigest()}))
+    assert damage(source) is None
+    problem = damage(folder)
+    assert problem == (
+        f"the model of its training run ({source / 'model.zip'}) is not the one it evaluated ({TRAINING_MODEL} in "
+        f"{MARKER} differs: retrained since)"
+    )
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("default")
+        assert collect(spec, out) == []  # never in a table
+    assert damaged_lines(record) == [damaged_line(folder, problem)]
+    (source / "model.zip").unlink()  # models are not in git: a clone has none to compare with
+    assert damage(folder) is None
+    (source / "model.zip").write_bytes(other)
+    older = {k: v for k, v in marker.items() if k not in (TRAINING_RUN, TRAINING_MODEL)}
+    (folder / MARKER).write_text(json.dumps(older))
+    assert damage(folder) is None  # a done.json from before the record: checked on what it has

@@ -60,6 +60,44 @@ CHECKED: dict[str, str] = {
 (:data:`OPTIONAL`) only when the folder has it: models are left out of git, a clone's run folders have none."""
 OPTIONAL = frozenset({MODEL_ZIP})
 """Files of :data:`CHECKED` whose absence is no damage (a cooperation run that needs the model says so)."""
+TRAINING_RUN = "training_run_id"
+TRAINING_MODEL = "training_model_sha256"
+"""What a cooperation run's ``done.json`` records of the model it evaluated: its training run's id
+(:data:`TRAINING_RUN`) and the sha256 of that run's ``model.zip``.  Where the training run's ``model.zip`` is present
+and differs (retrained since), the cooperation run is damaged: its rows are of another model.  A ``done.json``
+written before these keys is checked on the others."""
+
+
+def training_model(out_dir: str | os.PathLike, spec: RunSpec) -> dict[str, str]:
+    """What a cooperation run's ``done.json`` records of its training run's model (:data:`TRAINING_MODEL`), ``{}``
+    for another run or when the model is not there."""
+    if spec.cooperative is None:
+        return {}
+    source = spec.training_spec()
+    model = run_dir(out_dir, source) / MODEL_ZIP
+    if not model.is_file():
+        return {}
+    return {TRAINING_RUN: source.run_id, TRAINING_MODEL: hashlib.sha256(model.read_bytes()).hexdigest()}
+
+
+def _stale_model(directory: Path, recorded: dict[str, Any]) -> str | None:
+    """Why a cooperation run's rows are not of its training run's model now, or ``None``."""
+    run_id, sha = recorded.get(TRAINING_RUN), recorded.get(TRAINING_MODEL)
+    if TRAINING_MODEL not in recorded:
+        return None
+    if not isinstance(run_id, str) or not isinstance(sha, str):
+        return f"{MARKER} records {TRAINING_RUN}={run_id!r} and {TRAINING_MODEL}={sha!r}, not a run id and a sha256"
+    model = directory.parent / run_id / MODEL_ZIP
+    try:
+        data = model.read_bytes()
+    except OSError:  # no model (a clone: not in git), or no training run: nothing to compare with
+        return None
+    if hashlib.sha256(data).hexdigest() != sha:
+        return (
+            f"the model of its training run ({model}) is not the one it evaluated ({TRAINING_MODEL} in {MARKER} "
+            f"differs: retrained since)"
+        )
+    return None
 
 
 class DamagedRunWarning(UserWarning):
@@ -120,8 +158,8 @@ def has_marker(directory: str | os.PathLike) -> bool:
 def damage(directory: str | os.PathLike) -> str | None:
     """What is wrong with a finished run folder: ``None`` when its files match its ``done.json`` (or it has none).
 
-    Checks the keys the marker has (:data:`CHECKED`, ``n_rows``); a marker written before a key existed is
-    checked on the others.
+    Checks the keys the marker has (:data:`CHECKED`, ``n_rows``, a cooperation run's :data:`TRAINING_MODEL`); a
+    marker written before a key existed is checked on the others.
 
     :return: ``"<file> <what is wrong>"``, e.g. ``"results.csv has 9 rows, done.json records 12 (cut short)"``
     """
@@ -162,7 +200,7 @@ def damage(directory: str | os.PathLike) -> str | None:
             return f"{name} has {found} rows, {MARKER} records {recorded['n_rows']} ({how})"
         if key in recorded and hashlib.sha256(data).hexdigest() != recorded[key]:
             return f"{name} does not match the sha256 {MARKER} records (edited or damaged)"
-    return None
+    return _stale_model(directory, recorded)
 
 
 def damaged_line(directory: str | os.PathLike, problem: str) -> str:

@@ -72,9 +72,11 @@ def plan(spec: ExperimentSpec, out_dir: Path, keep_damaged: bool = False) -> tup
             continue
         if run.cooperative is not None:
             source = run.training_spec()
-            if not is_finished(out_dir, source):
+            retrained = not is_finished(out_dir, source)
+            if retrained:
                 first.setdefault(source.run_id, source)
-            if not is_finished(out_dir, run):
+            # its training run (re)trained first: looked at again then (a new model makes it stale, and redone)
+            if retrained or not is_finished(out_dir, run):
                 second.setdefault(run.run_id, run)
         elif not is_finished(out_dir, run):
             first.setdefault(run.run_id, run)

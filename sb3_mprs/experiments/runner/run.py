@@ -37,6 +37,7 @@ from sb3_mprs.experiments.runner.folders import (
     run_dir,
     set_aside,
     spec_differences,
+    training_model,
 )
 from sb3_mprs.experiments.spec import RunSpec
 from sb3_mprs.experiments.storage import atomic_write_json, write_rows
@@ -201,6 +202,7 @@ def claim_and_run(
                 "run_id": spec.run_id,
                 "seconds": round(time.perf_counter() - start, 3),
                 **checksums(staging),  # n_rows and the sha256 of results.csv, spec.json, trajectory.json
+                **training_model(out_dir, spec),  # a cooperation run: the model it evaluated
                 "resumed_from": resumed_from,
                 "versions": checkpoint.versions(),
             },
