@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import time
 import warnings
@@ -200,6 +201,12 @@ def damage(directory: str | os.PathLike) -> str | None:
             return f"{name} has {found} rows, {MARKER} records {recorded['n_rows']} ({how})"
         if key in recorded and hashlib.sha256(data).hexdigest() != recorded[key]:
             return f"{name} does not match the sha256 {MARKER} records (edited or damaged)"
+    try:  # the checksums prove the file is the one written, not that its rows are this run's whole rows
+        read_results(directory / RESULTS, run_id=directory.name)
+    except DamagedFileError as err:
+        return f"{RESULTS} {err.problem}"
+    except OSError as err:
+        return f"{RESULTS} is missing or unreadable ({err.strerror or err})"
     return _stale_model(directory, recorded)
 
 
@@ -246,15 +253,32 @@ def load_rows(out_dir: str | os.PathLike, spec: RunSpec) -> list[dict[str, Any]]
     """Rows of a finished run (``FileNotFoundError`` naming the run if it has not finished)."""
     if not is_finished(out_dir, spec):
         raise FileNotFoundError(f"run {spec.run_id} has not finished under {Path(out_dir) / 'runs'}")
-    return read_results(run_dir(out_dir, spec) / RESULTS)
+    return read_results(run_dir(out_dir, spec) / RESULTS, run_id=spec.run_id)
 
 
-def read_results(path: str | os.PathLike) -> list[dict[str, Any]]:
+def read_results(path: str | os.PathLike, run_id: str | None = None) -> list[dict[str, Any]]:
     """The rows of a ``results.csv`` (:data:`RESULT_TYPES`); a file written before :data:`FINAL` gets it empty.
 
-    :raises ~sb3_mprs.experiments.storage.DamagedFileError: a row is cut short or a cell does not parse
+    :param path: the file
+    :param run_id: the run whose rows these are (a run folder's file), or ``None`` (an experiment's, of many runs)
+    :raises ~sb3_mprs.experiments.storage.DamagedFileError: a row is cut short, a cell does not parse, a column
+        of :data:`RESULT_FIELDS` is missing (the header renamed or cut), a number is NaN or infinite (never
+        written: a NaN is written as an empty cell, and no metric is infinite), or a row is of another run than
+        ``run_id`` (another run's rows pasted in)
     """
-    return [{**row, FINAL: row.get(FINAL)} for row in read_rows(path, RESULT_TYPES)]
+    rows = read_rows(path, RESULT_TYPES)
+    missing = [name for name in RESULT_FIELDS if name != FINAL and rows and name not in rows[0]]
+    if missing:
+        raise DamagedFileError(path, f"has no column {', '.join(missing)} (its header was edited or cut?)")
+    for n, row in enumerate(rows, start=1):
+        if run_id is not None and row["run_id"] != run_id:
+            problem = f"row {n}, column run_id: {row['run_id']!r}, not this run's {run_id!r}"
+            raise DamagedFileError(path, f"{problem} (another run's rows pasted in)")
+        for name, kind in RESULT_TYPES.items():
+            value = row.get(name)
+            if kind is float and value is not None and not math.isfinite(value):
+                raise DamagedFileError(path, f"row {n}, column {name}: {str(value)!r} is not a finite number")
+    return [{**row, FINAL: row.get(FINAL)} for row in rows]
 
 
 def finished_rows(out_dir: str | os.PathLike, spec: RunSpec) -> list[dict[str, Any]] | None:

@@ -244,7 +244,7 @@ def run_one(
     :raises ~sb3_mprs.experiments.lock.Claimed: another live runner holds the run
     """
     claim_and_run(spec, out_dir, tensorboard=tensorboard, progress=progress, checkpoint_every=checkpoint_every)
-    return read_results(run_dir(out_dir, spec) / RESULTS)
+    return read_results(run_dir(out_dir, spec) / RESULTS, run_id=spec.run_id)
 
 
 def _run_or_wait(spec: RunSpec, out_dir: Path, poll: float = POLL_S) -> None:

@@ -1,0 +1,151 @@
+"""A finished run's rows are checked, not only its checksums (issue 28).
+
+``done.json`` proves a ``results.csv`` is the file that was recorded, not that its rows are this run's whole rows:
+a run that wrote a NaN or an infinite number, a hand edit whose checksum was recorded again, another run's rows
+pasted in.  Each such run is one damaged-run line naming the run, the file, the row and the column; it is left out
+of every table and the other runs are still collected and reported.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import warnings
+from pathlib import Path
+
+import pytest
+
+from sb3_mprs.experiments import experiment
+from sb3_mprs.experiments.runner import (
+    MARKER,
+    RESULTS,
+    DamagedRunWarning,
+    checksums,
+    collect,
+    damage,
+    is_finished,
+    read_results,
+    run_dir,
+    run_experiment,
+)
+from sb3_mprs.experiments.storage import DamagedFileError
+
+TINY = {
+    "methods": ("scanline",),
+    "seeds": 2,
+    "budget": 2048,
+    "eval_every": 1024,
+    "eval_episodes": 2,
+    "n_envs": 2,
+    "scenarios": ("2v3",),
+    "env_overrides": {"grid_size": 6},
+}
+"""Two heuristic runs on a tiny world (one row each): whole run folders without training."""
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory):
+    spec = experiment("table3", **TINY)
+    out = tmp_path_factory.mktemp("made")
+    run_experiment(spec, out, workers=0, progress=False)
+    return spec, out
+
+
+@pytest.fixture
+def finished(made, tmp_path):
+    """A copy of :func:`made` to damage: (spec, out_dir, the damaged run's folder, the other run's id)."""
+    spec, out = made
+    shutil.copytree(out, tmp_path / "out")
+    damaged, whole = spec.runs()
+    return spec, tmp_path / "out", run_dir(tmp_path / "out", damaged), whole.run_id
+
+
+def edit_rows(folder: Path, edit) -> None:
+    """Edit ``folder/results.csv`` with ``edit(rows, fields)`` and record its checksum again, as a user who
+    "fixes" ``done.json`` after a hand edit would (and as a run that really wrote such rows would have)."""
+    path = folder / RESULTS
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        fields, rows = list(reader.fieldnames or ()), list(reader)
+    fields = edit(rows, fields) or fields
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=fields, lineterminator="\n", extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    marker = folder / MARKER
+    marker.write_text(json.dumps({**json.loads(marker.read_text()), **checksums(folder)}))
+
+
+def left_out(spec, out, folder: Path, whole: str) -> str:
+    """Collect as ``--report-only`` does; check the damaged run is left out and the other kept; its one line."""
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("default")
+        rows = collect(spec, out)
+        assert not is_finished(out, spec.runs()[0])  # and reproduce redoes it
+    lines = [str(w.message) for w in record if issubclass(w.category, DamagedRunWarning)]
+    assert len(lines) == 1 and "\n" not in lines[0]
+    assert lines[0].startswith(f"damaged run {folder}: {RESULTS} ")
+    assert {r["run_id"] for r in rows} == {whole}  # the other run is still collected
+    assert {r["run_id"] for r in read_results(out / spec.name / RESULTS)} == {whole}  # nothing rewritten with it
+    return lines[0].split(": ", 1)[1].split("; not taken as finished")[0]
+
+
+@pytest.mark.parametrize(("column", "text"), [("detection_rate", "nan"), ("global_return", "inf")])
+def test_a_number_that_is_not_finite_is_a_damaged_run(finished, column, text):
+    spec, out, folder, whole = finished
+
+    def put(rows, fields):
+        rows[0][column] = text
+
+    edit_rows(folder, put)
+    assert damage(folder) == f"{RESULTS} row 1, column {column}: {text!r} is not a finite number"
+    left_out(spec, out, folder, whole)
+
+
+def test_a_report_is_built_from_the_other_runs_when_one_holds_inf(finished, tmp_path):
+    from sb3_mprs.experiments.report import write_report
+
+    spec, out, folder, _ = finished
+
+    def put(rows, fields):
+        for row in rows:
+            row["global_return"] = "inf"
+
+    edit_rows(folder, put)
+    with pytest.warns(DamagedRunWarning, match=r"column global_return: 'inf' is not a finite number"):
+        path = write_report(spec, out, tmp_path / "rep", trajectories=False)
+    assert "Scanline" in path.read_text() and "inf" not in path.read_text()
+
+
+def test_a_renamed_or_missing_column_is_a_damaged_run_not_a_key_error(finished):
+    spec, out, folder, whole = finished
+
+    def rename(rows, fields):
+        for row in rows:
+            row["detection"] = row.pop("detection_rate")
+        return [("detection" if f == "detection_rate" else f) for f in fields]
+
+    edit_rows(folder, rename)
+    assert left_out(spec, out, folder, whole) == (
+        f"{RESULTS} has no column detection_rate (its header was edited or cut?)"
+    )
+
+
+def test_another_runs_rows_pasted_in_are_a_damaged_run_not_counted_twice(finished):
+    spec, out, folder, whole = finished
+    other = read_results(out / "runs" / whole / RESULTS)
+
+    def paste(rows, fields):
+        rows += [
+            {k: ("" if v is None else str(v).lower() if isinstance(v, bool) else v) for k, v in r.items()}
+            for r in other
+        ]
+
+    edit_rows(folder, paste)
+    n = len(read_results(folder / RESULTS)) - len(other) + 1
+    assert left_out(spec, out, folder, whole) == (
+        f"{RESULTS} row {n}, column run_id: {whole!r}, not this run's {folder.name!r} (another run's rows pasted in)"
+    )
+    with pytest.raises(DamagedFileError, match=r"column run_id"):
+        read_results(folder / RESULTS, run_id=folder.name)
