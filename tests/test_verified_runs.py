@@ -218,6 +218,28 @@ def test_a_cut_experiment_json_is_reported_and_rewritten_not_a_reason_to_stop(fi
     assert json.loads(info.read_text())["pending"] == []  # rewritten whole
 
 
+@pytest.mark.parametrize(
+    ("edit", "problem"),
+    [
+        (lambda info: '"hello"', "holds a JSON string, not an experiment summary object"),
+        (lambda info: json.dumps({**info, "runs": 7, "failed": "x"}), "its 'runs' is 7, not a list of strings"),
+        (lambda info: json.dumps({**info, "failed": "x"}), "its 'failed' is \"x\", not an object of strings"),
+    ],
+)
+def test_an_experiment_json_of_the_wrong_shape_is_reported_and_replaced(finished, tmp_path, edit, problem):
+    from sb3_mprs.experiments.report import write_report
+
+    spec, out, by_run = finished
+    info = out / spec.name / "experiment.json"
+    info.write_text(edit(json.loads(info.read_text())))  # parses, but is no summary (a hand edit)
+    with pytest.warns(DamagedRunWarning) as record:
+        rows = collect(spec, out)
+        path = write_report(spec, out, tmp_path / "rep", trajectories=False)
+    assert damaged_lines(record) == [f"{info}: {problem}; it is rewritten from the run folders by the next reproduce"]
+    assert len(rows) == sum(len(r) for r in by_run.values()) and "Scanline" in path.read_text()
+    assert json.loads(info.read_text())["failed"] == {}  # rewritten whole
+
+
 def test_a_report_of_a_cut_experiment_json_is_still_built(finished, tmp_path):
     from sb3_mprs.experiments.report import write_report
 

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import warnings
@@ -148,12 +149,41 @@ def experiment_notes(info: Path) -> dict[str, Any]:
         )
     if not info.is_file():
         return {}
+    todo = "it is rewritten from the run folders by the next reproduce"
     try:
-        data = read_json(info, todo="it is rewritten from the run folders by the next reproduce")
+        data = read_json(info, todo=todo)
+        problem = _summary_problem(data)
+        if problem is not None:
+            raise DamagedFileError(info, problem, todo)
     except DamagedFileError as err:
         warnings.warn(str(err), DamagedRunWarning, stacklevel=2)
         return {}
-    return data if isinstance(data, dict) else {}
+    return data
+
+
+SUMMARY_TYPES: dict[str, tuple[type, type | None]] = {
+    "spec": (dict, None),
+    "runs": (list, str),
+    "skipped": (dict, str),
+    "failed": (dict, str),
+    "pending": (list, str),
+}
+"""What :func:`write_experiment` writes under each key of ``experiment.json`` (a container, and the type of its
+items or values): an experiment summary is read back only when each key present holds that."""
+
+
+def _summary_problem(data: Any) -> str | None:
+    """What in parsed ``experiment.json`` is not a summary of :func:`write_experiment`, or ``None``."""
+    if not isinstance(data, dict):
+        kind = "null" if data is None else {str: "string", bool: "boolean"}.get(type(data), type(data).__name__)
+        return f"holds a JSON {kind}, not an experiment summary object"
+    for key, (container, item) in SUMMARY_TYPES.items():
+        value = data.get(key, container())
+        items = value.values() if isinstance(value, dict) else value
+        if not isinstance(value, container) or (item is not None and not all(isinstance(v, item) for v in items)):
+            what = "an object" if container is dict else "a list"
+            return f"its {key!r} is {json.dumps(value)[:60]}, not {what}" + (" of strings" if item else "")
+    return None
 
 
 def read_experiment(spec: ExperimentSpec, out_dir: str | os.PathLike) -> list[dict[str, Any]]:
