@@ -317,6 +317,27 @@ def test_a_folder_holding_another_runs_files_is_damaged(finished):
     assert {r["run_id"] for r in rows} == {first}  # never the first run's rows twice
 
 
+def test_a_run_folder_that_links_to_another_run_is_named_itself(finished):
+    spec, out, by_run = finished
+    first, second = list(by_run)
+    shutil.rmtree(out / "runs" / second)
+    (out / "runs" / second).symlink_to(first)  # a copy made with links, or a hand "fix" of a missing run
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("default")
+        rows = collect(spec, out)
+    (line,) = damaged_lines(record)
+    assert line.startswith(
+        f"damaged run {out.resolve() / 'runs' / second}: done.json is of run {first!r}, not of this folder (a link "
+        f"to {first}); not taken as finished (reproduce redoes it, keeping this folder as {second}{DAMAGED_SUFFIX}"
+    )
+    assert {r["run_id"] for r in rows} == {first}
+    with pytest.warns(DamagedRunWarning, match=f"damaged run {out.resolve() / 'runs' / second}: "):
+        result = run_experiment(spec, out, workers=0, progress=False)
+    (aside,) = (out / "runs").glob(f"{second}{DAMAGED_SUFFIX}*")
+    assert aside.is_symlink() and not (out / "runs" / first).is_symlink()  # the link is set aside, not its target
+    assert result.executed == [second] and damage(out / "runs" / first) is None
+
+
 def test_a_marker_with_a_mistyped_count_is_damage_not_a_crash(finished):
     spec, out, by_run = finished
     first = next(iter(by_run))

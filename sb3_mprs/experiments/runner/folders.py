@@ -178,7 +178,8 @@ def damage(directory: str | os.PathLike) -> str | None:
         return f"{MARKER} is not a JSON object"
     recorded_id = recorded.get("run_id")
     if recorded_id is not None and recorded_id != directory.name:
-        return f"{MARKER} is of run {recorded_id!r}, not of this folder (a copy of another run's files)"
+        how = f"a link to {directory.readlink()}" if directory.is_symlink() else "a copy of another run's files"
+        return f"{MARKER} is of run {recorded_id!r}, not of this folder ({how})"
     n_rows = recorded.get("n_rows")
     if "n_rows" in recorded and (not isinstance(n_rows, int) or isinstance(n_rows, bool) or n_rows < 0):
         return f"{MARKER} records n_rows={n_rows!r}, not a row count"
@@ -212,8 +213,10 @@ def damage(directory: str | os.PathLike) -> str | None:
 
 def damaged_line(directory: str | os.PathLike, problem: str) -> str:
     """The one line that reports a damaged run folder (see :class:`DamagedRunWarning`), its path absolute (one
-    text for one folder, however it was reached)."""
-    directory = Path(directory).resolve()
+    text for one folder, however it was reached); a folder that is a link is named, not the folder it points to
+    (that one is another run's, and whole)."""
+    directory = Path(directory)
+    directory = directory.parent.resolve() / directory.name
     return (
         f"damaged run {directory}: {problem}; not taken as finished (reproduce redoes it, keeping this folder "
         f"as {directory.name}{DAMAGED_SUFFIX}<time>; with --keep-damaged it is left as it is)"
