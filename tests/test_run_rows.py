@@ -149,3 +149,28 @@ def test_another_runs_rows_pasted_in_are_a_damaged_run_not_counted_twice(finishe
     )
     with pytest.raises(DamagedFileError, match=r"column run_id"):
         read_results(folder / RESULTS, run_id=folder.name)
+
+
+@pytest.mark.parametrize("where", ["typo", "train"])
+def test_report_only_on_a_folder_without_runs_is_a_usage_error_that_writes_nothing(tmp_path, capsys, where):
+    from sb3_mprs.cli import main
+
+    out, rep = tmp_path / "out", tmp_path / "rep"
+    argv = ["reproduce", "table3", "--methods", "scanline", "--seeds", "0", "--budget", "2048", "--eval-every"]
+    argv += ["1024", "--eval-episodes", "2", "--env", "grid_size=6", "--workers", "0", "--no-progress"]
+    argv += ["--report-dir", str(rep)]
+    assert main([*argv, "--out-dir", str(out)]) == 0  # one heuristic run, and its report
+    report = (rep / "table3.md").read_bytes()
+    assert b"| Scanline | " in report
+    capsys.readouterr()
+    elsewhere = tmp_path / "nope"  # a mistyped --out-dir, or a train --out-dir (a run's files, no runs/)
+    if where == "train":
+        elsewhere.mkdir()
+        shutil.copy(next(out.glob(f"runs/*/{RESULTS}")), elsewhere / RESULTS)
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    assert main([*argv, "--out-dir", str(elsewhere), "--report-only"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"sb3-mprs: error: --out-dir {str(elsewhere)!r} holds no runs of table3 (none of its 1 run")
+    assert len(err.splitlines()) == 1 and "nothing was written" in err
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before  # no folder made, nothing written
+    assert (rep / "table3.md").read_bytes() == report  # the last report is left as it was

@@ -161,9 +161,15 @@ def render(args: Render, argv: Sequence[str]) -> int:
 def reproduce(args: Reproduce, argv: Sequence[str]) -> int:
     """``sb3-mprs reproduce``: the runs of an experiment (resumable), then its report."""
     from sb3_mprs.experiments.report import write_report
-    from sb3_mprs.experiments.runner import collect, run_experiment
+    from sb3_mprs.experiments.runner import collect, has_runs, run_experiment
 
     spec = args.experiment_spec()
+    if args.report_only and not has_runs(spec, args.out_dir):  # a typo, or another command's folder
+        raise UsageError(
+            f"--out-dir {str(args.out_dir)!r} holds no runs of {spec.name} (none of its {len(spec.runs())} run "
+            f"folders, finished or not, is in {args.out_dir / 'runs'}): --report-only reports the runs a reproduce "
+            f"made there; give that --out-dir (nothing was written)"
+        )
     if args.report_only:
         rows = collect(spec, args.out_dir, keep_damaged=args.keep_damaged)
         print(f"{spec.name}: {len(rows)} row(s) from the finished runs in {args.out_dir / spec.name / 'results.csv'}")

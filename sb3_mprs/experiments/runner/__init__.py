@@ -108,7 +108,7 @@ from sb3_mprs.experiments.runner.folders import (
 )
 from sb3_mprs.experiments.runner.grid import BACKENDS, ExperimentError, ExperimentResult, run_experiment
 from sb3_mprs.experiments.runner.ray_backend import RAY_HINT, RAY_MAX_RETRIES
-from sb3_mprs.experiments.runner.resume import collect, read_experiment
+from sb3_mprs.experiments.runner.resume import collect, has_runs, read_experiment
 from sb3_mprs.experiments.runner.run import EXECUTED, FINISHED, claim_and_run, execute, run_one
 
 __all__ = [
@@ -135,6 +135,7 @@ __all__ = [
     "damage",
     "execute",
     "finished_rows",
+    "has_runs",
     "is_finished",
     "load_rows",
     "lock_path",

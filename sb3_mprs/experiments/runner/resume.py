@@ -14,7 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from sb3_mprs.experiments import methods
+from sb3_mprs.experiments.lock import LOCK_SUFFIX
 from sb3_mprs.experiments.runner.folders import (
+    PARTIAL_SUFFIX,
     RESULT_FIELDS,
     RESULTS,
     DamagedRunWarning,
@@ -184,6 +186,15 @@ def _summary_problem(data: Any) -> str | None:
             what = "an object" if container is dict else "a list"
             return f"its {key!r} is {json.dumps(value)[:60]}, not {what}" + (" of strings" if item else "")
     return None
+
+
+def has_runs(spec: ExperimentSpec, out_dir: str | os.PathLike) -> bool:
+    """Whether ``out_dir/runs/`` holds any run of ``spec``, finished or not (its folder, its ``.partial`` folder or
+    its lock): ``False`` for a mistyped ``--out-dir`` or another command's, where ``reproduce --report-only`` would
+    write an empty report over the last one."""
+    runs = Path(out_dir) / "runs"
+    names = [run.run_id + suffix for run in spec.runs() for suffix in ("", PARTIAL_SUFFIX, LOCK_SUFFIX)]
+    return runs.is_dir() and any(os.path.lexists(runs / name) for name in names)
 
 
 def read_experiment(spec: ExperimentSpec, out_dir: str | os.PathLike) -> list[dict[str, Any]]:
