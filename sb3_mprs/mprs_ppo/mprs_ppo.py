@@ -15,12 +15,12 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
 from sb3_mprs._validation import check_bool
-from sb3_mprs.envs.config import SCENARIOS, SearchConfig
-from sb3_mprs.envs.kinematics import N_ACTIONS
-from sb3_mprs.envs.state import LocalLayout, StateLayout
+from sb3_mprs.envs.config import SCENARIOS
+from sb3_mprs.envs.state import StateLayout
 from sb3_mprs.mprs_ppo import arguments, saving
 from sb3_mprs.mprs_ppo import warm_start as warm
 from sb3_mprs.mprs_ppo.defaults import LEGACY, learner_defaults
+from sb3_mprs.mprs_ppo.layout import layout_kwargs
 from sb3_mprs.policies import CentralisedCriticPolicy, PopArtValueHead
 from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState, PotentialCache, unnormalized
 from sb3_mprs.shaping.config import ShapingConfig, resolve_preset
@@ -146,7 +146,7 @@ class MPRSPPO(PPO):
             policy_kwargs.setdefault("feature_norm", self.feature_norm)
             policy_kwargs.setdefault("action_prior", self.action_prior)
             if features_extractor != "flatten" or self.action_prior:
-                _layout_kwargs(policy_kwargs, extractor, features_extractor, self.action_prior, config)
+                layout_kwargs(policy_kwargs, extractor, features_extractor, self.action_prior, config)
         else:
             for name, value, default in (
                 ("value_norm", value_norm, False),
@@ -459,38 +459,3 @@ class MPRSPPO(PPO):
         for name, w in zip(self.fusion_state.fields, self.fusion_state.weights, strict=True):
             weights[name] = float(w)
         return weights
-
-
-def _layout_kwargs(
-    policy_kwargs: dict[str, Any],
-    extractor: type,
-    name: str,
-    action_prior: float,
-    config: SearchConfig | None,
-) -> None:
-    """Fill the policy's extractor layout (maps, UAV cell, prior block) from the env's ``SearchConfig``.
-
-    Keys the user set in ``policy_kwargs`` win; without a ``SearchConfig`` (a foreign env, or a model being
-    loaded) nothing is filled and the policy's own checks name what is missing.
-    """
-    policy_kwargs.setdefault("features_extractor_class", extractor)
-    kwargs = dict(policy_kwargs.get("features_extractor_kwargs") or {})
-    if config is not None:
-        layout = LocalLayout.from_config(config)
-        blocks = layout.blocks
-        if name == "map":
-            maps = blocks["beliefs"] if layout.kind == "paper" else blocks["coverage"]
-            kwargs.setdefault("map_block", (maps.start, maps.stop))
-            kwargs.setdefault("grid_size", config.grid_size)
-            kwargs.setdefault("position", (blocks["position"].start, blocks["position"].start + 1))
-        if action_prior:
-            if "lookahead" not in blocks:
-                raise ValueError(
-                    f"action_prior={action_prior!r} reads the lookahead block of the rich local observation; this "
-                    f"env has local_obs={config.local_obs!r} (no lookahead). Use action_prior=0 or local_obs='rich'"
-                )
-            # the lookahead's second row: each action's distance-weighted coverage mass around the cell it
-            # leads to (the better one-step rule of the two rows: docs/mprs_ppo.md has the measurement)
-            start = blocks["lookahead"].start + N_ACTIONS
-            policy_kwargs.setdefault("prior_block", (start, start + N_ACTIONS))
-    policy_kwargs["features_extractor_kwargs"] = kwargs
