@@ -302,3 +302,51 @@ def test_a_folder_where_reproduce_writes_its_summary_is_a_usage_error_before_any
     from sb3_mprs.experiments.runner import resume
 
     assert EXPERIMENT_FILES == resume.EXPERIMENT_FILES  # the runner's names
+
+
+def _with_policy_weights(model: MPRSPPO, state: dict, path: Path) -> Path:
+    """A copy of ``model``'s zip at ``path`` whose policy.pth holds ``state`` (the sweep's E04)."""
+    import io
+    import zipfile
+
+    import torch
+
+    model.save(path.with_name("good.zip"))
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    with zipfile.ZipFile(path.with_name("good.zip")) as good, zipfile.ZipFile(path, "w") as forged:
+        for name in good.namelist():
+            forged.writestr(name, buffer.getvalue() if name == "policy.pth" else good.read(name))
+    return path
+
+
+def test_a_model_whose_weights_do_not_fit_its_policy_is_not_loaded(model, tmp_path, recwarn):
+    import torch
+
+    from sb3_mprs.mprs_ppo.saving import ModelWeightsError
+
+    forged = _with_policy_weights(model, {"x": torch.zeros(3)}, tmp_path / "m.zip")
+    # SB3 retried without exact_match after a warning, and the model flew on its untrained weights
+    with pytest.raises(
+        ModelWeightsError, match=r"m.zip's weights do not fit its policy \(missing: policy\..*unexpected: policy\.x\)"
+    ):
+        MPRSPPO.load(forged)
+    state = dict(model.policy.state_dict())
+    key = next(iter(state))
+    other = _with_policy_weights(model, {**state, key: torch.zeros(1, 1)}, tmp_path / "shape.zip")
+    with pytest.raises(ValueError, match=rf"of another shape: policy\.{key} \[1, 1\]"):
+        MPRSPPO.load(other)
+    assert not [w for w in recwarn if "exact_match" in str(w.message)]
+    MPRSPPO.load(tmp_path / "good.zip")  # a model's own weights load as before
+
+
+def test_evaluating_a_model_whose_weights_do_not_fit_is_a_usage_error(model, tmp_path, capsys):
+    import torch
+
+    from sb3_mprs.cli import main
+
+    forged = _with_policy_weights(model, {"x": torch.zeros(3)}, tmp_path / "m" / "model.zip")
+    assert main(["evaluate", str(forged), "--scenario", "2v3", "--env", "grid_size=6", "--episodes", "1"]) == 2
+    out, err = capsys.readouterr()
+    assert err.startswith("sb3-mprs: error: ") and len(err.splitlines()) == 1 and out == ""
+    assert "model.zip's weights do not fit its policy (missing: " in err and "unexpected: policy.x" in err

@@ -473,7 +473,7 @@ def load_model(path: str | Path, config: SearchConfig | None = None, world: str 
     truncated or foreign zip, a model of another algorithm (a plain SB3 ``PPO``) or policy, or (given
     ``config``) a model of another world, is a
     :class:`~sb3_mprs.experiments.model_file.ModelFileError` that says what it holds and what to do, and so is
-    a file that passes the checks but that Stable-Baselines3 cannot load.
+    a file that passes the checks but that Stable-Baselines3 cannot load, or whose weights do not fit its policy.
 
     :param path: the model zip
     :param config: the world it is to fly in (``None``: its spaces are not compared)
@@ -482,10 +482,13 @@ def load_model(path: str | Path, config: SearchConfig | None = None, world: str 
     """
     from sb3_mprs.experiments.model_file import ModelFileError, check_model
     from sb3_mprs.mprs_ppo import MPRSPPO
+    from sb3_mprs.mprs_ppo.saving import ModelWeightsError
 
     check_model(path, config, world)
     try:
         return MPRSPPO.load(path, device="cpu")
+    except ModelWeightsError as err:
+        raise ModelFileError(f"{err} (or retrain it: sb3-mprs train)") from err
     except Exception as err:  # noqa: BLE001 - anything SB3 / torch / pickle raise on a bad file
         raise ModelFileError(
             f"{path} could not be loaded as an MPRSPPO model ({type(err).__name__}: {err}); give a "

@@ -439,17 +439,40 @@ class MPRSPPO(PPO):
         as an MPRSPPO without a word) is refused before anything in it is unpickled.
 
         :raises ValueError: the zip was saved by another algorithm, naming the file, what it holds and what to do
+        :raises ~sb3_mprs.mprs_ppo.saving.ModelWeightsError: its weights do not fit its policy (missing, unexpected
+            or of another shape: SB3 would load what fits after a warning, the rest untrained)
         """
         saving.check_saved_by_mprs_ppo(path)
-        return super().load(
-            path,
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )
+        token = saving.STRICT_WEIGHTS.set(True)
+        try:
+            return super().load(
+                path,
+                env=env,
+                device=device,
+                custom_objects=custom_objects,
+                print_system_info=print_system_info,
+                force_reset=force_reset,
+                **kwargs,
+            )
+        except saving.WeightsMismatch as err:
+            name = path if isinstance(path, (str, pathlib.Path)) else f"the {type(path).__name__} given"
+            raise saving.ModelWeightsError(
+                f"{name}'s weights do not fit its policy ({err}): its policy.pth was saved from another network or "
+                f"edited; give a model.zip that MPRSPPO.save wrote"
+            ) from None
+        finally:
+            saving.STRICT_WEIGHTS.reset(token)
+
+    def set_parameters(
+        self, load_path_or_dict: Any, exact_match: bool = True, device: th.device | str = "auto"
+    ) -> None:
+        """SB3's ``set_parameters``; inside ``MPRSPPO.load``, strict whatever ``exact_match`` (no untrained policy
+        loaded from a ``policy.pth`` that does not fit)."""
+        if saving.STRICT_WEIGHTS.get() and isinstance(load_path_or_dict, dict):
+            mismatch = saving.weights_mismatch(self, load_path_or_dict)
+            if mismatch is not None:
+                raise saving.WeightsMismatch(mismatch)
+        super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
 
     def fusion_weights(self) -> dict[str, float]:
         """Current fusion weights by potential name: the fused ones, and the three search fields (0 if not fused)

@@ -8,8 +8,12 @@
   another algorithm saved (a plain ``PPO`` trained on the same world loads without an error, and would fly
   as an MPRSPPO).  An MPRSPPO zip is told by what only MPRSPPO saves, :data:`MPRSPPO_KEYS`, read from the
   JSON of the zip's ``data`` entry without unpickling anything.
+- :func:`weights_mismatch`: ``MPRSPPO.load`` loads the weights strictly (:data:`STRICT_WEIGHTS`): a
+  ``policy.pth`` whose tensors do not fit the policy is a :class:`ModelWeightsError` naming what is missing,
+  unexpected or of another shape.  SB3's own load retries such a file without ``exact_match`` (a patch for
+  zips of SB3 < 1.7) after a warning, and the model flies on its initial, untrained weights.
 
-No torch import; Stable-Baselines3's ``json_to_data`` only to name the policy class of a refused zip.
+No torch import at module level; Stable-Baselines3's ``json_to_data`` only to name the policy class of a refused zip.
 """
 
 from __future__ import annotations
@@ -19,7 +23,8 @@ import json
 import pathlib
 import warnings
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from contextvars import ContextVar
 from typing import Any
 
 from sb3_mprs._files import atomic_write
@@ -174,3 +179,61 @@ def check_saved_by_mprs_ppo(path: PathOrFile) -> None:
         f"{name} was not saved by MPRSPPO: it is {what}; MPRSPPO.load expects a zip that MPRSPPO.save wrote. "
         f"Load it with the class that saved it (e.g. stable_baselines3.PPO.load), or train an MPRSPPO model"
     )
+
+
+STRICT_WEIGHTS: ContextVar[bool] = ContextVar("sb3_mprs_strict_weights", default=False)
+"""Set by ``MPRSPPO.load`` while SB3 loads a zip: ``MPRSPPO.set_parameters`` then checks that the weights fit
+(:func:`weights_mismatch`) whatever ``exact_match`` it is given; a direct call keeps SB3's semantics."""
+
+
+class ModelWeightsError(ValueError):
+    """A model zip whose saved weights (``policy.pth``) do not fit its policy."""
+
+
+class WeightsMismatch(Exception):  # noqa: N818 - internal: carries the text out of SB3's load
+    """Raised inside SB3's ``load``: neither a ``RuntimeError`` nor a ``ValueError``, which that load catches
+    to retry leniently; ``MPRSPPO.load`` turns it into a :class:`ModelWeightsError`."""
+
+
+def _listed(names: list[str], limit: int = 4) -> str:
+    shown = ", ".join(names[:limit])
+    return shown + (f" and {len(names) - limit} more" if len(names) > limit else "") if names else "none"
+
+
+def weights_mismatch(model: Any, params: Mapping[str, Any]) -> str | None:
+    """How the saved ``params`` (SB3's ``{"policy": state_dict, "policy.optimizer": ...}``) do not fit ``model``.
+
+    :param model: the SB3 model being loaded
+    :param params: the state dicts read from its zip
+    :return: ``"missing: ..., unexpected: ..."`` (and tensors of another shape), or ``None`` when they fit
+    """
+    import torch
+
+    needed = list(model._get_torch_save_params()[0])
+    missing = [f"{name} (all of it)" for name in needed if name not in params]
+    unexpected: list[str] = []
+    shapes: list[str] = []
+    for name, state in params.items():
+        attr: Any = model
+        try:
+            for part in name.split("."):
+                attr = getattr(attr, part)
+        except AttributeError:
+            unexpected.append(f"{name} (all of it)")
+            continue
+        if not isinstance(attr, torch.nn.Module):
+            continue  # an optimizer: SB3 cannot tell its keys either, and loads it as it is
+        if not isinstance(state, Mapping):
+            unexpected.append(f"{name} ({type(state).__name__}, not a state dict)")
+            continue
+        own = attr.state_dict()
+        missing += [f"{name}.{key}" for key in own if key not in state]
+        unexpected += [f"{name}.{key}" for key in state if key not in own]
+        for key, value in state.items():
+            have, want = tuple(getattr(value, "shape", ())), tuple(own[key].shape) if key in own else None
+            if want is not None and have != want:
+                shapes.append(f"{name}.{key} {list(have)} for {list(want)}")
+    if not (missing or unexpected or shapes):
+        return None
+    text = f"missing: {_listed(missing)}, unexpected: {_listed(unexpected)}"
+    return text + (f", of another shape: {_listed(shapes)}" if shapes else "")
