@@ -15,6 +15,11 @@ from typing import Any
 
 import numpy as np
 
+SEED_MAX = 2**31 - 1
+"""The largest seed the package takes, for training and evaluation alike (``sb3-mprs --seed``, ``RunSpec.seed``,
+:func:`sb3_mprs.evaluate`).  Episodes seeded ``seed .. seed + n - 1`` with ``n <= SEED_MAX`` stay within
+NumPy's ``2**32 - 1``; ``check_int(name, seed, 0, SEED_MAX)`` is the check."""
+
 
 def interval(low: float | None, high: float | None, low_open: bool = False, high_open: bool = False) -> str:
     """The range ``[low, high]`` as text (``None`` = unbounded), e.g. ``"[1, inf)"`` or ``"(0.0, 1.0)"``."""

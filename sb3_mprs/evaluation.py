@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from sb3_mprs._validation import check_bool, check_int
+from sb3_mprs._validation import SEED_MAX, check_bool, check_int
 from sb3_mprs.envs.config import SearchConfig, make_config
 from sb3_mprs.envs.uav_search import UAVSearchEnv
 from sb3_mprs.rollout import PolicyLike, as_policy, objective, run_episode
@@ -119,15 +119,16 @@ def evaluate(
         ``local_obs_batch (N, L) -> actions (N,)``
     :param scenario_or_config: a scenario name or a :class:`SearchConfig`
     :param n_episodes: episodes, seeded ``seed .. seed + n_episodes - 1``
-    :param seed: first episode seed
+    :param seed: first episode seed, in ``[0, 2147483647]`` (train's bound)
     :param deterministic: greedy actions (passed to ``predict``)
     :param overrides: :class:`SearchConfig` fields to override
     :return: an :class:`EvaluationResult`
     :raises TypeError: a ``policy`` with neither ``predict`` nor a call, or arguments of the wrong type
-    :raises ValueError: ``n_episodes < 1``, ``seed < 0``, or actions of the wrong shape or range
+    :raises ValueError: ``n_episodes`` not in ``[1, 2147483647]``, ``seed`` not in ``[0, 2147483647]``, or actions
+        of the wrong shape or range
     """
-    check_int("n_episodes", n_episodes, 1)
-    check_int("seed", seed, 0)
+    check_int("n_episodes", n_episodes, 1, SEED_MAX)
+    check_int("seed", seed, 0, SEED_MAX)  # (seed + n_episodes - 1 < 2**32, NumPy's bound, follows)
     seed = int(seed)
     deterministic = check_bool("deterministic", deterministic)
     actor = as_policy(policy)

@@ -207,6 +207,15 @@ BAD = [
     (["reproduce", "table3", "--eval-episodes", "0"], 2, ["--eval-episodes must be", "got 0"]),
     (["reproduce", "table3", "--env", "grid_size=-3"], 2, ["--env grid_size must be", "got -3"]),
     (["render", "scanline", "--seed", "-1"], 2, ["--seed must be", "got -1"]),
+    # seeds past train's bound reached numpy ("Seed must be between 0 and 2**32 - 1", exit 1) or named
+    # trajectory's episode_seed (issue 28, sweep 3)
+    (
+        ["evaluate", "scanline", "--episodes", "2", "--seed", "4294967296"],
+        2,
+        ["--seed must be an int in [0, 2147483647], got 4294967296"],
+    ),
+    (["render", "scanline", "--seed", "2147483648"], 2, ["--seed must be an int in [0, 2147483647], got 2147483648"]),
+    (["evaluate", "scanline", "--episodes", "2147483648"], 2, ["--episodes must be an int in [1, 2147483647]"]),
     # output paths that are files, folders or cannot be created
     (["train", "--out-dir", "{root}/a_file"], 2, ["a_file", "is a file, not a folder"]),
     (["train", "--out-dir", "{root}/a_file/sub"], 2, ["a_file/sub", "cannot be created", "is a file"]),

@@ -314,3 +314,20 @@ def test_the_estimate_is_what_the_copies_hold():
     measured = (held(40) - held(8)) / 32
     estimate = estimate_nbytes(make_config("4v6"), 1)
     assert 0.8 < measured / estimate < 1.25, (measured, estimate)
+
+
+# ------------------------------------------------------------------------------ sweep 3 of issue 28
+def test_evaluate_takes_seeds_in_trains_range_and_names_seed():
+    from sb3_mprs import evaluate
+
+    def still(local):
+        return np.zeros(len(local), dtype=np.int64)
+
+    # numpy's "Seed must be between 0 and 2**32 - 1" came from the second episode, though seed said [0, inf)
+    for seed in (2**31, 2**40):
+        with pytest.raises(ValueError, match=rf"^seed must be an int in \[0, 2147483647\], got {seed}$"):
+            evaluate(still, "2v3", n_episodes=2, seed=seed, **WORLD)
+    with pytest.raises(ValueError, match=r"^n_episodes must be an int in \[1, 2147483647\]"):
+        evaluate(still, "2v3", n_episodes=2**31, **WORLD)
+    last = evaluate(still, "2v3", n_episodes=2, seed=2**31 - 1, **WORLD)  # its episodes run to 2**31
+    assert [row["seed"] for row in last.episodes] == [2**31 - 1, 2**31]

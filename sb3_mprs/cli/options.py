@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any, Literal, TypeVar
 
 from tyro.conf import Positional
 
-from sb3_mprs._validation import check_int
+from sb3_mprs._validation import SEED_MAX, check_int
 from sb3_mprs.cli.flags import as_flags
 from sb3_mprs.cli.inputs import check_no_folders, check_out_dir, check_out_file, check_policy
 from sb3_mprs.cli.overrides import OverrideOptions, heuristic_options, world_config
@@ -222,8 +222,8 @@ class Evaluate:
         check_policy(self.policy)
         heuristic_options(self.policy, self.heuristic)
         check_out_file("--out", self.out)
-        check_int("--episodes", self.episodes, 1)
-        check_int("--seed", self.seed, 0)
+        check_int("--episodes", self.episodes, 1, SEED_MAX)
+        check_int("--seed", self.seed, 0, SEED_MAX)
         config = world_config(self.scenario, self.env)
         check_int(f"--cooperative (UAVs of {self.scenario})", self.cooperative, 0, config.n_uavs, allow_none=True)
 
@@ -251,7 +251,7 @@ class Render:
     def __post_init__(self) -> None:
         check_policy(self.policy)
         heuristic_options(self.policy, self.heuristic)
-        check_int("--seed", self.seed, 0)
+        check_int("--seed", self.seed, 0, SEED_MAX)
         world_config(self.scenario, self.env)
         if self.gif is None and self.png is None:
             raise ValueError("render needs --gif or --png (both are None)")
@@ -399,7 +399,7 @@ class Bench:
     def __post_init__(self) -> None:
         check_int("--workers", self.workers, 1)
         check_int("--timesteps", self.timesteps, 1)
-        check_int("--episodes", self.episodes, 1)
+        check_int("--episodes", self.episodes, 1, SEED_MAX)
 
 
 SUBCOMMANDS: dict[str, type] = {

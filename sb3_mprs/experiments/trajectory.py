@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_mprs._validation import check_int
+from sb3_mprs._validation import SEED_MAX, check_int
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.experiments.storage import DamagedFileError, atomic_write_text, read_json
 from sb3_mprs.rollout import record_episode
@@ -57,7 +57,7 @@ def record(policy: Any, config: SearchConfig, episode_seed: int) -> dict[str, An
     """
     from sb3_mprs.envs.uav_search import UAVSearchEnv
 
-    check_int("episode_seed", episode_seed, 0, 2**31 - 1)
+    check_int("episode_seed", episode_seed, 0, SEED_MAX)
     env = UAVSearchEnv(config)
     try:
         episode = record_episode(env, policy, seed=episode_seed, deterministic=True)

@@ -22,7 +22,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from sb3_mprs._validation import check_choice, check_int
+from sb3_mprs._validation import SEED_MAX, check_choice, check_int
 from sb3_mprs.baselines.benchmarl_bridge.options import TASK_OPTIONS, check_reward_scale, check_task_overrides
 from sb3_mprs.envs.config import SCENARIOS, SearchConfig, make_config
 from sb3_mprs.experiments import methods as registry
@@ -66,8 +66,6 @@ def _is_legacy(name: str, value: Any) -> bool:
     return name in LEGACY_ALGO_VALUES and value == LEGACY_ALGO_VALUES[name]
 
 
-SEED_MAX = 2**31 - 1
-"""The largest seed (training or evaluation) a spec takes."""
 _RUN_OVERRIDES = (  # env_overrides: every kind; a kind that does not take one refuses it unless at its default
     "algo_overrides",
     "shaping_overrides",
