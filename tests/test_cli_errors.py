@@ -216,6 +216,12 @@ BAD = [
     ),
     (["render", "scanline", "--seed", "2147483648"], 2, ["--seed must be an int in [0, 2147483647], got 2147483648"]),
     (["evaluate", "scanline", "--episodes", "2147483648"], 2, ["--episodes must be an int in [1, 2147483647]"]),
+    # an empty path was Path('.'): train --out-dir '' trained into the current folder (issue 28, sweep 3)
+    (["train", "--out-dir", ""], 2, ["--out-dir is empty ('')", "give a folder path"]),
+    (["train", "--out-dir="], 2, ["--out-dir is empty ('')"]),
+    (["reproduce", "table3", "--report-dir", " "], 2, ["--report-dir is empty (' ')"]),
+    (["evaluate", "scanline", "--out", ""], 2, ["--out is empty ('')", "give a file path"]),
+    (["render", "scanline", "--gif", ""], 2, ["--gif is empty ('')"]),
     # output paths that are files, folders or cannot be created
     (["train", "--out-dir", "{root}/a_file"], 2, ["a_file", "is a file, not a folder"]),
     (["train", "--out-dir", "{root}/a_file/sub"], 2, ["a_file/sub", "cannot be created", "is a file"]),
@@ -494,3 +500,23 @@ def test_a_ctrl_c_while_the_interpreter_exits_is_one_line_and_130_or_nothing(tmp
         ], proc
     else:  # the process has ended with the command's status before the modules are freed
         assert (proc.returncode, proc.stderr) == (0, ""), proc
+
+
+def test_an_empty_out_dir_writes_nothing_where_one_stands(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    argv = [
+        "train",
+        "--method",
+        "none",
+        "--scenario",
+        "2v3",
+        "--env",
+        "grid_size=6",
+        "--budget",
+        "128",
+        "--out-dir",
+        "",
+    ]
+    code, out, err = run_cli(argv, capsys)
+    assert code == 2 and err.startswith("sb3-mprs: error: --out-dir is empty ('')") and len(err.splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []  # it trained into '.' (model.zip, results.csv, ... where one stood)

@@ -10,6 +10,7 @@ No torch or Stable-Baselines3 import: ``sb3-mprs --help`` and a usage error load
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import os
 import re
@@ -80,6 +81,33 @@ def repeated_option(argv: list[str]) -> str | None:
     return next((option for option in KEY_VALUE_OPTIONS if argv.count(option) > 1), None)
 
 
+def path_options() -> dict[str, str]:
+    """Every option of a subcommand that takes a path (``--out-dir``, ``--out``, ``--gif``...), and what it names:
+    ``"folder"`` or ``"file"``."""
+    return {
+        "--" + field.name.replace("_", "-"): "folder" if field.name.endswith("_dir") else "file"
+        for cls in SUBCOMMANDS.values()
+        for field in dataclasses.fields(cls)
+        if "Path" in str(field.type)
+    }
+
+
+def empty_path(argv: list[str]) -> str | None:
+    """The message for the first path option given an empty value (``--out-dir ''``, ``--out=``), or ``None``.
+
+    A path parses ``''`` as ``Path('.')``: ``--out-dir "$UNSET"`` would write into the current folder.
+    """
+    options = path_options()
+    for index, token in enumerate(argv):
+        option, equals, value = token.partition("=")
+        if option not in options:
+            continue
+        given = value if equals else (argv[index + 1] if index + 1 < len(argv) else None)
+        if given is not None and not given.strip():
+            return f"{option} is empty ({given!r}); give a {options[option]} path (an unset shell variable?)"
+    return None
+
+
 def parse_args(argv: list[str]) -> tuple[Any, int | None]:
     """Run tyro on ``argv``: ``(the options, None)``, or ``(None, exit status)`` after help or a usage error."""
     if any(a in ("-h", "--help") for a in argv):  # help: tyro prints it to stdout as it likes
@@ -88,13 +116,15 @@ def parse_args(argv: list[str]) -> tuple[Any, int | None]:
         except SystemExit as exit_:
             return None, exit_.code if isinstance(exit_.code, int) else (0 if exit_.code is None else 2)
     repeated = repeated_option(argv)
-    if repeated:
+    problem = (
+        f"{repeated} is given {argv.count(repeated)} times, and only the last would count; give every KEY=VALUE "
+        f"after one {repeated}"
+        if repeated
+        else empty_path(argv)
+    )
+    if problem:
         command = next((a for a in argv if a in SUBCOMMANDS), "")
-        print(
-            f"sb3-mprs: error: {repeated} is given {argv.count(repeated)} times, and only the last would count; "
-            f"give every KEY=VALUE after one {repeated} (see sb3-mprs {command} --help)".replace("  ", " "),
-            file=sys.stderr,
-        )
+        print(f"sb3-mprs: error: {problem} (see sb3-mprs {command} --help)".replace("  ", " "), file=sys.stderr)
         return None, 2
     captured = io.StringIO()
     try:
