@@ -151,6 +151,7 @@ class TeamEvalCallback(EvalCallback):
     def __init__(self, eval_env: gym.Env | VecEnv, *args: Any, **kwargs: Any) -> None:
         super().__init__(eval_env, *args, **kwargs)
         check_int("TeamEvalCallback.n_eval_episodes", self.n_eval_episodes, 1)
+        check_int("TeamEvalCallback.eval_freq", self.eval_freq, 1)  # SB3 takes 0 or -5, and never evaluates
 
     def _init_callback(self) -> None:
         super()._init_callback()

@@ -193,6 +193,15 @@ def test_team_eval_callback_refuses_an_eval_env_of_another_world_before_training
         TeamEvalCallback(make_vec_env("2v3", n_envs=1, seed=1, grid_size=6), n_eval_episodes=0)
 
 
+@pytest.mark.parametrize(("freq", "error"), [(0, ValueError), (-5, ValueError), (2.5, TypeError), (True, TypeError)])
+def test_team_eval_callback_refuses_an_eval_freq_that_never_evaluates(freq, error):
+    from sb3_mprs import TeamEvalCallback
+
+    # SB3 took eval_freq=0 or -5, and learn() ran to its end without one evaluation
+    with pytest.raises(error, match=rf"^TeamEvalCallback.eval_freq must be an int in \[1, inf\), got {freq}"):
+        TeamEvalCallback(make_vec_env("2v3", n_envs=1, seed=1, grid_size=6), eval_freq=freq)
+
+
 def test_a_foreign_env_with_too_many_copies_is_refused_before_any_is_made():
     with pytest.raises(ValueError, match=r"n_envs=10000000 copies of this env would hold about .*use at most \d+"):
         make_vec_env(NaNs, n_envs=10**7)
