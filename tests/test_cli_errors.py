@@ -222,6 +222,12 @@ BAD = [
     (["reproduce", "table3", "--report-dir", " "], 2, ["--report-dir is empty (' ')"]),
     (["evaluate", "scanline", "--out", ""], 2, ["--out is empty ('')", "give a file path"]),
     (["render", "scanline", "--gif", ""], 2, ["--gif is empty ('')"]),
+    # the PNG silently overwrote the GIF (issue 28, sweep 3)
+    (
+        ["render", "scanline", "--gif", "{root}/same.gif", "--png", "{root}/./same.gif"],
+        2,
+        ["--gif and --png are the same path", "same.gif"],
+    ),
     # output paths that are files, folders or cannot be created
     (["train", "--out-dir", "{root}/a_file"], 2, ["a_file", "is a file, not a folder"]),
     (["train", "--out-dir", "{root}/a_file/sub"], 2, ["a_file/sub", "cannot be created", "is a file"]),

@@ -257,6 +257,11 @@ class Render:
             raise ValueError("render needs --gif or --png (both are None)")
         check_out_file("--gif", self.gif)
         check_out_file("--png", self.png)
+        if self.gif is not None and self.png is not None and self.gif.resolve() == self.png.resolve():
+            raise ValueError(
+                f"--gif and --png are the same path ({str(self.gif)!r}): the still would overwrite the GIF; give two "
+                f"paths, or None for the one not wanted"
+            )
 
 
 @dataclass(frozen=True)
