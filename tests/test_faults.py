@@ -28,6 +28,15 @@ def test_saving_onto_a_folder_is_an_error_not_a_save_elsewhere(model, tmp_path):
     assert not (tmp_path / "model.zip_2").exists()
 
 
+def test_saving_to_an_empty_path_is_an_error_not_a_dotted_file(model, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ValueError, match=r"^cannot save the model to '': the path is empty"):
+        model.save("")  # wrote '..zip' into the current folder
+    with pytest.raises(IsADirectoryError, match=r"cannot save the model to '\.': it is a folder"):
+        model.save(Path(""))
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_loading_a_cut_zip_names_the_file(model, tmp_path):
     model.save(tmp_path / "m.zip")
     data = (tmp_path / "m.zip").read_bytes()

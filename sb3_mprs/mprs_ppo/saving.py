@@ -42,9 +42,14 @@ def zip_path(path: str | pathlib.Path) -> pathlib.Path:
     A target that is a folder is an error (SB3's ``open_path`` saves to ``<target>_2`` instead, with a warning,
     so a caller that then reads ``<target>`` finds no model, or an old one).
 
+    :raises ValueError: an empty path (``''``, which is ``'.'`` as a path: SB3 wrote ``..zip``)
     :raises IsADirectoryError: the target is a folder, naming it
     """
+    if isinstance(path, str) and not path.strip():
+        raise ValueError(f"cannot save the model to {path!r}: the path is empty; give a file path (model.zip)")
     target = pathlib.Path(path)
+    if target.name in ("", ".", ".."):  # '.', '/', '..': SB3 would write '..zip' or '...zip' inside it
+        raise IsADirectoryError(f"cannot save the model to {str(path)!r}: it is a folder; give a file path")
     if target.suffix == "":
         target = pathlib.Path(f"{target}.zip")
     if target.is_dir():
