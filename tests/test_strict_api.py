@@ -331,3 +331,17 @@ def test_evaluate_takes_seeds_in_trains_range_and_names_seed():
         evaluate(still, "2v3", n_episodes=2**31, **WORLD)
     last = evaluate(still, "2v3", n_episodes=2, seed=2**31 - 1, **WORLD)  # its episodes run to 2**31
     assert [row["seed"] for row in last.episodes] == [2**31 - 1, 2**31]
+
+
+@pytest.mark.parametrize("env", ["4v7", "not an env", ""])
+def test_mprsppo_names_the_scenarios_for_a_mistyped_one(env):
+    # gymnasium's NameNotFound / "Malformed environment ID" named no scenario
+    with pytest.raises(ValueError, match=rf"^env must be .* a scenario name in \['2v3', .*got {env!r}"):
+        MPRSPPO("MlpPolicy", env, shaping="none")
+
+
+def test_mprsppo_still_takes_a_registered_gymnasium_id():
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    model = MPRSPPO(ActorCriticPolicy, "CartPole-v1", shaping="none", n_steps=16, batch_size=16, device="cpu")
+    assert model.env.num_envs == 1

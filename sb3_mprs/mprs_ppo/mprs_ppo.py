@@ -121,6 +121,11 @@ class MPRSPPO(PPO):
             centralised_critic = True if preset_critic is None else preset_critic
         self.centralised_critic = check_bool("centralised_critic", centralised_critic)
         value_norm = check_bool("value_norm", value_norm)
+        if isinstance(env, str) and env not in SCENARIOS and env not in _gym_registry():
+            raise ValueError(
+                f"env must be an env, a VecEnv, a scenario name in {sorted(SCENARIOS)} or a registered gymnasium id, "
+                f"got {env!r}"
+            )
         if isinstance(env, str) and env in SCENARIOS:
             from sb3_mprs.vec_env import make_vec_env
 
@@ -482,3 +487,10 @@ class MPRSPPO(PPO):
         for name, w in zip(self.fusion_state.fields, self.fusion_state.weights, strict=True):
             weights[name] = float(w)
         return weights
+
+
+def _gym_registry() -> Any:
+    """gymnasium's registered env ids (SB3 makes an env of a string with ``gym.make``)."""
+    import gymnasium
+
+    return gymnasium.registry
