@@ -328,6 +328,25 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
             if update is not None:
                 update(observations)
 
+    def predict(
+        self,
+        observation: Any,
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict``, for the dict observation this policy reads (a list or an array is a ``TypeError``
+        naming the keys, where SB3 failed with a bare ``IndexError``)."""
+        if not isinstance(observation, dict):
+            keys = (
+                list(self.observation_space.spaces) if isinstance(self.observation_space, gymnasium.spaces.Dict) else []
+            )
+            raise TypeError(
+                f"observation must be a dict observation with keys {keys} (e.g. {{'local': ..., 'state': ...}}, as the "
+                f"env of sb3_mprs.make_vec_env gives), got {type(observation).__name__}"
+            )
+        return super().predict(observation, state, episode_start, deterministic)
+
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data.update(

@@ -345,3 +345,10 @@ def test_mprsppo_still_takes_a_registered_gymnasium_id():
 
     model = MPRSPPO(ActorCriticPolicy, "CartPole-v1", shaping="none", n_steps=16, batch_size=16, device="cpu")
     assert model.env.num_envs == 1
+
+
+@pytest.mark.parametrize("observation", [[0.0] * 62, np.zeros(62, dtype=np.float32)])
+def test_predict_on_a_flat_observation_says_a_dict_is_expected(observation):
+    # SB3 raised a bare IndexError ("only integers, slices ... are valid indices")
+    with pytest.raises(TypeError, match=r"^observation must be a dict observation with keys \['local', 'state'\]"):
+        tiny_model().predict(observation)
