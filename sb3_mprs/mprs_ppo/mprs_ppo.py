@@ -15,12 +15,12 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
 from sb3_mprs._validation import check_bool
-from sb3_mprs.envs.config import SCENARIOS, SearchConfig
-from sb3_mprs.envs.kinematics import N_ACTIONS
-from sb3_mprs.envs.state import LocalLayout, StateLayout
+from sb3_mprs.envs.config import SCENARIOS
+from sb3_mprs.envs.state import StateLayout
 from sb3_mprs.mprs_ppo import arguments, saving
 from sb3_mprs.mprs_ppo import warm_start as warm
 from sb3_mprs.mprs_ppo.defaults import LEGACY, learner_defaults
+from sb3_mprs.mprs_ppo.layout import layout_kwargs
 from sb3_mprs.policies import CentralisedCriticPolicy, PopArtValueHead
 from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState, PotentialCache, unnormalized
 from sb3_mprs.shaping.config import ShapingConfig, resolve_preset
@@ -121,6 +121,11 @@ class MPRSPPO(PPO):
             centralised_critic = True if preset_critic is None else preset_critic
         self.centralised_critic = check_bool("centralised_critic", centralised_critic)
         value_norm = check_bool("value_norm", value_norm)
+        if isinstance(env, str) and env not in SCENARIOS and env not in _gym_registry():
+            raise ValueError(
+                f"env must be an env, a VecEnv, a scenario name in {sorted(SCENARIOS)} or a registered gymnasium id, "
+                f"got {env!r}"
+            )
         if isinstance(env, str) and env in SCENARIOS:
             from sb3_mprs.vec_env import make_vec_env
 
@@ -146,7 +151,7 @@ class MPRSPPO(PPO):
             policy_kwargs.setdefault("feature_norm", self.feature_norm)
             policy_kwargs.setdefault("action_prior", self.action_prior)
             if features_extractor != "flatten" or self.action_prior:
-                _layout_kwargs(policy_kwargs, extractor, features_extractor, self.action_prior, config)
+                layout_kwargs(policy_kwargs, extractor, features_extractor, self.action_prior, config)
         else:
             for name, value, default in (
                 ("value_norm", value_norm, False),
@@ -439,17 +444,40 @@ class MPRSPPO(PPO):
         as an MPRSPPO without a word) is refused before anything in it is unpickled.
 
         :raises ValueError: the zip was saved by another algorithm, naming the file, what it holds and what to do
+        :raises ~sb3_mprs.mprs_ppo.saving.ModelWeightsError: its weights do not fit its policy (missing, unexpected
+            or of another shape: SB3 would load what fits after a warning, the rest untrained)
         """
         saving.check_saved_by_mprs_ppo(path)
-        return super().load(
-            path,
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )
+        token = saving.STRICT_WEIGHTS.set(True)
+        try:
+            return super().load(
+                path,
+                env=env,
+                device=device,
+                custom_objects=custom_objects,
+                print_system_info=print_system_info,
+                force_reset=force_reset,
+                **kwargs,
+            )
+        except saving.WeightsMismatch as err:
+            name = path if isinstance(path, (str, pathlib.Path)) else f"the {type(path).__name__} given"
+            raise saving.ModelWeightsError(
+                f"{name}'s weights do not fit its policy ({err}): its policy.pth was saved from another network or "
+                f"edited; give a model.zip that MPRSPPO.save wrote"
+            ) from None
+        finally:
+            saving.STRICT_WEIGHTS.reset(token)
+
+    def set_parameters(
+        self, load_path_or_dict: Any, exact_match: bool = True, device: th.device | str = "auto"
+    ) -> None:
+        """SB3's ``set_parameters``; inside ``MPRSPPO.load``, strict whatever ``exact_match`` (no untrained policy
+        loaded from a ``policy.pth`` that does not fit)."""
+        if saving.STRICT_WEIGHTS.get() and isinstance(load_path_or_dict, dict):
+            mismatch = saving.weights_mismatch(self, load_path_or_dict)
+            if mismatch is not None:
+                raise saving.WeightsMismatch(mismatch)
+        super().set_parameters(load_path_or_dict, exact_match=exact_match, device=device)
 
     def fusion_weights(self) -> dict[str, float]:
         """Current fusion weights by potential name: the fused ones, and the three search fields (0 if not fused)
@@ -461,36 +489,8 @@ class MPRSPPO(PPO):
         return weights
 
 
-def _layout_kwargs(
-    policy_kwargs: dict[str, Any],
-    extractor: type,
-    name: str,
-    action_prior: float,
-    config: SearchConfig | None,
-) -> None:
-    """Fill the policy's extractor layout (maps, UAV cell, prior block) from the env's ``SearchConfig``.
+def _gym_registry() -> Any:
+    """gymnasium's registered env ids (SB3 makes an env of a string with ``gym.make``)."""
+    import gymnasium
 
-    Keys the user set in ``policy_kwargs`` win; without a ``SearchConfig`` (a foreign env, or a model being
-    loaded) nothing is filled and the policy's own checks name what is missing.
-    """
-    policy_kwargs.setdefault("features_extractor_class", extractor)
-    kwargs = dict(policy_kwargs.get("features_extractor_kwargs") or {})
-    if config is not None:
-        layout = LocalLayout.from_config(config)
-        blocks = layout.blocks
-        if name == "map":
-            maps = blocks["beliefs"] if layout.kind == "paper" else blocks["coverage"]
-            kwargs.setdefault("map_block", (maps.start, maps.stop))
-            kwargs.setdefault("grid_size", config.grid_size)
-            kwargs.setdefault("position", (blocks["position"].start, blocks["position"].start + 1))
-        if action_prior:
-            if "lookahead" not in blocks:
-                raise ValueError(
-                    f"action_prior={action_prior!r} reads the lookahead block of the rich local observation; this "
-                    f"env has local_obs={config.local_obs!r} (no lookahead). Use action_prior=0 or local_obs='rich'"
-                )
-            # the lookahead's second row: each action's distance-weighted coverage mass around the cell it
-            # leads to (the better one-step rule of the two rows: docs/mprs_ppo.md has the measurement)
-            start = blocks["lookahead"].start + N_ACTIONS
-            policy_kwargs.setdefault("prior_block", (start, start + N_ACTIONS))
-    policy_kwargs["features_extractor_kwargs"] = kwargs
+    return gymnasium.registry
