@@ -87,7 +87,7 @@ def test_help_exits_0(argv, capsys):
             ["evaluate", "scanline", "--cooperative", "7"],
             ["--cooperative (UAVs of 4v6) must be None or an int in [0, 4], got 7"],
         ),
-        (["evaluate", "scanline", "--episodes", "0"], ["--episodes must be an int in [1, inf), got 0"]),
+        (["evaluate", "scanline", "--episodes", "0"], ["--episodes must be an int in [1, 2147483647], got 0"]),
         (["render", "scanline", "--gif", "None", "--png", "None"], ["--gif or --png"]),
         (["bench", "--workers", "0"], ["--workers must be an int in [1, inf), got 0"]),
         (["reproduce", "table3", "--workers", "-1"], ["--workers must be None or an int in [0, inf)"]),
