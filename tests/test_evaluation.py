@@ -63,13 +63,13 @@ def test_bootstrap_ci_brackets_the_mean_and_never_nan():
 
 
 def test_bad_arguments_rejected():
-    with pytest.raises(ValueError, match=r"n_episodes must be an int in \[1, inf\), got 0"):
+    with pytest.raises(ValueError, match=r"n_episodes must be an int in \[1, 2147483647\], got 0"):
         evaluate(always_straight, "2v3", n_episodes=0)
     with pytest.raises(TypeError, match="n_episodes"):
         evaluate(always_straight, "2v3", n_episodes=True)
     with pytest.raises(TypeError, match="n_episodes"):
         evaluate(always_straight, "2v3", n_episodes=2.0)
-    with pytest.raises(ValueError, match=r"seed must be an int in \[0, inf\), got -1"):
+    with pytest.raises(ValueError, match=r"seed must be an int in \[0, 2147483647\], got -1"):
         evaluate(always_straight, "2v3", n_episodes=1, seed=-1)
     with pytest.raises(TypeError, match="deterministic must be a bool"):
         evaluate(always_straight, "2v3", n_episodes=1, deterministic="yes")

@@ -723,12 +723,18 @@ def test_report_lists_unfinished_runs_and_only_current_skips(monkeypatch, tmp_pa
     run_experiment(with_qmix, tmp_path, workers=0, progress=False)
     text = report_mod.write_report(with_qmix, tmp_path, tmp_path / "r", trajectories=False).read_text()
     assert "- skipped: qmix: BenchMARL is not installed" in text and "not finished yet" not in text
-    (qmix,) = [r for r in with_qmix.runs() if r.method == "qmix"]
-    marker = runner_mod.run_dir(tmp_path, qmix) / runner_mod.MARKER
-    marker.parent.mkdir(parents=True)
-    marker.write_text("{}")  # as if a later session had run it
-    rows = runner_mod.read_experiment(tiny(methods=("scanline",), seeds=1), tmp_path)
-    text = report_mod.write_report(with_qmix, tmp_path, tmp_path / "r", rows=rows, trajectories=False).read_text()
+    # a later session, with BenchMARL, runs it (a stand-in trainer: a finished run's files must verify)
+    from sb3_mprs.baselines import RandomPolicy
+
+    def fake_train(algorithm, config, agent_steps, seed, save_dir, **kwargs):
+        policy = RandomPolicy(config, seed=seed)
+        kwargs["on_eval"](policy, 0)
+        return policy
+
+    monkeypatch.setattr(benchmarl_bridge, "benchmarl_available", lambda: True)
+    monkeypatch.setattr(benchmarl_bridge, "train_benchmarl", fake_train)
+    run_experiment(with_qmix, tmp_path, workers=0, progress=False)
+    text = report_mod.write_report(with_qmix, tmp_path, tmp_path / "r", trajectories=False).read_text()
     assert "skipped" not in text
 
 
