@@ -15,6 +15,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+from test_verified_runs import TINY  # the same two heuristic runs on a tiny world
 
 from sb3_mprs.experiments import experiment
 from sb3_mprs.experiments.runner import (
@@ -30,18 +31,6 @@ from sb3_mprs.experiments.runner import (
     run_experiment,
 )
 from sb3_mprs.experiments.storage import DamagedFileError
-
-TINY = {
-    "methods": ("scanline",),
-    "seeds": 2,
-    "budget": 2048,
-    "eval_every": 1024,
-    "eval_episodes": 2,
-    "n_envs": 2,
-    "scenarios": ("2v3",),
-    "env_overrides": {"grid_size": 6},
-}
-"""Two heuristic runs on a tiny world (one row each): whole run folders without training."""
 
 
 @pytest.fixture(scope="module")
