@@ -1,11 +1,12 @@
-"""The ``sb3-mprs`` console script: a Ctrl-C (or SIGTERM) from the first instant to the last ends in one line and
-status 130.
+"""The ``sb3-mprs`` console script: a Ctrl-C (or SIGTERM, or SIGHUP: the terminal closed) from the first instant to
+the last ends in one line and status 130.
 
 ``import sb3_mprs.cli`` takes about a second (the package loads NumPy, SciPy and PettingZoo), and a signal
 during an import would print the interpreter's traceback.  This module, outside the package so that importing
 it imports nothing heavy, catches the interrupt of those imports and hands over to :func:`sb3_mprs.cli.main`,
-which handles it from then on (``sb3-mprs: interrupted ...``, status 130).  SIGTERM is treated as a Ctrl-C
-here and, from then on, by the command itself (which also stops the runs of its worker processes).
+which handles it from then on (``sb3-mprs: interrupted ...``, status 130).  SIGTERM and SIGHUP are treated as a
+Ctrl-C here and, from then on, by the command itself (which also stops the runs of its worker processes); a signal
+the process was started with ignored (``nohup`` ignores SIGHUP) stays ignored.
 
 After the command the interpreter shuts down: it joins its threads and runs its ``atexit`` callbacks, where a
 signal gets the one line and status 130 too (:func:`_late_interrupt`); then it would restore the signals'
@@ -22,11 +23,17 @@ import os
 import signal
 import sys
 from types import FrameType
+from typing import Any
 
 INTERRUPTED = 130
 """The exit status of an interrupted command (128 + SIGINT)."""
 LATE_LINE = "sb3-mprs: interrupted (while exiting: the command had finished)"
 """What a signal after the command, during the interpreter's shutdown, prints (with the status 130)."""
+
+TERMINATING: tuple[signal.Signals, ...] = tuple(
+    getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+"""The signals, besides SIGINT, that end a command as a Ctrl-C does (SIGHUP does not exist on Windows)."""
 
 _status: int | None = None
 """The command's exit status once it has returned (as the program's entry point): :func:`_exit_now` exits with it."""
@@ -58,22 +65,38 @@ def _exit_now() -> None:
 atexit.register(_exit_now)  # registered first, so run last (atexit is last in, first out)
 
 
+def handle_terminating(handler: Any) -> dict[signal.Signals, Any]:
+    """Install ``handler`` for each of :data:`TERMINATING` that the process does not ignore; return what it replaced."""
+    previous: dict[signal.Signals, Any] = {}
+    for sig in TERMINATING:
+        if signal.getsignal(sig) is not signal.SIG_IGN:  # ignored from the start (nohup): left ignored
+            previous[sig] = signal.signal(sig, handler)
+    return previous
+
+
+def restore(previous: dict[signal.Signals, Any]) -> None:
+    """Put back the handlers :func:`handle_terminating` replaced."""
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
+
+
 def main() -> int:
-    """Import the CLI with SIGINT and SIGTERM turned into ``KeyboardInterrupt``, then run it."""
+    """Import the CLI with SIGINT, SIGTERM and SIGHUP turned into ``KeyboardInterrupt``, then run it."""
     global _status
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    previous = handle_terminating(_interrupt)
     try:
         from sb3_mprs.cli import main as cli_main
     except KeyboardInterrupt:
         print("sb3-mprs: interrupted (while starting; nothing was written)", file=sys.stderr)
         return INTERRUPTED
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        restore(previous)
     try:
         code = cli_main()
         if getattr(sys.modules.get("__main__"), "main", None) is main:  # the console script (not a test calling it)
-            for sig in (signal.SIGINT, signal.SIGTERM):  # the command is over: what is left is the shutdown
-                signal.signal(sig, _late_interrupt)
+            if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+                signal.signal(signal.SIGINT, _late_interrupt)  # the command is over: what is left is the shutdown
+            handle_terminating(_late_interrupt)
             _status = code
     except KeyboardInterrupt:  # after the command's own handling, before the line above
         print(LATE_LINE, file=sys.stderr)

@@ -405,9 +405,44 @@ def test_a_ctrl_c_at_any_moment_is_one_line_and_130(tmp_path, delay):
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and "sb3-mprs: interrupted" in err, err
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize("delay", [0.3, 4.0])
+def test_a_hangup_at_any_moment_is_one_line_and_130(tmp_path, delay):
+    """SIGHUP (the terminal closed) ends the command as a Ctrl-C does, while it imports and after."""
+    argv = [SB3_MPRS, "train", "--method", "none", "--scenario", "2v3", "--budget", "100000", "--no-progress"]
+    proc = subprocess.Popen(argv + ["--out-dir", str(tmp_path / "run")], stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGHUP)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and "sb3-mprs: interrupted" in err, err
+
+
+def test_a_hangup_the_command_was_started_to_ignore_stays_ignored(tmp_path):
+    """Under ``nohup`` (SIGHUP ignored from the start) a hangup does not stop the command; a Ctrl-C still does."""
+    argv = [SB3_MPRS, "train", "--method", "none", "--scenario", "2v3", "--budget", "100000", "--no-progress"]
+
+    def ignore_hangups() -> None:
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+
+    proc = subprocess.Popen(
+        argv + ["--out-dir", str(tmp_path / "run")], stderr=subprocess.PIPE, text=True, preexec_fn=ignore_hangups
+    )
+    for delay in (0.3, 3.0):  # during the imports, then while it trains
+        time.sleep(delay)
+        proc.send_signal(signal.SIGHUP)
+    time.sleep(1.0)
+    assert proc.poll() is None, proc.communicate()[1]  # still training
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and err.strip().splitlines() == [
+        "sb3-mprs: interrupted (finished runs are kept; rerun to resume)"
+    ], err
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])
 def test_a_signal_to_reproduce_alone_stops_its_workers(tmp_path, sig):
-    """SIGTERM or SIGINT to the command's process only (not its group): its pool workers stop too, locks go."""
+    """SIGTERM, SIGINT or SIGHUP to the command's process only (not its group): its pool workers stop too, locks
+    go."""
     out = tmp_path / "out"
     argv = [SB3_MPRS, "reproduce", "table3", "--methods", "none", "--seeds", "0", "1", "--budget", "10000000"]
     argv += ["--eval-every", "5000000", "--eval-episodes", "1", "--n-envs", "1", "--workers", "2", "--no-progress"]

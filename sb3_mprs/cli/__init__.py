@@ -17,8 +17,8 @@ Errors are one line on stderr, ``sb3-mprs: error: <what is wrong and what to do>
 traceback: a usage error (an unknown method, scenario, experiment or override key, a value of the
 wrong type or out of range, an unreadable or mismatched model file, an ``--out-dir`` that is a file
 or not writable, another spec under ``train``'s ``--out-dir``) exits with status 2, a failure while
-running (a run that crashed, a file that could not be written) with 1, Ctrl-C (or SIGTERM) with 130.  ``--debug``
-anywhere on the line (or ``SB3_MPRS_DEBUG=1`` in the environment) prints the traceback too.
+running (a run that crashed, a file that could not be written) with 1, Ctrl-C (or SIGTERM, or SIGHUP) with
+130.  ``--debug`` anywhere on the line (or ``SB3_MPRS_DEBUG=1`` in the environment) prints the traceback too.
 
 Trust boundary: a model ``.zip`` is unpickled when it is loaded, which can run code; the command
 loads only the files named on its command line (and the run folders under ``--out-dir`` that it
@@ -123,9 +123,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _interrupted()
 
 
+TERMINATING: tuple[signal.Signals, ...] = tuple(
+    getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name)
+)
+"""The signals, besides SIGINT, that a command takes as a Ctrl-C (SIGHUP: its terminal closed; not on Windows)."""
+
+
 @contextlib.contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM handled as a Ctrl-C while the command runs: one line, status 130, the pool's workers stopped.
+    """SIGTERM and SIGHUP handled as a Ctrl-C while the command runs: one line, status 130, the pool's workers
+    stopped.  A signal the process ignores (``nohup`` ignores SIGHUP) stays ignored.
 
     Only in the main thread (``signal`` allows no other); the pool's ``spawn`` workers start with the default.
     """
@@ -136,11 +143,13 @@ def _sigterm_as_interrupt() -> Iterator[None]:
     def interrupt(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, interrupt)
+    ignored = signal.SIG_IGN
+    previous = {sig: signal.signal(sig, interrupt) for sig in TERMINATING if signal.getsignal(sig) is not ignored}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _interrupted() -> int:
