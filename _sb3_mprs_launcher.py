@@ -81,16 +81,16 @@ def restore(previous: dict[signal.Signals, Any]) -> None:
 
 
 def main() -> int:
-    """Import the CLI with SIGINT, SIGTERM and SIGHUP turned into ``KeyboardInterrupt``, then run it."""
+    """Import the CLI and run it with SIGINT, SIGTERM and SIGHUP turned into ``KeyboardInterrupt`` (the command
+    installs its own handling as it starts, and puts these back when it ends)."""
     global _status
     previous = handle_terminating(_interrupt)
     try:
         from sb3_mprs.cli import main as cli_main
     except KeyboardInterrupt:
+        restore(previous)
         print("sb3-mprs: interrupted (while starting; nothing was written)", file=sys.stderr)
         return INTERRUPTED
-    finally:
-        restore(previous)
     try:
         code = cli_main()
         if getattr(sys.modules.get("__main__"), "main", None) is main:  # the console script (not a test calling it)
@@ -98,7 +98,10 @@ def main() -> int:
                 signal.signal(signal.SIGINT, _late_interrupt)  # the command is over: what is left is the shutdown
             handle_terminating(_late_interrupt)
             _status = code
-    except KeyboardInterrupt:  # after the command's own handling, before the line above
+        else:
+            restore(previous)
+    except KeyboardInterrupt:  # after the command's own handling, before the lines above
+        restore(previous)
         print(LATE_LINE, file=sys.stderr)
         return INTERRUPTED
     return code

@@ -382,6 +382,24 @@ def test_installed_command_debug_env_shows_the_traceback(files):
     assert proc.stderr.strip().splitlines()[-1].startswith("sb3-mprs: error: ")
 
 
+@pytest.mark.parametrize(
+    ("argv", "option"),
+    [
+        (["train", "--budget", "999999999", "--budget", "128"], "--budget"),
+        (["train", "--budget=999999999", "--budget", "128"], "--budget"),
+        (["reproduce", "table3", "--seeds", "0", "1", "--seeds", "2"], "--seeds"),
+        (["evaluate", "scanline", "--episodes", "5", "--episodes=1"], "--episodes"),
+        (["train", "--no-progress", "--no-progress"], "--no-progress"),
+    ],
+)
+def test_an_option_given_twice_is_a_usage_error_not_the_last_one_silently(tmp_path, capsys, argv, option):
+    """tyro, as argparse, keeps the last of a repeated option: ``--budget 999999999 --budget 128`` trained 128."""
+    code, _, err = run_cli([*argv, "--out-dir", str(tmp_path / "o")], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert err.startswith(f"sb3-mprs: error: {option} is given 2 times, and only the last would count; give it once")
+    assert not (tmp_path / "o").exists()
+
+
 def test_a_second_train_into_a_busy_out_dir_is_refused(tmp_path, capsys):
     from sb3_mprs.cli import TRAIN_LOCK
     from sb3_mprs.experiments.lock import RunLock

@@ -21,7 +21,9 @@ from sb3_mprs.experiments import experiment
 from sb3_mprs.experiments.runner import (
     MARKER,
     RESULTS,
+    SPEC,
     DamagedRunWarning,
+    ExperimentError,
     checksums,
     collect,
     damage,
@@ -66,7 +68,7 @@ def edit_rows(folder: Path, edit) -> None:
     marker.write_text(json.dumps({**json.loads(marker.read_text()), **checksums(folder)}))
 
 
-def left_out(spec, out, folder: Path, whole: str) -> str:
+def left_out(spec, out, folder: Path, whole: str, file: str = RESULTS) -> str:
     """Collect as ``--report-only`` does; check the damaged run is left out and the other kept; its one line."""
     with warnings.catch_warnings(record=True) as record:
         warnings.simplefilter("default")
@@ -74,7 +76,7 @@ def left_out(spec, out, folder: Path, whole: str) -> str:
         assert not is_finished(out, spec.runs()[0])  # and reproduce redoes it
     lines = [str(w.message) for w in record if issubclass(w.category, DamagedRunWarning)]
     assert len(lines) == 1 and "\n" not in lines[0]
-    assert lines[0].startswith(f"damaged run {folder}: {RESULTS} ")
+    assert lines[0].startswith(f"damaged run {folder}: {file} ")
     assert {r["run_id"] for r in rows} == {whole}  # the other run is still collected
     assert {r["run_id"] for r in read_results(out / spec.name / RESULTS)} == {whole}  # nothing rewritten with it
     return lines[0].split(": ", 1)[1].split("; not taken as finished")[0]
@@ -163,3 +165,70 @@ def test_report_only_on_a_folder_without_runs_is_a_usage_error_that_writes_nothi
     assert len(err.splitlines()) == 1 and "nothing was written" in err
     assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before  # no folder made, nothing written
     assert (rep / "table3.md").read_bytes() == report  # the last report is left as it was
+
+
+def test_a_spec_edited_with_its_checksum_recorded_again_names_another_run(finished):
+    """``done.json`` proves ``spec.json`` is the file recorded, not that it is this folder's run: its spec and what
+    it resolved to must hash to the folder's name."""
+    spec, out, folder, whole = finished
+    recorded = json.loads((folder / SPEC).read_text())
+    edited = {**recorded, "method": "greedy"}
+    (folder / SPEC).write_text(json.dumps(edited))
+    marker = folder / MARKER
+    marker.write_text(json.dumps({**json.loads(marker.read_text()), **checksums(folder)}))
+    from sb3_mprs.experiments.spec import RESOLVED, RunSpec
+
+    other = RunSpec.from_dict(edited).id_with(edited[RESOLVED])
+    assert other != folder.name and other.startswith("greedy-")
+    assert left_out(spec, out, folder, whole, file=SPEC) == (
+        f"{SPEC} records the spec of run {other!r}, not this folder's (edited?)"
+    )
+    (folder / SPEC).write_text(json.dumps({**recorded, "seed": "x"}))
+    marker.write_text(json.dumps({**json.loads(marker.read_text()), **checksums(folder)}))
+    assert damage(folder).startswith(f"{SPEC} is not a run's spec (RunSpec.seed must be an int")
+    older = {k: v for k, v in recorded.items() if k != RESOLVED}  # written before it recorded what it resolved to
+    (folder / SPEC).write_text(json.dumps({**older, "method": "greedy"}))
+    marker.write_text(json.dumps({**json.loads(marker.read_text()), **checksums(folder)}))
+    assert damage(folder) is None  # nothing to hash it with: checked on its checksum only
+
+
+def test_every_run_folder_in_the_repository_is_whole():
+    """The runs committed under ``results/`` (made by many versions of the code) are whole by today's checks, so
+    the reports built from them read every one: their specs hash to their folders' names, their rows are theirs."""
+    root = Path(__file__).resolve().parent.parent / "results"
+    folders = [marker.parent for marker in root.glob(f"**/runs/*/{MARKER}")]
+    assert len(folders) > 100
+    assert {str(folder.relative_to(root)): damage(folder) for folder in folders if damage(folder) is not None} == {}
+
+
+def test_an_emptied_results_file_says_so(finished):
+    spec, out, folder, whole = finished
+    n = len(read_results(folder / RESULTS))
+    (folder / RESULTS).write_bytes(b"")
+    assert left_out(spec, out, folder, whole) == f"{RESULTS} is empty (0 bytes), {MARKER} records {n} rows"
+
+
+def test_a_run_that_evaluates_to_a_non_finite_number_fails_and_is_never_finished(made, tmp_path, monkeypatch):
+    """A run whose evaluation gave inf (or a NaN mean) fails in one line naming the run, the evaluation and the
+    column, instead of writing a file that every later ``reproduce`` would read back as damaged and redo."""
+    import sb3_mprs.experiments.metrics as metrics
+
+    spec, _ = made
+    row = metrics.evaluation_row
+
+    def infinite(*args, **kwargs):
+        return {**row(*args, **kwargs), "global_return": float("inf")}
+
+    monkeypatch.setattr(metrics, "evaluation_row", infinite)
+    out = tmp_path / "out"
+    with pytest.raises(ExperimentError, match=r"2 run\(s\) failed") as raised:
+        run_experiment(spec, out, workers=0, progress=False)
+    failures = raised.value.failures
+    assert set(failures) == {run.run_id for run in spec.runs()}
+    run = spec.runs()[0]
+    assert failures[run.run_id] == (
+        f"RuntimeError: run {run.run_id}: its evaluation at 0 agent-steps gave global_return = inf, not a finite "
+        f"number; the run is not recorded as finished"
+    )
+    assert not is_finished(out, run) and not run_dir(out, run).exists()
+    assert json.loads((out / spec.name / "experiment.json").read_text())["failed"] == failures

@@ -85,20 +85,9 @@ def _fail(message: str, code: int, debug: bool) -> int:
 
 def _one_line_warnings() -> None:
     """Show a :class:`~sb3_mprs.experiments.runner.folders.DamagedRunWarning` as one line on stderr."""
-    from sb3_mprs.experiments.runner.folders import DamagedRunWarning
+    from sb3_mprs.experiments.runner.folders import show_damaged_runs_in_one_line
 
-    show = warnings.showwarning
-    shown: set[str] = set()  # Python's "once per place" forgets when any code changes the warning filters
-
-    def showwarning(message: Any, category: type[Warning], *args: Any, **kwargs: Any) -> None:
-        if issubclass(category, DamagedRunWarning):
-            if str(message) not in shown:
-                shown.add(str(message))
-                print(f"sb3-mprs: {message}", file=sys.stderr)
-        else:
-            show(message, category, *args, **kwargs)
-
-    warnings.showwarning = showwarning
+    show_damaged_runs_in_one_line()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -112,13 +101,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         file), 130 interrupted
     """
     try:
-        argv, debug = split_debug(list(sys.argv[1:] if argv is None else argv))
-        args, code = parse_args(argv)
-        if code is not None:
-            return code
-        with warnings.catch_warnings(), _sigterm_as_interrupt():  # both restored on the way out
-            _one_line_warnings()  # (imports the runner, torch with it: a Ctrl-C may come here too)
-            return _handle(args, argv, debug)
+        with _sigterm_as_interrupt():  # from the first instant (parsing takes a second); restored on the way out
+            argv, debug = split_debug(list(sys.argv[1:] if argv is None else argv))
+            args, code = parse_args(argv)
+            if code is not None:
+                return code
+            with warnings.catch_warnings():
+                _one_line_warnings()  # (imports the runner, torch with it: a Ctrl-C may come here too)
+                return _handle(args, argv, debug)
     except KeyboardInterrupt:  # outside _handle's own: while parsing or importing
         return _interrupted()
 

@@ -76,9 +76,21 @@ def one_line(text: str) -> str:
     return re.sub(r"^Error parsing [A-Z]\w*: ", "", "; ".join(kept))
 
 
-def repeated_option(argv: list[str]) -> str | None:
-    """The first of :data:`~sb3_mprs.cli.overrides.KEY_VALUE_OPTIONS` that ``argv`` gives twice or more, or ``None``."""
-    return next((option for option in KEY_VALUE_OPTIONS if argv.count(option) > 1), None)
+def repeated_option(argv: list[str]) -> tuple[str, int] | None:
+    """The first option that ``argv`` gives twice or more (``--budget 5 --budget=6`` too) and how many times, or
+    ``None``: tyro, as argparse, would keep the last one without a word."""
+    counts: dict[str, int] = {}
+    for token in argv:
+        if token.startswith("--"):
+            option = token.partition("=")[0]
+            counts[option] = counts.get(option, 0) + 1
+    return next(((option, n) for option, n in counts.items() if n > 1), None)
+
+
+def repeated_message(option: str, times: int) -> str:
+    """What :func:`parse_args` says of an option given ``times`` times."""
+    how = f"give every KEY=VALUE after one {option}" if option in KEY_VALUE_OPTIONS else "give it once"
+    return f"{option} is given {times} times, and only the last would count; {how}"
 
 
 def path_options() -> dict[str, str]:
@@ -116,12 +128,7 @@ def parse_args(argv: list[str]) -> tuple[Any, int | None]:
         except SystemExit as exit_:
             return None, exit_.code if isinstance(exit_.code, int) else (0 if exit_.code is None else 2)
     repeated = repeated_option(argv)
-    problem = (
-        f"{repeated} is given {argv.count(repeated)} times, and only the last would count; give every KEY=VALUE "
-        f"after one {repeated}"
-        if repeated
-        else empty_path(argv)
-    )
+    problem = repeated_message(*repeated) if repeated else empty_path(argv)
     if problem:
         command = next((a for a in argv if a in SUBCOMMANDS), "")
         print(f"sb3-mprs: error: {problem} (see sb3-mprs {command} --help)".replace("  ", " "), file=sys.stderr)

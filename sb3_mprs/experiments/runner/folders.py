@@ -15,6 +15,7 @@ import hashlib
 import json
 import math
 import os
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -22,7 +23,7 @@ from typing import Any
 
 from sb3_mprs.experiments.lock import LOCK_SUFFIX
 from sb3_mprs.experiments.metrics import ROW_TYPES
-from sb3_mprs.experiments.spec import RunSpec
+from sb3_mprs.experiments.spec import RESOLVED, RunSpec
 from sb3_mprs.experiments.spec.differences import first_differences, spec_differences
 from sb3_mprs.experiments.storage import DamagedFileError, read_rows
 
@@ -147,8 +148,9 @@ def checksums(directory: str | os.PathLike) -> dict[str, Any]:
 
 
 def _n_rows(data: bytes) -> int:
-    """Rows of a ``results.csv`` counted as :func:`checksums` counts them (a row cut mid-line counts as missing)."""
-    return data.count(b"\n") - 1
+    """Rows of a ``results.csv`` counted as :func:`checksums` counts them (a row cut mid-line counts as missing; an
+    empty file, without even its header, has none)."""
+    return max(data.count(b"\n") - 1, 0)
 
 
 def has_marker(directory: str | os.PathLike) -> bool:
@@ -196,12 +198,18 @@ def damage(directory: str | os.PathLike) -> str | None:
             data = path.read_bytes()
         except OSError as err:
             return f"{name} is missing or unreadable ({err.strerror or err}), {MARKER} records it"
+        if name == RESULTS and not data:
+            what = f"{recorded['n_rows']} rows" if "n_rows" in recorded else "its checksum"
+            return f"{name} is empty (0 bytes), {MARKER} records {what}"
         if name == RESULTS and "n_rows" in recorded and _n_rows(data) != recorded["n_rows"]:
             found = _n_rows(data)
             how = "cut short" if found < recorded["n_rows"] else "rows added"
             return f"{name} has {found} rows, {MARKER} records {recorded['n_rows']} ({how})"
         if key in recorded and hashlib.sha256(data).hexdigest() != recorded[key]:
             return f"{name} does not match the sha256 {MARKER} records (edited or damaged)"
+    other = _other_run(directory)
+    if other is not None:
+        return other
     try:  # the checksums prove the file is the one written, not that its rows are this run's whole rows
         read_results(directory / RESULTS, run_id=directory.name)
     except DamagedFileError as err:
@@ -209,6 +217,30 @@ def damage(directory: str | os.PathLike) -> str | None:
     except OSError as err:
         return f"{RESULTS} is missing or unreadable ({err.strerror or err})"
     return _stale_model(directory, recorded)
+
+
+def _other_run(directory: Path) -> str | None:
+    """Why ``spec.json`` is not of the run its folder names, or ``None``: its spec and what it resolved to must hash
+    to the folder's name (:meth:`.RunSpec.id_with`), which an edit whose checksum was re-recorded in ``done.json``
+    breaks.  A ``spec.json`` written before it recorded what it resolved to cannot be hashed, and passes."""
+    path = directory / SPEC
+    try:
+        recorded = json.loads(path.read_bytes())
+    except OSError:  # absent: done.json records its checksum when the run wrote one (checked above)
+        return None
+    except ValueError as err:
+        return f"{SPEC} is not readable JSON ({err})"
+    if not isinstance(recorded, dict):
+        return f"{SPEC} is not a JSON object"
+    if not isinstance(recorded.get(RESOLVED), dict):
+        return None
+    try:
+        run_id = RunSpec.from_dict(recorded).id_with(recorded[RESOLVED])
+    except (TypeError, ValueError) as err:
+        return f"{SPEC} is not a run's spec ({err})"
+    if run_id != directory.name:
+        return f"{SPEC} records the spec of run {run_id!r}, not this folder's (edited?)"
+    return None
 
 
 def damaged_line(directory: str | os.PathLike, problem: str) -> str:
@@ -221,6 +253,23 @@ def damaged_line(directory: str | os.PathLike, problem: str) -> str:
         f"damaged run {directory}: {problem}; not taken as finished (reproduce redoes it, keeping this folder "
         f"as {directory.name}{DAMAGED_SUFFIX}<time>; with --keep-damaged it is left as it is)"
     )
+
+
+def show_damaged_runs_in_one_line(prefix: str = "sb3-mprs: ") -> None:
+    """Show each :class:`DamagedRunWarning` once, as one line on stderr (``prefix`` and the message), and the other
+    warnings as before: what the CLI and the runner's pool processes set up."""
+    show = warnings.showwarning
+    shown: set[str] = set()  # Python's "once per place" forgets when any code changes the warning filters
+
+    def showwarning(message: Any, category: type[Warning], *args: Any, **kwargs: Any) -> None:
+        if issubclass(category, DamagedRunWarning):
+            if str(message) not in shown:
+                shown.add(str(message))
+                print(f"{prefix}{message}", file=sys.stderr)
+        else:
+            show(message, category, *args, **kwargs)
+
+    warnings.showwarning = showwarning
 
 
 def set_aside(directory: str | os.PathLike) -> Path:

@@ -10,17 +10,20 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 
+from sb3_mprs.experiments.runner.folders import show_damaged_runs_in_one_line
 from sb3_mprs.experiments.runner.run import worker
 from sb3_mprs.experiments.spec import RunSpec
 
 
 def init_worker() -> None:
-    """Set up a pool process: torch on one thread (as every run), its DeprecationWarnings off."""
+    """Set up a pool process: torch on one thread (as every run), its DeprecationWarnings off, a damaged run it
+    comes upon (:class:`~sb3_mprs.experiments.runner.folders.DamagedRunWarning`) in one line, as the CLI shows it."""
     import torch
 
     torch.set_num_threads(1)
     # the parent shows the progress; keep the workers' warnings short
     warnings.filterwarnings("ignore", category=DeprecationWarning)
+    show_damaged_runs_in_one_line()
 
 
 def run_local(

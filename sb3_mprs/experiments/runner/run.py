@@ -9,6 +9,7 @@ process of the pool or a Ray task calls.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import time
@@ -18,12 +19,13 @@ from typing import Any
 
 from sb3_mprs.experiments import checkpoint, methods, progress_log, trajectory
 from sb3_mprs.experiments.lock import Claimed, RunLock, UnreadableLock
-from sb3_mprs.experiments.metrics import with_rolling_std
+from sb3_mprs.experiments.metrics import CURVE_METRICS, with_rolling_std
 from sb3_mprs.experiments.runner.folders import (
     FINAL,
     MARKER,
     PARTIAL_SUFFIX,
     RESULT_FIELDS,
+    RESULT_TYPES,
     RESULTS,
     SPEC,
     DamagedRunWarning,
@@ -59,6 +61,23 @@ waited for."""
 def _write_trajectory(spec: RunSpec, policy: Any, directory: Path) -> None:
     """Record the run's first evaluation episode (``trajectory.json``) for the report's Fig. 14 panel."""
     trajectory.write(directory / trajectory.TRAJECTORY, trajectory.record(policy, spec.search_config(), spec.eval_seed))
+
+
+def _check_finite(spec: RunSpec, rows: list[dict[str, Any]]) -> None:
+    """``RuntimeError`` naming the run, the evaluation and the column if a row holds an infinite number, or a NaN
+    where a metric's mean must be (a NaN elsewhere, such as a spread over one value, is written as an empty cell):
+    such a run is failed, never recorded as finished (its file would be read back as damaged, and redone)."""
+    for row in rows:
+        for name, kind in RESULT_TYPES.items():
+            value = row.get(name)
+            if kind is not float or not isinstance(value, (int, float)) or math.isfinite(value):
+                continue
+            if math.isinf(value) or name in CURVE_METRICS:
+                final = " (the final evaluation)" if row.get(FINAL) else ""
+                raise RuntimeError(
+                    f"run {spec.run_id}: its evaluation at {row.get('timesteps')} agent-steps{final} gave {name} = "
+                    f"{value}, not a finite number; the run is not recorded as finished"
+                )
 
 
 def _cooperation(spec: RunSpec, out_dir: Path) -> list[dict[str, Any]]:
@@ -125,6 +144,7 @@ def execute(
     rows = [{**row, FINAL: None} for row in with_rolling_std(rows, spec.std_window)]
     # the final evaluation is no point of the return curve: it carries the curve's spread at its end
     rows += [{**row, "return_std": rows[-1]["return_std"], FINAL: True} for row in final]
+    _check_finite(spec, rows)
     write_rows(directory / RESULTS, rows, RESULT_FIELDS)
     if not keep_checkpoints:
         checkpoint.clear(directory)
@@ -176,7 +196,10 @@ def claim_and_run(
         if has_marker(final):
             if damage(final) is None:  # finished by another runner between the look and the claim
                 return FINISHED
-            set_aside(final)  # damaged (reported by is_finished): kept aside, and the run is redone
+            # damaged: reported in its one line (once, however many looked at it before, such as the plan of a
+            # cooperation run whose training run was redone in the same reproduce), kept aside, and redone
+            is_finished(out_dir, spec)
+            set_aside(final)
         staging = final.with_name(final.name + PARTIAL_SUFFIX)
         # left by a runner that died (its lock was stale) or by an older version: resumed or redone
         if staging.exists() and not _resumable(staging, spec):

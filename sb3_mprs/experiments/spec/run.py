@@ -301,6 +301,12 @@ class RunSpec:
         changed default gives every affected run a new id and the runner never takes a run made under the
         old default for a finished one.
         """
+        return self.id_with(self.resolved())
+
+    def id_with(self, resolved: Mapping[str, Any]) -> str:
+        """The :attr:`run_id` this spec had when it resolved to ``resolved``: the id of the run whose ``spec.json``
+        records this spec and ``resolved`` (under the defaults of the code that made it), which a folder's name must
+        be (a ``spec.json`` edited, its checksum re-recorded, names another run)."""
         spec = self.to_dict()
         if "algo_overrides" in spec:  # an override spelling out a legacy learner value names the legacy run
             spec["algo_overrides"] = {k: v for k, v in spec["algo_overrides"].items() if not _is_legacy(k, v)}
@@ -309,7 +315,7 @@ class RunSpec:
             kept = {k: v for k, v in spec.pop("heuristic_overrides").items() if k not in legacy or legacy[k] != v}
             if kept:
                 spec["heuristic_overrides"] = kept
-        record = {"spec": spec, "resolved": self.resolved()}
+        record = {"spec": spec, "resolved": resolved}
         digest = hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:10]
         coop = "" if self.cooperative is None else f"-c{self.cooperative}"
         return f"{self.method}-{self.scenario}-s{self.seed}{coop}-{digest}"
