@@ -972,12 +972,19 @@ def test_a_finished_run_whose_spec_json_differs_is_an_error_or_redone(tmp_path):
     run_one(spec, tmp_path)
     recorded = run_dir(tmp_path, spec) / "spec.json"
     data = json.loads(recorded.read_text())
-    recorded.write_text(json.dumps({**data, "eval_episodes": 5}))
-    # as another version of sb3_mprs would have made the folder: its done.json records that spec.json
+    # as an older version of sb3_mprs would have made the folder (a spec.json without what it resolved to, so not
+    # hashable to the folder's name), its done.json recording that spec.json
+    older = {k: v for k, v in data.items() if k != "resolved"}
+    recorded.write_text(json.dumps({**older, "eval_episodes": 5}))
     marker = recorded.parent / runner_mod.MARKER
     marker.write_text(json.dumps({**json.loads(marker.read_text()), **runner_mod.checksums(recorded.parent)}))
-    with pytest.raises(ValueError, match=r"records another spec than this run's \(eval_episodes: 5 -> 1\)"):
+    with pytest.raises(ValueError, match=r"records another spec than this run's \(eval_episodes: 5 -> 1"):
         run_one(spec, tmp_path)
+    # today's spec.json of another run, its checksum recorded again: not this folder's run, so a damaged one
+    recorded.write_text(json.dumps({**data, "eval_episodes": 5}))
+    marker.write_text(json.dumps({**json.loads(marker.read_text()), **runner_mod.checksums(recorded.parent)}))
+    with pytest.warns(runner_mod.DamagedRunWarning, match=r"spec.json records the spec of run 'scanline-2v3-s0-"):
+        assert not runner_mod.is_finished(tmp_path, spec)
     # edited by hand after the run (done.json records another spec.json): a damaged run, set aside and redone
     recorded.write_text(json.dumps({**data, "eval_episodes": 3}))
     with pytest.warns(runner_mod.DamagedRunWarning, match="spec.json does not match the sha256 done.json records"):
@@ -985,6 +992,8 @@ def test_a_finished_run_whose_spec_json_differs_is_an_error_or_redone(tmp_path):
     rows = run_one(spec, tmp_path)
     assert json.loads(recorded.read_text()) == data and runner_mod.is_finished(tmp_path, spec)
     assert rows == runner_mod.read_results(next(tmp_path.glob("runs/*.damaged-*")) / "results.csv")
+    (aside,) = tmp_path.glob("runs/*.damaged-*")  # the edited folder, kept as it was
+    assert json.loads((aside / "spec.json").read_text()) == {**data, "eval_episodes": 3}
 
 
 # ------------------------------------------------------------------------------ run ids follow the defaults
