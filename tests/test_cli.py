@@ -233,6 +233,41 @@ def test_benchmarl_task_options_reach_their_algorithm_s_runs(capsys):
         assert message in " ".join(output(capsys).split()), argv
 
 
+def test_benchmarl_experiment_fields_of_one_algorithm_name_the_runs_a_grid_of_it_alone_makes(capsys):
+    """--benchmarl qmix.lr=... masac.lr=...: each algorithm's runs at its own learning rate in one grid, with the ids
+    of a grid of that algorithm alone given --benchmarl lr=...; the unprefixed fields are every BenchMARL run's."""
+
+    def runs(argv):
+        args, code = parse_args(["reproduce", "table3", "--seeds", "1", *argv])
+        assert code is None, output(capsys)
+        return {r.method: r for r in args.experiment_spec().runs()}
+
+    both = runs(["--methods", "qmix", "masac", "--benchmarl", "qmix.lr=0.0005", "masac.lr=0.0003", "gamma=0.95"])
+    alone = runs(["--methods", "qmix", "--benchmarl", "lr=0.0005", "gamma=0.95"])["qmix"]
+    assert both["qmix"].run_id == alone.run_id
+    assert dict(both["qmix"].benchmarl_overrides) == {"lr": 0.0005, "gamma": 0.95}
+    assert dict(both["masac"].benchmarl_overrides) == {"lr": 0.0003, "gamma": 0.95}
+    over = runs(["--methods", "qmix", "masac", "--benchmarl", "lr=0.0003", "qmix.lr=0.0005"])
+    assert over["qmix"].benchmarl_overrides["lr"] == 0.0005 and over["masac"].benchmarl_overrides["lr"] == 0.0003
+    spec = cli.Reproduce("table3", methods=("qmix", "masac"), benchmarl=("qmix.lr=0.0005",)).experiment_spec()
+    assert dict(spec.labelled_overrides())["BenchMARL ExperimentConfig"] == {"qmix.lr": 0.0005}
+    train = cli.Train(method="qmix", benchmarl=("qmix.lr=0.0005", "gamma=0.9")).run_spec()
+    assert dict(train.benchmarl_overrides) == {"lr": 0.0005, "gamma": 0.9}
+    for argv, message in (
+        (["--methods", "qmix", "--benchmarl", "masac.lr=0.1"], "'masac' is not a BenchMARL method of these runs"),
+        (["--methods", "qmix", "--benchmarl", "qmix.max_n_frames=5"], "may not set ['max_n_frames']"),
+    ):
+        assert main(["reproduce", "table3", *argv, "--report-only"]) == 2, argv
+        assert message in " ".join(output(capsys).split()), argv
+    from sb3_mprs.experiments import ExperimentSpec
+
+    grid = {"name": "g", "methods": ("qmix",), "scenarios": ("4v6",), "seeds": (0,), "budget": 10, "eval_every": 0}
+    with pytest.raises(ValueError, match=r"benchmarl_overrides sets 'masac', which is not one of the experiment"):
+        ExperimentSpec(**grid, eval_episodes=1, benchmarl_overrides={"masac": {"lr": 0.1}})
+    with pytest.raises(TypeError, match=r"benchmarl_overrides\['qmix'\] must be a mapping of ExperimentConfig"):
+        ExperimentSpec(**grid, eval_episodes=1, benchmarl_overrides={"qmix": 0.1})
+
+
 def test_benchmarl_reward_scale_reaches_only_the_benchmarl_runs():
     """--benchmarl-reward-scale is parsed into the specs: new qmix/masac runs, every other id unchanged."""
     default = {r.method: r for r in cli.Reproduce("table3").experiment_spec().runs() if r.seed == 0}

@@ -180,6 +180,8 @@ class Train(OverrideOptions):
         overrides = self.spec_overrides((self.method,))
         for name in ("benchmarl_algorithm_overrides", "benchmarl_task_overrides"):  # per algorithm: this run's entry
             overrides[name] = overrides[name].get(self.method, {})
+        shared = {k: v for k, v in overrides["benchmarl_overrides"].items() if k not in BENCHMARL_METHODS}
+        overrides["benchmarl_overrides"] = {**shared, **overrides["benchmarl_overrides"].get(self.method, {})}
         return RunSpec(
             method=self.method,
             scenario=self.scenario,

@@ -57,7 +57,7 @@ class OverrideOptions:
     shaping: tuple[str, ...] = ()
     """ShapingConfig overrides of the SB3 runs, KEY=VALUE (warmup_rollouts, eta, scale, ...): new runs, other ids"""
     benchmarl: tuple[str, ...] = ()
-    """BenchMARL ExperimentConfig fields of the qmix/masac runs, KEY=VALUE (lr, gamma, off_policy_n_optimizer_steps, ...): new runs, other ids"""  # noqa: E501
+    """BenchMARL ExperimentConfig fields of the qmix/masac runs, [ALGO.]KEY=VALUE (lr, gamma, off_policy_n_optimizer_steps, ...; qmix.lr=0.0005 for the qmix runs alone, on top of the unprefixed ones): new runs, other ids"""  # noqa: E501
     benchmarl_algo: tuple[str, ...] = ()
     """BenchMARL algorithm config fields of the qmix/masac runs (QmixConfig, MasacConfig), [ALGO.]KEY=VALUE (masac.alpha_init=0.1, masac.discrete_target_entropy_weight=0.5, qmix.mixing_embed_dim=64; ALGO. may be left out when the runs hold one BenchMARL method): new runs of that algorithm, other ids"""  # noqa: E501
     benchmarl_model: tuple[str, ...] = ()
@@ -87,6 +87,17 @@ class OverrideOptions:
                 return option
         return None
 
+    def experiment_overrides(self, algorithms: Sequence[str]) -> dict[str, Any]:
+        """``--benchmarl``'s pairs: an unprefixed field for every BenchMARL run, ``<algorithm>.<field>`` under the
+        algorithm's name, for its runs alone (:attr:`.ExperimentSpec.benchmarl_overrides`)."""
+        shared = [item for item in self.benchmarl if "." not in item.partition("=")[0]]
+        own = [item for item in self.benchmarl if "." in item.partition("=")[0]]
+        out: dict[str, Any] = check_benchmarl_overrides(parse_overrides(shared, "--benchmarl"))
+        per_algorithm = parse_algorithm_overrides(
+            own, "--benchmarl", algorithms, check=lambda fields, name: check_benchmarl_overrides(fields)
+        )
+        return {**out, **per_algorithm}
+
     def spec_overrides(self, algorithms: Sequence[str]) -> dict[str, Any]:
         """The override fields of the spec, parsed and checked (``env_overrides``, ``algo_overrides``, ...).
 
@@ -99,7 +110,7 @@ class OverrideOptions:
             "env_overrides": parse_overrides(self.env, "--env"),
             "algo_overrides": check_algo_overrides(parse_overrides(self.algo, "--algo"), "--algo {key}"),
             "shaping_overrides": parse_overrides(self.shaping, "--shaping"),
-            "benchmarl_overrides": check_benchmarl_overrides(parse_overrides(self.benchmarl, "--benchmarl")),
+            "benchmarl_overrides": self.experiment_overrides(algorithms),
             "benchmarl_algorithm_overrides": parse_algorithm_overrides(
                 self.benchmarl_algo, "--benchmarl-algo", algorithms
             ),

@@ -34,6 +34,17 @@ _PER_ALGORITHM = ("benchmarl_algorithm_overrides", "benchmarl_task_overrides")
 """ExperimentSpec fields keyed by BenchMARL method (``{"masac": {...}}``); the RunSpec gets its method's entry."""
 
 
+def _prefixed(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """``benchmarl_overrides`` as a report's header lists it: a method's own fields as ``<method>.<field>``."""
+    out: dict[str, Any] = {}
+    for key, value in overrides.items():
+        if key in BENCHMARL_METHODS and isinstance(value, dict):
+            out.update({f"{key}.{name}": v for name, v in value.items()})
+        else:
+            out[key] = value
+    return out
+
+
 @dataclass(frozen=True)
 class ExperimentSpec:
     """A grid of runs: every method x scenario x seed (x cooperative count, for Table 6).
@@ -57,7 +68,10 @@ class ExperimentSpec:
     :param env_overrides: :class:`~sb3_mprs.envs.SearchConfig` fields for every run
     :param algo_overrides: :class:`~sb3_mprs.MPRSPPO` arguments for the learned runs
     :param shaping_overrides: :class:`~sb3_mprs.ShapingConfig` fields for the learned runs
-    :param benchmarl_overrides: BenchMARL ``ExperimentConfig`` fields for the BenchMARL runs
+    :param benchmarl_overrides: BenchMARL ``ExperimentConfig`` fields for the BenchMARL runs and, under a BenchMARL
+        method's name, fields for that method's runs alone, on top of the others: ``{"lr": 3e-4, "qmix": {"lr":
+        5e-4}}`` trains MASAC at 3e-4 and QMIX at 5e-4 in one grid (each key must be one of the experiment's
+        methods; a run gets one flat mapping, :attr:`.RunSpec.benchmarl_overrides`)
     :param description: one line for reports
     :param benchmarl_algorithm_overrides: per BenchMARL method, fields of its algorithm's config:
         ``{"masac": {"alpha_init": 0.1}, "qmix": {"mixing_embed_dim": 64}}`` (QMIX and MASAC have different
@@ -134,6 +148,7 @@ class ExperimentSpec:
             "heuristic_overrides",
         ):
             object.__setattr__(self, name, Overrides.build("ExperimentSpec", name, getattr(self, name), None))
+        self._check_per_algorithm_experiment_overrides()
         taken = {key for m in self.methods for key in registry.get(m).options}
         untaken = sorted(set(self.heuristic_overrides) - taken)
         if untaken:
@@ -183,6 +198,29 @@ class ExperimentSpec:
         object.__setattr__(self, name, budgets)
         self.runs()  # every run must be valid
 
+    def _check_per_algorithm_experiment_overrides(self) -> None:
+        """The entries of ``benchmarl_overrides`` under a BenchMARL method's name: mappings, of the grid's methods."""
+        for method in BENCHMARL_METHODS:
+            if method not in self.benchmarl_overrides:
+                continue
+            fields = self.benchmarl_overrides[method]
+            if not isinstance(fields, dict):
+                raise TypeError(
+                    f"ExperimentSpec.benchmarl_overrides[{method!r}] must be a mapping of ExperimentConfig fields for "
+                    f"the {method} runs, got {fields!r}"
+                )
+            if method not in self.methods:
+                raise ValueError(
+                    f"ExperimentSpec.benchmarl_overrides sets {method!r}, which is not one of the experiment's "
+                    f"methods ({', '.join(self.methods)}); drop it, or add {method!r} to the methods"
+                )
+
+    def experiment_overrides_of(self, method: str) -> dict[str, Any]:
+        """The ``ExperimentConfig`` fields of ``method``'s runs: the shared ``benchmarl_overrides`` and, on top,
+        the entry under ``method``'s name."""
+        shared = {k: v for k, v in self.benchmarl_overrides.items() if k not in BENCHMARL_METHODS}
+        return {**shared, **self.benchmarl_overrides.get(method, {})}
+
     def budget_of(self, scenario: str) -> tuple[int, int]:
         """The training budget and the evaluation interval of ``scenario``'s runs, in agent-steps.
 
@@ -211,6 +249,8 @@ class ExperimentSpec:
                 name: getattr(self, name).get(method, {}) if name in _PER_ALGORITHM else getattr(self, name)
                 for name in info.kind.overrides
             }
+            if "benchmarl_overrides" in extra:  # the shared fields and this method's own
+                extra["benchmarl_overrides"] = self.experiment_overrides_of(method)
             if "heuristic_overrides" in extra:  # the options this method takes
                 extra["heuristic_overrides"] = {k: v for k, v in self.heuristic_overrides.items() if k in info.options}
             for scenario in self.scenarios:
@@ -254,7 +294,7 @@ class ExperimentSpec:
             ("SearchConfig", self.env_overrides),
             ("MPRSPPO", self.algo_overrides),
             ("ShapingConfig", self.shaping_overrides),
-            ("BenchMARL ExperimentConfig", self.benchmarl_overrides),
+            ("BenchMARL ExperimentConfig", _prefixed(self.benchmarl_overrides)),
         ]
         for method in BENCHMARL_METHODS:
             out.append((f"BenchMARL {ALGORITHM_CONFIGS[method]}", self.benchmarl_algorithm_overrides.get(method, {})))
