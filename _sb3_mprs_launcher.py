@@ -94,9 +94,12 @@ def main() -> int:
     try:
         code = cli_main()
         if getattr(sys.modules.get("__main__"), "main", None) is main:  # the console script (not a test calling it)
+            # the command is over: what is left is the shutdown; an interrupted command has said so already, and a
+            # second kill (sent before the first had its effect) is let go, not a second line and a cut shutdown
+            late = signal.SIG_IGN if code == INTERRUPTED else _late_interrupt
             if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
-                signal.signal(signal.SIGINT, _late_interrupt)  # the command is over: what is left is the shutdown
-            handle_terminating(_late_interrupt)
+                signal.signal(signal.SIGINT, late)
+            handle_terminating(late)
             _status = code
         else:
             restore(previous)

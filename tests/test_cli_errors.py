@@ -457,21 +457,25 @@ def test_a_hangup_the_command_was_started_to_ignore_stays_ignored(tmp_path):
     ], err
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])
-def test_a_signal_to_reproduce_alone_stops_its_workers(tmp_path, sig):
-    """SIGTERM, SIGINT or SIGHUP to the command's process only (not its group): its pool workers stop too, locks
-    go."""
+def _stop_reproduce(tmp_path, signals, preexec_fn=None) -> None:
+    """Start a two-worker reproduce, send ``signals`` (0.3 s apart) to its process alone once both runs train, and
+    check: one line, 130, no worker left training, no lock left, both ``.partial`` folders kept."""
     out = tmp_path / "out"
     argv = [SB3_MPRS, "reproduce", "table3", "--methods", "none", "--seeds", "0", "1", "--budget", "10000000"]
     argv += ["--eval-every", "5000000", "--eval-episodes", "1", "--n-envs", "1", "--workers", "2", "--no-progress"]
-    proc = subprocess.Popen([*argv, "--no-report", "--out-dir", str(out)], stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [*argv, "--no-report", "--out-dir", str(out)], stderr=subprocess.PIPE, text=True, preexec_fn=preexec_fn
+    )
     deadline = time.time() + 120
     while len(list((out / "runs").glob("*.partial"))) < 2 and time.time() < deadline:
         time.sleep(0.5)
     children = subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()
     workers = [pid for pid in children if b"resource_tracker" not in Path(f"/proc/{pid}/cmdline").read_bytes()]
     assert workers, "the pool had not started"
-    proc.send_signal(sig)
+    for n, sig in enumerate(signals):
+        if n:
+            time.sleep(0.3)
+        proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and err.strip().splitlines() == [
         "sb3-mprs: interrupted (finished runs are kept; rerun to resume)"
@@ -481,6 +485,29 @@ def test_a_signal_to_reproduce_alone_stops_its_workers(tmp_path, sig):
         time.sleep(0.5)
     assert not [pid for pid in workers if Path(f"/proc/{pid}").exists()]  # no orphan left training
     assert not list((out / "runs").glob("*.lock")) and len(list((out / "runs").glob("*.partial"))) == 2
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])
+def test_a_signal_to_reproduce_alone_stops_its_workers(tmp_path, sig):
+    """SIGTERM, SIGINT or SIGHUP to the command's process only (not its group): its pool workers stop too, locks
+    go."""
+    _stop_reproduce(tmp_path, [sig])
+
+
+def test_a_background_reproduce_stops_its_workers_though_it_ignores_ctrl_c(tmp_path):
+    """A job started in the background of a script (``cmd &``) ignores SIGINT, and its pool workers inherited that:
+    the SIGINT the runner stops them with did nothing, and ``kill <pid>`` waited for their runs to end (hours)."""
+
+    def ignore_ctrl_c() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    _stop_reproduce(tmp_path, [signal.SIGTERM], preexec_fn=ignore_ctrl_c)
+
+
+def test_a_second_kill_while_reproduce_stops_is_let_go(tmp_path):
+    """``kill`` twice: the second, while the workers stop, broke the stop off (4 lines: a false 'had finished',
+    leaked semaphores); now it is let go, and the stop ends as the first asked."""
+    _stop_reproduce(tmp_path, [signal.SIGTERM, signal.SIGTERM])
 
 
 def test_the_cli_names_the_flag_and_the_library_keeps_its_field(capsys):

@@ -48,6 +48,7 @@ parsed, so ``sb3-mprs --help`` and a usage error are quick.
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -122,19 +123,30 @@ TERMINATING: tuple[signal.Signals, ...] = tuple(
 @contextlib.contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
     """SIGTERM and SIGHUP handled as a Ctrl-C while the command runs: one line, status 130, the pool's workers
-    stopped.  A signal the process ignores (``nohup`` ignores SIGHUP) stays ignored.
+    stopped.  A signal the process ignores (``nohup`` ignores SIGHUP) stays ignored.  Only the first of these
+    signals (SIGINT included) interrupts: the second, while the command stops (its workers, its files), is let go,
+    where it used to break that off half-way, printing three more lines; a third ends the process at once, in one
+    line (for a stop that hangs).
 
     Only in the main thread (``signal`` allows no other); the pool's ``spawn`` workers start with the default.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    signals = 0
 
     def interrupt(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
+        nonlocal signals
+        signals += 1
+        if signals == 1:
+            raise KeyboardInterrupt
+        if signals >= 3:
+            print("sb3-mprs: interrupted (forced, while stopping: rerun to resume)", file=sys.stderr, flush=True)
+            os._exit(130)
 
     ignored = signal.SIG_IGN
-    previous = {sig: signal.signal(sig, interrupt) for sig in TERMINATING if signal.getsignal(sig) is not ignored}
+    handled = (signal.SIGINT, *TERMINATING)
+    previous = {sig: signal.signal(sig, interrupt) for sig in handled if signal.getsignal(sig) is not ignored}
     try:
         yield
     finally:

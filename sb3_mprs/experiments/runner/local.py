@@ -17,7 +17,11 @@ from sb3_mprs.experiments.spec import RunSpec
 
 def init_worker() -> None:
     """Set up a pool process: torch on one thread (as every run), its DeprecationWarnings off, a damaged run it
-    comes upon (:class:`~sb3_mprs.experiments.runner.folders.DamagedRunWarning`) in one line, as the CLI shows it."""
+    comes upon (:class:`~sb3_mprs.experiments.runner.folders.DamagedRunWarning`) in one line, as the CLI shows it,
+    and SIGINT as Python's ``KeyboardInterrupt`` even where the runner was started with SIGINT ignored (a
+    background job of a script, ``cmd &``): the runner stops its workers with SIGINT (:func:`_interrupt`), which an
+    inherited ``SIG_IGN`` would leave training to the end of their runs."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     import torch
 
     torch.set_num_threads(1)
