@@ -28,6 +28,33 @@ def check_policy(policy: str) -> None:
         raise ValueError(f"policy {policy!r} is not readable (permission denied); check its permissions")
 
 
+def check_not_input(option: str, path: Path | None, policy: str, what: str) -> None:
+    """``ValueError`` if the output file ``path`` is the model file ``policy`` (writing it would destroy the model).
+
+    The paths are compared resolved (through symbolic links), and as files (a hard link) when both exist.
+
+    :param option: the output's option, for the message (``--out``)
+    :param path: the file to write (``None``: none)
+    :param policy: the policy option (a model path, or a heuristic's name: no file)
+    :param what: the command's verb, for the message (``"evaluated"``)
+    """
+    if path is None or policy in HEURISTIC_METHODS:
+        return
+    model = Path(policy)
+    same = path.resolve() == model.resolve()
+    if not same and path.exists() and model.exists():
+        try:
+            same = os.path.samefile(path, model)
+        except OSError:
+            same = False
+    if same:
+        named = "" if str(path) == policy else f" ({policy})"
+        raise ValueError(
+            f"{option} {str(path)!r} is the model being {what}{named}: writing it would destroy the model; give "
+            f"{option} another file"
+        )
+
+
 def _nearest_existing(path: Path) -> Path:
     path = path.absolute()
     while not path.exists() and path != path.parent:

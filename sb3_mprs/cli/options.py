@@ -24,7 +24,13 @@ from tyro.conf import Positional
 
 from sb3_mprs._validation import SEED_MAX, check_int
 from sb3_mprs.cli.flags import as_flags
-from sb3_mprs.cli.inputs import check_no_folders, check_out_dir, check_out_file, check_policy
+from sb3_mprs.cli.inputs import (
+    check_no_folders,
+    check_not_input,
+    check_out_dir,
+    check_out_file,
+    check_policy,
+)
 from sb3_mprs.cli.overrides import OverrideOptions, heuristic_options, world_config
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.experiments import methods
@@ -224,6 +230,7 @@ class Evaluate:
         check_policy(self.policy)
         heuristic_options(self.policy, self.heuristic)
         check_out_file("--out", self.out)
+        check_not_input("--out", self.out, self.policy, "evaluated")
         check_int("--episodes", self.episodes, 1, SEED_MAX)
         check_int("--seed", self.seed, 0, SEED_MAX)
         config = world_config(self.scenario, self.env)
@@ -257,8 +264,9 @@ class Render:
         world_config(self.scenario, self.env)
         if self.gif is None and self.png is None:
             raise ValueError("render needs --gif or --png (both are None)")
-        check_out_file("--gif", self.gif)
-        check_out_file("--png", self.png)
+        for option, path in (("--gif", self.gif), ("--png", self.png)):
+            check_out_file(option, path)
+            check_not_input(option, path, self.policy, "rendered")
         if self.gif is not None and self.png is not None and self.gif.resolve() == self.png.resolve():
             raise ValueError(
                 f"--gif and --png are the same path ({str(self.gif)!r}): the still would overwrite the GIF; give two "

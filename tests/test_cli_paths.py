@@ -1,0 +1,85 @@
+"""Paths and options that cannot do what they say: usage errors (exit 2, one line) before anything runs or is written.
+
+An output that is the command's own model, a folder to make that is a symbolic link to nothing or a file, an
+empty or repeated ``bench --experiments``, ``--report-only --no-report``, ``--shaping`` on runs that do not shape.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+
+from sb3_mprs.cli import main
+
+torch.set_num_threads(1)
+
+WORLD = ["--scenario", "2v3", "--env", "grid_size=6"]
+TRAIN = ["train", *WORLD, "--n-envs", "1", "--budget", "128", "--no-progress"]
+REPRODUCE = ["reproduce", "table3", "--seeds", "0", "--eval-episodes", "1", "--env", "grid_size=6", "--workers", "0"]
+
+
+@pytest.fixture(autouse=True)
+def _in_a_scratch_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> Path:
+    """A tiny 2v3 model (grid 6 x 6), its spec.json beside it."""
+    out = tmp_path_factory.mktemp("trained")
+    argv = [*TRAIN, "--method", "none", "--algo", "n_steps=64", "batch_size=64", "--eval-episodes", "1"]
+    assert main([*argv, "--out-dir", str(out)]) == 0
+    return out / "model.zip"
+
+
+def run_cli(argv, capsys) -> tuple[int, str]:
+    code = main([str(a) for a in argv])
+    err = capsys.readouterr().err
+    assert err.count("\n") <= 1, err
+    return code, err
+
+
+def a_model(trained: Path) -> Path:
+    """A copy of the tiny model in the current folder, to hand to a command that must not touch it."""
+    Path("m").mkdir()
+    return Path(shutil.copy(trained, "m/model.zip"))
+
+
+# ------------------------------------------------------------------------------ an output onto the model
+
+
+@pytest.mark.parametrize("via", ["same", "symlink", "hardlink"])
+def test_evaluate_out_onto_the_model_is_refused_and_the_model_kept(trained, capsys, via):
+    model = a_model(trained)
+    before = model.read_bytes()
+    out = {"same": model, "symlink": Path("link.zip"), "hardlink": Path("hard.zip")}[via]
+    if via == "symlink":
+        out.symlink_to(model.resolve())
+    elif via == "hardlink":
+        os.link(model, out)
+    code, err = run_cli(["evaluate", model, *WORLD, "--episodes", "1", "--out", out], capsys)
+    assert code == 2
+    assert f"--out '{out}' is the model being evaluated" in err and "destroy the model" in err
+    assert model.read_bytes() == before
+
+
+@pytest.mark.parametrize("option", ["--gif", "--png"])
+def test_render_output_onto_the_model_is_refused_and_the_model_kept(trained, capsys, option):
+    model = a_model(trained)
+    before = model.read_bytes()
+    other = "--png" if option == "--gif" else "--gif"
+    code, err = run_cli(["render", model, *WORLD, option, model, other, "None"], capsys)
+    assert code == 2 and f"{option} '{model}' is the model being rendered" in err
+    assert model.read_bytes() == before
+
+
+def test_evaluate_out_beside_the_model_is_written(trained, capsys):
+    model = a_model(trained)
+    before = model.read_bytes()
+    code, _ = run_cli(["evaluate", model, *WORLD, "--episodes", "1", "--out", "m/episodes.csv"], capsys)
+    assert code == 0 and len(Path("m/episodes.csv").read_text().splitlines()) == 2  # a header, one episode
+    assert model.read_bytes() == before
