@@ -83,3 +83,47 @@ def test_evaluate_out_beside_the_model_is_written(trained, capsys):
     code, _ = run_cli(["evaluate", model, *WORLD, "--episodes", "1", "--out", "m/episodes.csv"], capsys)
     assert code == 0 and len(Path("m/episodes.csv").read_text().splitlines()) == 2  # a header, one episode
     assert model.read_bytes() == before
+
+
+# ------------------------------------------------------------------------------ folders that cannot be made
+
+
+@pytest.mark.parametrize(
+    ("make", "out_dir", "piece"),
+    [
+        (lambda: os.symlink("/nonexistent/target", "o"), "o", "--out-dir 'o' is a broken symbolic link (to "),
+        (lambda: os.symlink("o", "o"), "o", "--out-dir 'o' is a symbolic link loop (o -> o)"),
+        (
+            lambda: os.symlink("/nonexistent/target", "o"),
+            "o/sub",
+            "--out-dir 'o/sub' cannot be created: 'o' is a broken symbolic link",
+        ),
+    ],
+    ids=["dangling", "loop", "under-dangling"],
+)
+def test_train_out_dir_that_is_a_link_to_nothing_is_a_usage_error(capsys, make, out_dir, piece):
+    make()
+    code, err = run_cli([*TRAIN, "--method", "none", "--out-dir", out_dir], capsys)
+    assert code == 2 and piece in err, err
+    assert "File exists" not in err
+    assert sorted(os.listdir(".")) == ["o"]  # nothing made
+
+
+@pytest.mark.parametrize("kind", ["file", "dangling"])
+def test_reproduce_experiment_folder_that_is_a_file_is_refused_before_any_run(capsys, kind):
+    Path("exp").mkdir()
+    if kind == "file":
+        Path("exp/table3").write_text("x")
+    else:
+        os.symlink("/nonexistent/table3", "exp/table3")
+    argv = [*REPRODUCE, "--methods", "scanline", "--out-dir", "exp", "--no-report", "--no-progress"]
+    code, err = run_cli(argv, capsys)
+    what = "a file" if kind == "file" else "a broken symbolic link (to /nonexistent/table3)"
+    assert code == 2 and f"'exp/table3' is {what} where the experiment's folder goes" in err, err
+    assert sorted(os.listdir("exp")) == ["table3"]  # no run made
+
+
+def test_reproduce_report_dir_that_is_a_link_loop_is_a_usage_error(capsys):
+    os.symlink("rep", "rep")
+    code, err = run_cli([*REPRODUCE, "--out-dir", "exp", "--report-dir", "rep", "--report-only"], capsys)
+    assert code == 2 and "--report-dir 'rep' is a symbolic link loop" in err, err

@@ -6,6 +6,7 @@ Each raises a ``ValueError`` naming the option, the path and what to give instea
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from collections.abc import Sequence
@@ -26,6 +27,55 @@ def check_policy(policy: str) -> None:
         )
     if not os.access(path, os.R_OK):
         raise ValueError(f"policy {policy!r} is not readable (permission denied); check its permissions")
+
+
+def link_problem(path: Path) -> str | None:
+    """What ``path`` is if it is a symbolic link that leads to nothing: ``"a broken symbolic link (to <target>)"``
+    or ``"a symbolic link loop (<path> -> <target>)"``; ``None`` for anything else (a link that leads somewhere)."""
+    try:
+        target = os.readlink(path)
+    except OSError:  # not a link (or a folder above it is one that leads nowhere: the caller asks that one too)
+        return None
+    try:
+        os.stat(path)
+    except OSError as err:
+        if err.errno == errno.ELOOP:
+            return f"a symbolic link loop ({str(path)} -> {target})"
+        return f"a broken symbolic link (to {target})"
+    return None
+
+
+def _check_links(option: str, path: Path) -> None:
+    """``ValueError`` if ``path``, or a missing folder on the way to it, is a symbolic link that leads to nothing
+    (creating the folder would fail with a bare ``File exists``, after the checks)."""
+    for part in (path, *path.parents):
+        if part.exists():
+            return
+        problem = link_problem(part)
+        if problem is not None:
+            what = f"{str(path)!r} is" if part == path else f"{str(path)!r} cannot be created: {str(part)!r} is"
+            raise ValueError(
+                f"{option} {what} {problem}; remove the link or point it at a folder, or give another {option}"
+            )
+
+
+def check_folder_slot(option: str, folder: Path, name: str, what: str) -> None:
+    """``ValueError`` if ``folder/name``, where the command makes a folder, is a file or a link that leads nowhere.
+
+    :param option: the option of ``folder``, for the message (``--out-dir``)
+    :param folder: the folder the option names
+    :param name: the folder the command makes in it (``runs``, ``table3``)
+    :param what: what goes there, for the message (``"the experiment's folder"``)
+    """
+    path = folder / name
+    problem = link_problem(path)
+    if problem is None and path.exists() and not path.is_dir():
+        problem = "a file"
+    if problem is not None:
+        raise ValueError(
+            f"{option} {str(folder)!r}: {str(path)!r} is {problem} where {what} goes; move or delete it, or give "
+            f"another {option}"
+        )
 
 
 def check_not_input(option: str, path: Path | None, policy: str, what: str) -> None:
@@ -68,6 +118,7 @@ def check_out_dir(option: str, path: Path) -> None:
     :param option: the option's name, for the message (``--out-dir``)
     :param path: the folder
     """
+    _check_links(option, path)
     if path.exists() and not path.is_dir():
         raise ValueError(
             f"{option} {str(path)!r} is a file, not a folder; give a folder path (it is created if missing)"
@@ -95,6 +146,9 @@ def check_out_file(option: str, path: Path | None) -> None:
         return
     if path.is_dir():
         raise ValueError(f"{option} {str(path)!r} is a folder; give a file path")
+    problem = link_problem(path)
+    if problem is not None and problem.startswith("a symbolic link loop"):  # (a broken link is written through)
+        raise ValueError(f"{option} {str(path)!r} is {problem}; remove the link, or give another file")
     check_out_dir(f"{option}'s folder", path.parent if str(path.parent) else Path("."))
     folder = path.parent if str(path.parent) else Path(".")
     if folder.is_dir():  # os.access says yes to root everywhere: try a file there, before any work is done

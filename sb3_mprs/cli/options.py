@@ -25,6 +25,7 @@ from tyro.conf import Positional
 from sb3_mprs._validation import SEED_MAX, check_int
 from sb3_mprs.cli.flags import as_flags
 from sb3_mprs.cli.inputs import (
+    check_folder_slot,
     check_no_folders,
     check_not_input,
     check_out_dir,
@@ -336,6 +337,8 @@ class Reproduce(OverrideOptions):
                 f"--out-dir {str(self.out_dir)!r} holds a file named runs, where the run folders go; move it, or give "
                 f"another --out-dir"
             )
+        check_folder_slot("--out-dir", self.out_dir, "runs", "the run folders")
+        check_folder_slot("--out-dir", self.out_dir, self.target, "the experiment's folder")
         if self.report or self.report_only:
             check_out_dir("--report-dir", self.report_dir)
         spec = self.experiment_spec()
