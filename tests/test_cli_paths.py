@@ -127,3 +127,17 @@ def test_reproduce_report_dir_that_is_a_link_loop_is_a_usage_error(capsys):
     os.symlink("rep", "rep")
     code, err = run_cli([*REPRODUCE, "--out-dir", "exp", "--report-dir", "rep", "--report-only"], capsys)
     assert code == 2 and "--report-dir 'rep' is a symbolic link loop" in err, err
+
+
+# ------------------------------------------------------------------------------ options that say nothing
+
+
+@pytest.mark.parametrize(
+    ("names", "piece"),
+    [([], "--experiments must not be empty"), (["table3", "table3"], "--experiments has duplicates: table3")],
+    ids=["empty", "duplicates"],
+)
+def test_bench_experiments_empty_or_repeated_is_a_usage_error(capsys, names, piece):
+    argv = ["bench", "--experiments", *names, "--workers", "1", "--timesteps", "64", "--episodes", "1"]
+    code, err = run_cli(argv, capsys)
+    assert code == 2 and piece in err, err

@@ -415,6 +415,11 @@ class Bench:
 
     @_checks
     def __post_init__(self) -> None:
+        if not self.experiments:
+            raise ValueError(f"--experiments must not be empty; give one or more of {', '.join(EXPERIMENTS)}")
+        if len(set(self.experiments)) != len(self.experiments):
+            twice = sorted({name for name in self.experiments if self.experiments.count(name) > 1})
+            raise ValueError(f"--experiments has duplicates: {', '.join(twice)} given more than once; give each once")
         check_int("--workers", self.workers, 1)
         check_int("--timesteps", self.timesteps, 1)
         check_int("--episodes", self.episodes, 1, SEED_MAX)
