@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from sb3_mprs import cli
 from sb3_mprs.cli import main
 
 torch.set_num_threads(1)
@@ -141,3 +142,32 @@ def test_bench_experiments_empty_or_repeated_is_a_usage_error(capsys, names, pie
     argv = ["bench", "--experiments", *names, "--workers", "1", "--timesteps", "64", "--episodes", "1"]
     code, err = run_cli(argv, capsys)
     assert code == 2 and piece in err, err
+
+
+def test_report_only_with_no_report_is_a_usage_error(capsys):
+    with pytest.raises(ValueError, match="--report-only .* --no-report"):
+        cli.Reproduce("table3", report_only=True, report=False)
+    code, err = run_cli([*REPRODUCE, "--report-only", "--no-report", "--out-dir", "exp"], capsys)
+    assert code == 2 and "--no-report writes none: give one of them" in err, err
+    assert not Path("exp").exists()
+
+
+@pytest.mark.parametrize("method", ["none", "ippo"])
+def test_shaping_on_a_method_that_does_not_shape_is_refused(capsys, method):
+    argv = [*TRAIN, "--method", method, "--shaping", "eta=0.9", "--out-dir", "o"]
+    code, err = run_cli(argv, capsys)
+    assert code == 2 and f"--shaping eta=0.9 has no effect on --method {method}" in err, err
+    assert "mprs, no_warmup, fixed, edge, pmax, pcov" in err
+    assert not Path("o").exists()
+    code, err = run_cli([*REPRODUCE, "--methods", "none", "ippo", "--shaping", "eta=0.9", "--out-dir", "e"], capsys)
+    assert code == 2 and "has no effect on table3's runs: the shaping of none, ippo is off" in err, err
+
+
+def test_shaping_that_acts_is_still_taken():
+    """A shaping method takes --shaping; a grid that holds one keeps handing it to its MAPPO runs too (their ids as
+    before); --shaping that turns MAPPO's shaping on acts, so it is taken."""
+    assert cli.Train(method="mprs", shaping=("eta=0.9",), out_dir=Path("a")).run_spec().shaping_config()[0].eta == 0.9
+    turned_on = cli.Train(method="none", shaping=('fields=["edge"]',), out_dir=Path("b")).run_spec()
+    assert turned_on.shaping_config()[0].enabled
+    runs = {r.method: r for r in cli.Reproduce("table5", shaping=("eta=0.9",)).experiment_spec().runs() if r.seed == 0}
+    assert runs["none"].shaping_overrides == {"eta": 0.9} and runs["mprs"].shaping_overrides == {"eta": 0.9}

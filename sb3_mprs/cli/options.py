@@ -179,6 +179,7 @@ class Train(OverrideOptions):
         takes = methods.get(self.method).kind.overrides
         if (self.algo or self.shaping) and "algo_overrides" not in takes:
             raise ValueError(f"--algo and --shaping apply to the SB3 methods, not to {self.method!r}")
+        self.check_shaping_applies((self.method,), f"--method {self.method}")
         option = self.benchmarl_option_given()
         if option is not None and "benchmarl_overrides" not in takes:
             raise ValueError(
@@ -330,6 +331,11 @@ class Reproduce(OverrideOptions):
 
     @_checks
     def __post_init__(self) -> None:
+        if self.report_only and not self.report:
+            raise ValueError(
+                "--report-only rewrites the report from the finished runs and --no-report writes none: give one of "
+                "them (--no-report alone runs the experiment without a report)"
+            )
         check_out_dir("--out-dir", self.out_dir)
         runs = self.out_dir / "runs"
         if runs.exists() and not runs.is_dir():
@@ -343,13 +349,6 @@ class Reproduce(OverrideOptions):
             check_out_dir("--report-dir", self.report_dir)
         spec = self.experiment_spec()
         check_no_folders("--out-dir", self.out_dir, [f"{spec.name}/{name}" for name in EXPERIMENT_FILES])
-        if (self.algo or self.shaping) and not any(
-            "algo_overrides" in methods.get(m).kind.overrides for m in spec.methods
-        ):
-            raise ValueError(
-                f"--algo and --shaping apply to the SB3 runs, and {self.target} runs none of them "
-                f"(methods {', '.join(spec.methods)})"
-            )
         check_int("--workers", self.workers, 0, allow_none=True)
         check_int("--checkpoint-every", self.checkpoint_every, 0, allow_none=True)
         if self.backend == "ray" and self.workers == 0:
@@ -371,6 +370,12 @@ class Reproduce(OverrideOptions):
                 f"{option} applies to the qmix/masac runs, and {self.target} runs none of them "
                 f"(methods {', '.join(chosen)})"
             )
+        if (self.algo or self.shaping) and not any("algo_overrides" in methods.get(m).kind.overrides for m in chosen):
+            raise ValueError(
+                f"--algo and --shaping apply to the SB3 runs, and {self.target} runs none of them "
+                f"(methods {', '.join(chosen)})"
+            )
+        self.check_shaping_applies(chosen, f"{self.target}'s runs")
         if self.full and self.paper:
             raise ValueError("--full and --paper are two budgets: give one of them")
         check_int("--budget", self.budget, 1, allow_none=True)  # (the library names it "experiment budget")

@@ -8,7 +8,7 @@ Each field is an option and its docstring the option's ``--help``; the pairs are
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,6 +40,31 @@ def heuristic_options(policy: str, pairs: Sequence[str]) -> dict[str, Any]:
         )
     methods.get(policy).check_options(options, "--heuristic {key}")
     return options
+
+
+def shaping_takes_effect(method: str, overrides: Mapping[str, Any]) -> bool:
+    """Whether ``--shaping`` ``overrides`` change how a run of ``method`` trains: a shaping preset whose shaping is
+    on (the overrides tune it, or turn it off), or one whose shaping is off that they turn on (``fields=[...]``).
+
+    A preset whose shaping is off (``none`` = MAPPO, ``ippo``: no potential fields) and stays off reads no field
+    of its :class:`~sb3_mprs.ShapingConfig`: ``eta``, ``warmup_rollouts``... change its run id and nothing else.
+    """
+    from sb3_mprs.shaping.config import PRESETS
+
+    if method not in PRESETS:
+        return False
+    preset, _ = PRESETS[method]
+    try:
+        return preset.enabled or preset.replace(**dict(overrides)).enabled
+    except (TypeError, ValueError):  # a bad key or value: the spec's own check names it
+        return True
+
+
+def shaping_methods() -> tuple[str, ...]:
+    """The shaping presets whose shaping is on (``mprs``, ``no_warmup``, ... but not ``none`` or ``ippo``)."""
+    from sb3_mprs.shaping.config import PRESETS
+
+    return tuple(key for key, (config, _) in PRESETS.items() if config.enabled)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -86,6 +111,27 @@ class OverrideOptions:
             if given:
                 return option
         return None
+
+    def check_shaping_applies(self, run_methods: Sequence[str], where: str) -> None:
+        """``ValueError`` when ``--shaping`` is given and changes how none of ``run_methods`` trains
+        (:func:`shaping_takes_effect`): it would only give the runs other ids.
+
+        :param run_methods: the methods of the command's runs
+        :param where: how the message names them (``"--method none"``)
+        """
+        if not self.shaping:
+            return
+        overrides = parse_overrides(self.shaping, "--shaping")
+        if any(shaping_takes_effect(method, overrides) for method in run_methods):
+            return
+        from sb3_mprs.shaping.config import PRESETS
+
+        off = [method for method in run_methods if method in PRESETS]
+        raise ValueError(
+            f"--shaping {' '.join(self.shaping)} has no effect on {where}: the shaping of {', '.join(off)} is off (no "
+            f"potential fields to fuse), so the runs would train as without it, under other run ids; drop --shaping, "
+            f"or run a method that shapes ({', '.join(shaping_methods())})"
+        )
 
     def experiment_overrides(self, algorithms: Sequence[str]) -> dict[str, Any]:
         """``--benchmarl``'s pairs: an unprefixed field for every BenchMARL run, ``<algorithm>.<field>`` under the
