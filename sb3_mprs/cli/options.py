@@ -24,7 +24,14 @@ from tyro.conf import Positional
 
 from sb3_mprs._validation import SEED_MAX, check_int
 from sb3_mprs.cli.flags import as_flags
-from sb3_mprs.cli.inputs import check_no_folders, check_out_dir, check_out_file, check_policy
+from sb3_mprs.cli.inputs import (
+    check_folder_slot,
+    check_no_folders,
+    check_not_input,
+    check_out_dir,
+    check_out_file,
+    check_policy,
+)
 from sb3_mprs.cli.overrides import OverrideOptions, heuristic_options, world_config
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.experiments import methods
@@ -172,6 +179,7 @@ class Train(OverrideOptions):
         takes = methods.get(self.method).kind.overrides
         if (self.algo or self.shaping) and "algo_overrides" not in takes:
             raise ValueError(f"--algo and --shaping apply to the SB3 methods, not to {self.method!r}")
+        self.check_shaping_applies((self.method,), f"--method {self.method}")
         option = self.benchmarl_option_given()
         if option is not None and "benchmarl_overrides" not in takes:
             raise ValueError(
@@ -224,6 +232,7 @@ class Evaluate:
         check_policy(self.policy)
         heuristic_options(self.policy, self.heuristic)
         check_out_file("--out", self.out)
+        check_not_input("--out", self.out, self.policy, "evaluated")
         check_int("--episodes", self.episodes, 1, SEED_MAX)
         check_int("--seed", self.seed, 0, SEED_MAX)
         config = world_config(self.scenario, self.env)
@@ -257,8 +266,9 @@ class Render:
         world_config(self.scenario, self.env)
         if self.gif is None and self.png is None:
             raise ValueError("render needs --gif or --png (both are None)")
-        check_out_file("--gif", self.gif)
-        check_out_file("--png", self.png)
+        for option, path in (("--gif", self.gif), ("--png", self.png)):
+            check_out_file(option, path)
+            check_not_input(option, path, self.policy, "rendered")
         if self.gif is not None and self.png is not None and self.gif.resolve() == self.png.resolve():
             raise ValueError(
                 f"--gif and --png are the same path ({str(self.gif)!r}): the still would overwrite the GIF; give two "
@@ -321,6 +331,11 @@ class Reproduce(OverrideOptions):
 
     @_checks
     def __post_init__(self) -> None:
+        if self.report_only and not self.report:
+            raise ValueError(
+                "--report-only rewrites the report from the finished runs and --no-report writes none: give one of "
+                "them (--no-report alone runs the experiment without a report)"
+            )
         check_out_dir("--out-dir", self.out_dir)
         runs = self.out_dir / "runs"
         if runs.exists() and not runs.is_dir():
@@ -328,17 +343,12 @@ class Reproduce(OverrideOptions):
                 f"--out-dir {str(self.out_dir)!r} holds a file named runs, where the run folders go; move it, or give "
                 f"another --out-dir"
             )
+        check_folder_slot("--out-dir", self.out_dir, "runs", "the run folders")
+        check_folder_slot("--out-dir", self.out_dir, self.target, "the experiment's folder")
         if self.report or self.report_only:
             check_out_dir("--report-dir", self.report_dir)
         spec = self.experiment_spec()
         check_no_folders("--out-dir", self.out_dir, [f"{spec.name}/{name}" for name in EXPERIMENT_FILES])
-        if (self.algo or self.shaping) and not any(
-            "algo_overrides" in methods.get(m).kind.overrides for m in spec.methods
-        ):
-            raise ValueError(
-                f"--algo and --shaping apply to the SB3 runs, and {self.target} runs none of them "
-                f"(methods {', '.join(spec.methods)})"
-            )
         check_int("--workers", self.workers, 0, allow_none=True)
         check_int("--checkpoint-every", self.checkpoint_every, 0, allow_none=True)
         if self.backend == "ray" and self.workers == 0:
@@ -360,6 +370,12 @@ class Reproduce(OverrideOptions):
                 f"{option} applies to the qmix/masac runs, and {self.target} runs none of them "
                 f"(methods {', '.join(chosen)})"
             )
+        if (self.algo or self.shaping) and not any("algo_overrides" in methods.get(m).kind.overrides for m in chosen):
+            raise ValueError(
+                f"--algo and --shaping apply to the SB3 runs, and {self.target} runs none of them "
+                f"(methods {', '.join(chosen)})"
+            )
+        self.check_shaping_applies(chosen, f"{self.target}'s runs")
         if self.full and self.paper:
             raise ValueError("--full and --paper are two budgets: give one of them")
         check_int("--budget", self.budget, 1, allow_none=True)  # (the library names it "experiment budget")
@@ -404,6 +420,11 @@ class Bench:
 
     @_checks
     def __post_init__(self) -> None:
+        if not self.experiments:
+            raise ValueError(f"--experiments must not be empty; give one or more of {', '.join(EXPERIMENTS)}")
+        if len(set(self.experiments)) != len(self.experiments):
+            twice = sorted({name for name in self.experiments if self.experiments.count(name) > 1})
+            raise ValueError(f"--experiments has duplicates: {', '.join(twice)} given more than once; give each once")
         check_int("--workers", self.workers, 1)
         check_int("--timesteps", self.timesteps, 1)
         check_int("--episodes", self.episodes, 1, SEED_MAX)
