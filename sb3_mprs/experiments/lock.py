@@ -17,12 +17,12 @@ While the run works, a heartbeat thread touches the lock (its modification time)
 - its heartbeat is older than :data:`STALE_AFTER_S` (an owner on another host that died, or a
   recycled pid).
 
-A lock file that cannot be read (its permissions) or does not parse as a lock (binary, not JSON, other fields)
-is not a live runner's: this module writes every lock whole (an empty one is being written for at most
-:data:`WRITING_S`).  It is no evidence that a runner holds the run, and no proof that none does (the file was
-made or damaged by something else): :class:`RunLock` raises :class:`UnreadableLock` at once, naming the file and
-what to do, instead of waiting :data:`STALE_AFTER_S` for it.  One that parses but whose heartbeat is older than
-that is stale as any other, and taken over.
+A lock file that cannot be read (its permissions, or a folder in its place) or does not parse as a lock (binary,
+not JSON, other fields) is not a live runner's: this module writes every lock whole (an empty one is being written
+for at most :data:`WRITING_S`).  It is no evidence that a runner holds the run, and no proof that none does (the
+file was made or damaged by something else): :class:`RunLock` raises :class:`UnreadableLock` at once, naming the
+file and what to do, instead of waiting :data:`STALE_AFTER_S` for it.  One that parses but whose heartbeat is older
+than that is stale as any other, and taken over.
 
 Taking over a stale lock is serialised by a second, short-lived lock (``<lock>.break``): the breaker
 re-reads the lock under it and deletes it only if it still holds the same stale claim, so two
@@ -152,9 +152,11 @@ def _parse(text: str) -> Owner | None:
 def _read(path: Path) -> tuple[float, bytes] | None:
     """The lock's modification time and content, ``None`` if there is none; :class:`UnreadableLock` if it cannot be
     read."""
+    if path.is_dir():  # (mkdir by hand, or a copy gone wrong): no runner's, and never taken for one being written
+        raise UnreadableLock(path, "is a folder, not a lock file")
     try:
         return path.stat().st_mtime, path.read_bytes()
-    except (FileNotFoundError, IsADirectoryError):
+    except FileNotFoundError:
         return None
     except OSError as err:  # a permission, an I/O error: no owner can be read from it
         raise UnreadableLock(path, f"cannot be read ({type(err).__name__}: {err.strerror or err})") from None

@@ -130,6 +130,7 @@ def run_experiment(
     by_others: list[str] = []
     held: dict[str, str] = {}  # run id -> who holds it (another live runner)
     failures: dict[str, str] = {}
+    announced: set[str] = set()  # runs the waiting line named: said once, however often they are tried again
     with _progress_bar(total, spec.name, progress) as bar:
 
         def on_done(run_id: str, seconds: float, status: str) -> None:
@@ -164,7 +165,7 @@ def run_experiment(
                     waiting += [r for r in todo if r.run_id in held]
                 if not wait or not waiting:
                     break
-                todo, waiting = _wait_for_others(waiting, out_dir, held, on_wait, on_done)
+                todo, waiting = _wait_for_others(waiting, out_dir, held, on_wait, on_done, announced)
     pending: dict[str, str] = {}
     rows: list[dict[str, Any]] = []
     for run in spec.runs():
@@ -194,12 +195,18 @@ def _wait_for_others(
     held: dict[str, str],
     on_wait: Callable[[str], None] | None,
     on_done: Callable[[str, float, str], None],
+    announced: set[str],
 ) -> tuple[list[RunSpec], list[RunSpec]]:
     """Poll the runs other runners hold until one becomes claimable or all have finished.
 
+    The waiting line goes to ``on_wait`` when a run not in ``announced`` (the runs a line named already; updated)
+    is waited for: a run that looks claimable but is claimed again by the time a worker gets to it is tried again
+    without a new line.
+
     :return: the runs to hand to the workers again (no live holder, not finished) and those still held
     """
-    if on_wait is not None:
+    if on_wait is not None and not {r.run_id for r in waiting} <= announced:
+        announced.update(r.run_id for r in waiting)
         on_wait(
             f"waiting for {len(waiting)} run(s) that other runners hold: "
             + "; ".join(f"{r.run_id} ({held[r.run_id]})" for r in waiting)
