@@ -19,7 +19,7 @@ from sb3_mprs.experiments.report.paper import PAPER
 from sb3_mprs.experiments.report.stats import curve_stats, final_rows, group, seed_stats, trained
 from sb3_mprs.experiments.runner import is_finished, run_dir
 from sb3_mprs.experiments.spec import STD_WINDOW, ExperimentSpec
-from sb3_mprs.experiments.storage import atomic_write
+from sb3_mprs.experiments.storage import DamagedFileError, atomic_write
 from sb3_mprs.shaping.potentials import FIELDS
 
 FIGSIZE = (11.0, 3.6)
@@ -240,6 +240,11 @@ def plot_trajectories(
                 panels.append((method, np.asarray(image.convert("RGB")), metrics))
         except trajectory.ReplayMismatch as err:
             notes.append(f"{display_name(method)}: its recorded episode no longer replays ({err}); not drawn")
+        except (ValueError, TypeError, KeyError, IndexError) as err:  # parses, but no trajectory (edited?)
+            notes.append(
+                f"{display_name(method)}: its recorded episode cannot be flown again; not drawn ({file}: "
+                f"{_problem(file, err)}; rerun the run to record it again)"
+            )
         finally:
             png.unlink(missing_ok=True)
             if env is not None:
@@ -254,3 +259,15 @@ def plot_trajectories(
             f"{display_name(method)}: {metrics['n_found']} found in {metrics['episode_length']} steps", fontsize=9
         )
     return save_png(fig, path), notes
+
+
+def _problem(file: Path, err: Exception) -> str:
+    """What is wrong with a trajectory file, from the error reading or flying it: the message without the file's
+    name (said before it), or the exception's type for a bare ``KeyError``."""
+    if isinstance(err, DamagedFileError):
+        return err.problem
+    text = str(err)
+    for name in (str(file), str(file.resolve())):
+        if text.startswith(name):
+            text = text[len(name) :].lstrip(": ")
+    return text if not isinstance(err, KeyError) else f"no {text} (KeyError)"
