@@ -11,6 +11,7 @@ no table reads its rows.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import math
@@ -278,21 +279,64 @@ def set_aside(directory: str | os.PathLike) -> Path:
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
     target = directory.with_name(f"{directory.name}{DAMAGED_SUFFIX}{stamp}")
     n = 1
-    while target.exists():
+    while os.path.lexists(target):  # a link set aside the same second, broken or not, is not replaced
         n += 1
         target = directory.with_name(f"{directory.name}{DAMAGED_SUFFIX}{stamp}-{n}")
     os.rename(directory, target)
     return target
 
 
+def odd_entry(path: str | os.PathLike) -> str | None:
+    """What the entry at a run folder's name (``runs/<run_id>`` or its ``.partial``) is when it is no folder to read
+    or work in: a file, a symbolic link that loops or is broken (or, for ``.partial``, any link: a run works in a
+    folder of its own); ``None`` when it is a folder or absent.  Such an entry is set aside (:func:`set_aside`)
+    before the run is redone, never deleted."""
+    path = Path(path)
+    if not os.path.lexists(path):
+        return None
+    if path.is_symlink():
+        target = os.readlink(path)
+        try:
+            os.stat(path)
+        except OSError as err:
+            how = "loops" if err.errno == errno.ELOOP else "is broken"
+            return f"{path.name} is a symbolic link that {how} (to {target}), not a run folder"
+        if path.name.endswith(PARTIAL_SUFFIX):
+            return f"{path.name} is a symbolic link (to {target}), not the folder a run works in"
+    if path.is_dir():
+        return None
+    what = "a file" if path.is_file() else "neither a file nor a folder"
+    return f"{path.name} is {what}, not a run folder"
+
+
+def set_odd_entry_aside(path: str | os.PathLike) -> Path | None:
+    """:func:`set_aside` the entry at ``path`` if it is an :func:`odd_entry`, reported in one
+    :class:`DamagedRunWarning` line; return where it went (``None``: nothing odd there)."""
+    problem = odd_entry(path)
+    if problem is None:
+        return None
+    kept = set_aside(path)
+    warnings.warn(
+        f"{Path(path).parent.resolve() / Path(path).name}: {problem}; kept as {kept.name} and the run redone "
+        f"(nothing was deleted)",
+        DamagedRunWarning,
+        stacklevel=2,
+    )
+    return kept
+
+
 def is_finished(out_dir: str | os.PathLike, spec: RunSpec) -> bool:
     """Whether the run's marker exists and its files match it (the run completed and its files are whole).
 
-    A damaged folder (:func:`damage`) is not finished: a :class:`DamagedRunWarning` reports it in one line
+    A damaged folder (:func:`damage`), or a file or a broken link in its place (:func:`odd_entry`), is not
+    finished: a :class:`DamagedRunWarning` reports it in one line
     (issued from one place, so Python's default filter shows it once however many callers ask).
     """
     folder = run_dir(out_dir, spec)
     if not has_marker(folder):
+        odd = odd_entry(folder)  # a file or a broken link where the folder goes: reported, set aside when redone
+        if odd is not None:
+            warnings.warn(damaged_line(folder, odd), DamagedRunWarning, stacklevel=1)
         return False
     problem = damage(folder)
     if problem is not None:

@@ -24,6 +24,7 @@ from sb3_mprs.experiments.runner.folders import (
     finished_rows,
     has_marker,
     is_finished,
+    odd_entry,
     run_dir,
 )
 from sb3_mprs.experiments.spec import ExperimentSpec, RunSpec
@@ -68,7 +69,7 @@ def plan(spec: ExperimentSpec, out_dir: Path, keep_damaged: bool = False) -> tup
             skipped[run.run_id] = f"{run.method}: {reason}"
             continue
         folder = run_dir(out_dir, run)
-        broken = damage(folder) if keep_damaged and has_marker(folder) else None
+        broken = (damage(folder) if has_marker(folder) else odd_entry(folder)) if keep_damaged else None
         if broken is not None:
             is_finished(out_dir, run)  # reports it, in the one line every damaged run gets
             skipped[run.run_id] = f"{run.run_id}: damaged, kept as it is (--keep-damaged): {broken}"

@@ -35,9 +35,11 @@ from sb3_mprs.experiments.runner.folders import (
     has_marker,
     is_finished,
     lock_path,
+    odd_entry,
     read_results,
     run_dir,
     set_aside,
+    set_odd_entry_aside,
     spec_differences,
     training_model,
 )
@@ -177,7 +179,9 @@ def claim_and_run(
     written there atomically and the folder is renamed
     to ``runs/<run_id>`` in one step, then the lock is removed (see the module docs).  A ``runs/<run_id>``
     whose files do not match its ``done.json`` (:func:`~sb3_mprs.experiments.runner.folders.damage`) is not
-    finished: it is renamed to ``runs/<run_id>.damaged-<time>`` (kept) and the run is redone.
+    finished: it is renamed to ``runs/<run_id>.damaged-<time>`` (kept) and the run is redone; so is, before any
+    work, a file or a broken or looping link at the run's name or its ``.partial``'s
+    (:func:`~sb3_mprs.experiments.runner.folders.odd_entry`).
 
     :param spec: the run
     :param out_dir: the experiment output folder
@@ -200,7 +204,11 @@ def claim_and_run(
             # cooperation run whose training run was redone in the same reproduce), kept aside, and redone
             is_finished(out_dir, spec)
             set_aside(final)
+        elif odd_entry(final) is not None:  # a file or a broken link: the final rename would fail after the work
+            is_finished(out_dir, spec)  # reported in the one line of a damaged run
+            set_aside(final)
         staging = final.with_name(final.name + PARTIAL_SUFFIX)
+        set_odd_entry_aside(staging)  # a file or a link where the run works: kept aside, before any work
         # left by a runner that died (its lock was stale) or by an older version: resumed or redone
         if staging.exists() and not _resumable(staging, spec):
             shutil.rmtree(staging)
