@@ -187,9 +187,14 @@ def test_a_spec_edited_with_its_checksum_recorded_again_names_another_run(finish
     marker.write_text(json.dumps({**json.loads(marker.read_text()), **checksums(folder)}))
     assert damage(folder).startswith(f"{SPEC} is not a run's spec (RunSpec.seed must be an int")
     older = {k: v for k, v in recorded.items() if k != RESOLVED}  # written before it recorded what it resolved to
-    (folder / SPEC).write_text(json.dumps({**older, "method": "greedy"}))
+    (folder / SPEC).write_text(json.dumps(older))
     marker.write_text(json.dumps({**json.loads(marker.read_text()), **checksums(folder)}))
     assert damage(folder) is None  # nothing to hash it with: checked on its checksum only
+    (folder / SPEC).write_text(json.dumps({**older, "method": "greedy"}))
+    marker.write_text(json.dumps({**json.loads(marker.read_text()), **checksums(folder)}))
+    assert damage(folder) == (  # but its rows, of another method, contradict it
+        f"{RESULTS} row 1, column method: 'scanline', not this run's 'greedy' (as its {SPEC} records; edited?)"
+    )
 
 
 def test_every_run_folder_in_the_repository_is_whole():
@@ -232,3 +237,63 @@ def test_a_run_that_evaluates_to_a_non_finite_number_fails_and_is_never_finished
     )
     assert not is_finished(out, run) and not run_dir(out, run).exists()
     assert json.loads((out / spec.name / "experiment.json").read_text())["failed"] == failures
+
+
+@pytest.mark.parametrize(
+    ("column", "value", "problem"),
+    [
+        ("detection_rate", "1.5", "column detection_rate: 1.5 cannot be (it is in [0, 1])"),
+        ("detection_rate_ci_high", "-0.1", "column detection_rate_ci_high: -0.1 cannot be (it is in [0, 1])"),
+        ("episode_length", "-3.0", "column episode_length: -3.0 cannot be (it is >= 0)"),
+        ("n_episodes", "0", "column n_episodes: 0 cannot be (it is >= 1)"),
+        ("timesteps", "-1", "column timesteps: -1 cannot be (it is >= 0)"),
+        ("weight_edge", "2.0", "column weight_edge: 2.0 cannot be (it is in [0, 1])"),
+        ("global_return_ci_low", "1e9", "columns global_return_ci_low/_ci_high: 1000000000.0 > "),
+    ],
+)
+def test_a_cell_that_cannot_be_is_a_damaged_run_out_of_the_tables(finished, column, value, problem):
+    """A rate above 1 (shown as 150.0 in Table 3), a negative count, a CI upside down: never written by a run, so
+    a hand edit whose checksum was recorded again; the run is left out with a line naming the row and the column."""
+    spec, out, folder, whole = finished
+
+    def put(rows, fields):
+        rows[0][column] = value
+
+    edit_rows(folder, put)
+    assert damage(folder).startswith(f"{RESULTS} row 1, {problem}")
+    assert left_out(spec, out, folder, whole).startswith(f"{RESULTS} row 1, {problem}")
+    with pytest.raises(DamagedFileError, match=rf"row 1, columns? {column.split('_ci')[0]}"):
+        read_results(folder / RESULTS)  # an experiment's file is checked alike
+
+
+@pytest.mark.parametrize(("column", "value"), [("method", "greedy"), ("scenario", "6v9"), ("seed", "7")])
+def test_a_row_of_another_method_or_scenario_than_the_runs_spec_is_a_damaged_run(finished, column, value):
+    """The run id in each row is the folder's, but its method (or scenario) was edited: the row went into the
+    experiment's results.csv under another method, and the run's Table 3 cell turned blank without a word."""
+    spec, out, folder, whole = finished
+    before = read_results(folder / RESULTS)[0][column]
+
+    def put(rows, fields):
+        rows[-1][column] = value
+
+    edit_rows(folder, put)
+    n = len(read_results(folder / RESULTS))
+    wanted = int(value) if column == "seed" else value
+    assert left_out(spec, out, folder, whole) == (
+        f"{RESULTS} row {n}, column {column}: {wanted!r}, not this run's {before!r} (as its {SPEC} records; edited?)"
+    )
+
+
+def test_a_report_leaves_out_a_run_whose_rate_cannot_be(finished, tmp_path):
+    from sb3_mprs.experiments.report import write_report
+
+    spec, out, folder, _ = finished
+
+    def put(rows, fields):
+        for row in rows:
+            row["detection_rate"] = "1.5"
+
+    edit_rows(folder, put)
+    with pytest.warns(DamagedRunWarning, match=r"column detection_rate: 1.5 cannot be"):
+        text = write_report(spec, out, tmp_path / "rep", trajectories=False).read_text()
+    assert "150.0" not in text and "| Scanline | " in text

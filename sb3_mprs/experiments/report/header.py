@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from collections import defaultdict
 from collections.abc import Mapping
 from pathlib import Path
@@ -29,7 +30,8 @@ def compute_line(out_dir: Path, runs: Mapping[str, RunSpec], unfinished: set[str
         if run_id in unfinished:
             continue
         done = json.loads((run_dir(out_dir, run) / MARKER).read_text())
-        if isinstance(done.get("seconds"), (int, float)):
+        seconds = done.get("seconds")  # a finished run's is a finite number >= 0 (folders.damage), or absent
+        if isinstance(seconds, (int, float)) and not isinstance(seconds, bool) and math.isfinite(seconds):
             coop = " (cooperation, evaluation only)" if run.cooperative is not None else ""
             label = display_name(run.method) + (f" {run.scenario}" if by_scenario else "") + coop
             per_method[label].append(float(done["seconds"]))

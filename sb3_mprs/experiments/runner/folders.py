@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_mprs.experiments.lock import LOCK_SUFFIX
-from sb3_mprs.experiments.metrics import ROW_TYPES
+from sb3_mprs.experiments.metrics import CURVE_METRICS, ROW_TYPES
 from sb3_mprs.experiments.spec import RESOLVED, RunSpec
 from sb3_mprs.experiments.spec.differences import first_differences, spec_differences
 from sb3_mprs.experiments.storage import DamagedFileError, read_rows
@@ -186,6 +186,9 @@ def damage(directory: str | os.PathLike) -> str | None:
     n_rows = recorded.get("n_rows")
     if "n_rows" in recorded and (not isinstance(n_rows, int) or isinstance(n_rows, bool) or n_rows < 0):
         return f"{MARKER} records n_rows={n_rows!r}, not a row count"
+    seconds = recorded.get("seconds")
+    if "seconds" in recorded and not _is_run_time(seconds):
+        return f"{MARKER} records seconds={seconds!r}, not a run time (a finite number of seconds >= 0)"
     bad = [key for key in CHECKED.values() if key in recorded and not isinstance(recorded[key], str)]
     if bad:
         return f"{MARKER} records {bad[0]}={recorded[bad[0]]!r}, not a sha256"
@@ -212,12 +215,40 @@ def damage(directory: str | os.PathLike) -> str | None:
     if other is not None:
         return other
     try:  # the checksums prove the file is the one written, not that its rows are this run's whole rows
-        read_results(directory / RESULTS, run_id=directory.name)
+        rows = read_results(directory / RESULTS, run_id=directory.name)
     except DamagedFileError as err:
         return f"{RESULTS} {err.problem}"
     except OSError as err:
         return f"{RESULTS} is missing or unreadable ({err.strerror or err})"
-    return _stale_model(directory, recorded)
+    return _foreign_cell(directory, rows) or _stale_model(directory, recorded)
+
+
+def _is_run_time(value: Any) -> bool:
+    """Whether ``done.json``'s ``seconds`` is a run time: a finite number >= 0 (not a bool, a text or NaN)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
+
+
+IDENTITY = ("method", "kind", "scenario", "seed", "cooperative", "n_uavs")
+"""Columns of a run's rows that its ``spec.json`` fixes (:meth:`.RunSpec.identity`): a row with another value there
+is another run's, or edited (:func:`damage`)."""
+
+
+def _foreign_cell(directory: Path, rows: list[dict[str, Any]]) -> str | None:
+    """Why a row of a run's ``results.csv`` is not this run's (a cell of :data:`IDENTITY` that differs from its
+    ``spec.json``), or ``None``; a ``spec.json`` that does not build a spec of today (checked, where it can be,
+    by :func:`_other_run`) is not compared with."""
+    try:
+        identity = RunSpec.from_dict(json.loads((directory / SPEC).read_bytes())).identity()
+    except (OSError, ValueError, TypeError, KeyError, AttributeError):
+        return None
+    for n, row in enumerate(rows, start=1):
+        for name in IDENTITY:
+            if name in row and row[name] != identity[name]:
+                return (
+                    f"{RESULTS} row {n}, column {name}: {row[name]!r}, not this run's {identity[name]!r} (as its "
+                    f"{SPEC} records; edited?)"
+                )
+    return None
 
 
 def _other_run(directory: Path) -> str | None:
@@ -374,7 +405,45 @@ def read_results(path: str | os.PathLike, run_id: str | None = None) -> list[dic
             value = row.get(name)
             if kind is float and value is not None and not math.isfinite(value):
                 raise DamagedFileError(path, f"row {n}, column {name}: {str(value)!r} is not a finite number")
+        impossible = _impossible_cell(row)
+        if impossible is not None:
+            raise DamagedFileError(path, f"row {n}, {impossible}")
     return [{**row, FINAL: row.get(FINAL)} for row in rows]
+
+
+BOUNDS: dict[str, tuple[float, float]] = {
+    **{f"detection_rate{end}": (0.0, 1.0) for end in ("", "_ci_low", "_ci_high")},
+    **{f"episode_length{end}": (0.0, math.inf) for end in ("", "_ci_low", "_ci_high")},
+    **{name: (0.0, 1.0) for name in RESULT_TYPES if name.startswith("weight_")},
+    "timesteps": (0, math.inf),
+    "budget": (0, math.inf),
+    "seed": (0, math.inf),
+    "cooperative": (0, math.inf),
+    "n_uavs": (1, math.inf),
+    "n_episodes": (1, math.inf),
+    "false_confirmations": (0.0, math.inf),
+    "return_episode_std": (0.0, math.inf),
+    "return_std": (0.0, math.inf),
+    "fusion_updates": (0, math.inf),
+}
+"""The values a column of ``results.csv`` can hold (inclusive; an empty cell is no value): a rate and the fusion
+weights in [0, 1], counts, lengths and spreads >= 0, at least one episode and one UAV.  A cell outside them was
+never written (:func:`read_results`)."""
+
+
+def _impossible_cell(row: dict[str, Any]) -> str | None:
+    """``"column <name>: <value> ..."`` for a cell of ``row`` outside :data:`BOUNDS` or a CI whose low end is above
+    its high end, or ``None``."""
+    for name, (low, high) in BOUNDS.items():
+        value = row.get(name)
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and not low <= value <= high:
+            allowed = f">= {low:g}" if math.isinf(high) else f"in [{low:g}, {high:g}]"
+            return f"column {name}: {value!r} cannot be (it is {allowed})"
+    for metric in CURVE_METRICS:
+        ci_low, ci_high = row.get(f"{metric}_ci_low"), row.get(f"{metric}_ci_high")
+        if isinstance(ci_low, float) and isinstance(ci_high, float) and ci_low > ci_high:
+            return f"columns {metric}_ci_low/_ci_high: {ci_low!r} > {ci_high!r}, not a confidence interval"
+    return None
 
 
 def finished_rows(out_dir: str | os.PathLike, spec: RunSpec) -> list[dict[str, Any]] | None:
