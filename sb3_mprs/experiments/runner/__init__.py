@@ -30,7 +30,11 @@ is checked on those it has).  A folder whose ``results.csv`` lost rows (a partia
 ``spec.json`` was edited is damaged: it is reported in one line
 (:class:`~sb3_mprs.experiments.runner.folders.DamagedRunWarning`, naming the folder, the file and what is
 wrong), left out of every collection of rows and report, and redone by the next run of the experiment, which
-first renames it to ``runs/<run_id>.damaged-<time>`` (nothing is deleted).
+first renames it to ``runs/<run_id>.damaged-<time>`` (nothing is deleted).  So is a row that cannot be (a rate
+outside [0, 1], a negative count: :data:`~sb3_mprs.experiments.runner.folders.BOUNDS`) or is of another method or
+scenario than the run's ``spec.json``, a ``done.json`` whose ``seconds`` is no run time, and a file or a broken
+or looping link at the run's name (:func:`~sb3_mprs.experiments.runner.folders.odd_entry`); one at its
+``.partial``'s is set aside before the run starts.
 
 A learned run also writes checkpoints into its ``.partial`` folder as it trains
 (:mod:`~sb3_mprs.experiments.checkpoint`, every ``checkpoint_every`` agent-steps).  The next attempt
