@@ -297,3 +297,18 @@ def test_a_report_leaves_out_a_run_whose_rate_cannot_be(finished, tmp_path):
     with pytest.warns(DamagedRunWarning, match=r"column detection_rate: 1.5 cannot be"):
         text = write_report(spec, out, tmp_path / "rep", trajectories=False).read_text()
     assert "150.0" not in text and "| Scanline | " in text
+
+
+def test_a_damaged_run_redone_by_a_pool_worker_is_said_once(finished, capfd):
+    """The plan looks at the runs silently; the worker that sets the damaged folder aside says it, in one line (the
+    parent and its worker both said it before)."""
+    spec, out, folder, _ = finished
+    cut = (folder / RESULTS).read_bytes().splitlines(keepends=True)
+    (folder / RESULTS).write_bytes(b"".join(cut[:-1]))  # its last row lost
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("default")
+        run_experiment(spec, out, workers=1, progress=False)
+    assert [w for w in record if issubclass(w.category, DamagedRunWarning)] == []  # the parent is silent
+    lines = [line for line in capfd.readouterr().err.splitlines() if "damaged run" in line]
+    assert len(lines) == 1 and lines[0].startswith(f"sb3-mprs: damaged run {folder}: {RESULTS} has "), lines
+    assert damage(folder) is None and len(list(folder.parent.glob(f"{folder.name}.damaged-*"))) == 1

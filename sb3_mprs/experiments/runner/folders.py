@@ -356,22 +356,26 @@ def set_odd_entry_aside(path: str | os.PathLike) -> Path | None:
     return kept
 
 
-def is_finished(out_dir: str | os.PathLike, spec: RunSpec) -> bool:
+def is_finished(out_dir: str | os.PathLike, spec: RunSpec, report: bool = True) -> bool:
     """Whether the run's marker exists and its files match it (the run completed and its files are whole).
 
     A damaged folder (:func:`damage`), or a file or a broken link in its place (:func:`odd_entry`), is not
     finished: a :class:`DamagedRunWarning` reports it in one line
     (issued from one place, so Python's default filter shows it once however many callers ask).
+
+    :param report: issue that warning (``False``: for a caller that hands the run to a worker, which reports it
+        where it sets the folder aside, so a pool's worker and its parent do not both say it)
     """
     folder = run_dir(out_dir, spec)
     if not has_marker(folder):
         odd = odd_entry(folder)  # a file or a broken link where the folder goes: reported, set aside when redone
-        if odd is not None:
+        if odd is not None and report:
             warnings.warn(damaged_line(folder, odd), DamagedRunWarning, stacklevel=1)
         return False
     problem = damage(folder)
     if problem is not None:
-        warnings.warn(damaged_line(folder, problem), DamagedRunWarning, stacklevel=1)
+        if report:
+            warnings.warn(damaged_line(folder, problem), DamagedRunWarning, stacklevel=1)
         return False
     return True
 

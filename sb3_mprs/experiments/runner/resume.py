@@ -74,15 +74,16 @@ def plan(spec: ExperimentSpec, out_dir: Path, keep_damaged: bool = False) -> tup
             is_finished(out_dir, run)  # reports it, in the one line every damaged run gets
             skipped[run.run_id] = f"{run.run_id}: damaged, kept as it is (--keep-damaged): {broken}"
             continue
+        # a damaged run is said where it is set aside, when it is claimed (a pool's worker): not here as well
         if run.cooperative is not None:
             source = run.training_spec()
-            retrained = not is_finished(out_dir, source)
+            retrained = not is_finished(out_dir, source, report=False)
             if retrained:
                 first.setdefault(source.run_id, source)
             # its training run (re)trained first: looked at again then (a new model makes it stale, and redone)
-            if retrained or not is_finished(out_dir, run):
+            if retrained or not is_finished(out_dir, run, report=False):
                 second.setdefault(run.run_id, run)
-        elif not is_finished(out_dir, run):
+        elif not is_finished(out_dir, run, report=False):
             first.setdefault(run.run_id, run)
     return [list(first.values()), list(second.values())], skipped
 

@@ -200,8 +200,9 @@ def claim_and_run(
         if has_marker(final):
             if damage(final) is None:  # finished by another runner between the look and the claim
                 return FINISHED
-            # damaged: reported in its one line (once, however many looked at it before, such as the plan of a
-            # cooperation run whose training run was redone in the same reproduce), kept aside, and redone
+            # damaged: reported in its one line here, where it is set aside (the plan looks silently: it cannot know
+            # yet of a cooperation run whose training run it redoes, and a pool's worker would say it twice), kept
+            # aside, and redone
             is_finished(out_dir, spec)
             set_aside(final)
         elif odd_entry(final) is not None:  # a file or a broken link: the final rename would fail after the work
