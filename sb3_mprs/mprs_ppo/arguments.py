@@ -17,7 +17,7 @@ inside torch).  No torch or Stable-Baselines3 import: the command line checks ``
 from __future__ import annotations
 
 import numbers
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from typing import Any, cast
 
 from sb3_mprs._validation import check_bool, check_choice, check_int, check_real, interval
@@ -149,11 +149,130 @@ def _check_false(name: str, value: Any) -> None:
         raise ValueError(f"{name} must be false (the actor and the critic read different keys), got {value!r}")
 
 
-def _index_pair(name: str, value: Any) -> None:
-    if value is not None and not (
-        isinstance(value, (list, tuple)) and len(value) == 2 and all(check_int(name, v, 0) is not None for v in value)
-    ):
-        raise TypeError(f"{name} must be None or [start, stop], two ints, got {value!r}")
+def _is_int(value: Any) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def check_prior_block(name: str, value: Any, width: int | None = None, n_actions: int | None = None) -> None:
+    """``None``, or ``[start, stop]``: two ints with ``0 <= start < stop`` (``<= width``, the width of the actor's
+    entry, and ``stop - start == n_actions``, one score per action, where they are known).
+
+    :raises TypeError: not two ints
+    :raises ValueError: out of order, past the entry or of another length than the actions
+    """
+    if value is None:
+        return
+    bound = "the width of the local observation" if width is None else str(width)
+    per_action = "" if n_actions is None else f" and stop - start = {n_actions} (one score per action)"
+    rule = f"None or [start, stop], two ints with 0 <= start < stop <= {bound}{per_action}"
+    if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(map(_is_int, value))):
+        raise TypeError(f"{name} must be {rule}, got {value!r}")
+    start, stop = int(value[0]), int(value[1])
+    ok = 0 <= start < stop and (width is None or stop <= width) and (n_actions is None or stop - start == n_actions)
+    if not ok:
+        raise ValueError(f"{name} must be {rule}, got {value!r}")
+
+
+def _optional_bool(name: str, value: Any) -> bool | None:
+    return None if value is None else check_bool(name, value)
+
+
+def _betas(name: str, value: Any) -> None:
+    if not (isinstance(value, (list, tuple)) and len(value) == 2):
+        raise TypeError(f"{name} must be [beta1, beta2], two finite numbers in [0.0, 1.0), got {value!r}")
+    for i, beta in enumerate(value):
+        check_real(f"{name}[{i}]", beta, 0.0, 1.0, high_open=True)
+
+
+ADAM_CHECKS: dict[str, Callable[[str, Any], object]] = {
+    "betas": _betas,
+    "eps": lambda n, v: check_real(n, v, 0.0),
+    "weight_decay": lambda n, v: check_real(n, v, 0.0),
+    "amsgrad": check_bool,
+    "foreach": _optional_bool,
+    "maximize": check_bool,
+    "capturable": check_bool,
+    "differentiable": check_bool,
+    "fused": _optional_bool,
+    "decoupled_weight_decay": check_bool,
+}
+"""The keyword arguments of ``torch.optim.Adam`` (the policy's optimizer; a spec cannot change it) that
+``policy_kwargs['optimizer_kwargs']`` may give, each with its check (listed here without importing torch;
+tests/test_strict_api_more.py checks them against Adam's signature).  ``lr`` is not one: SB3 gives the optimizer
+MPRSPPO's ``learning_rate`` itself."""
+
+
+def check_optimizer_kwargs(
+    name: str,
+    value: Any,
+    checks: Mapping[str, Callable[[str, Any], object] | None] = ADAM_CHECKS,
+    optimizer: str = "Adam",
+) -> None:
+    """Check ``policy_kwargs['optimizer_kwargs']``: an object of the optimizer's keyword arguments, no ``lr``.
+
+    :param name: how the messages name them (``"--algo policy_kwargs['optimizer_kwargs']"``)
+    :param value: the optimizer's keyword arguments
+    :param checks: the keys allowed, each with the check of its value (``None``: any value)
+    :param optimizer: the optimizer's name, for the messages
+    :raises TypeError: not an object, or a value of the wrong type
+    :raises ValueError: ``lr`` (the learning rate is MPRSPPO's ``learning_rate``), a key the optimizer does not
+        take, or a value outside its range
+    """
+    check_json_object(name, value)
+    if "lr" in value:
+        raise ValueError(
+            f"{name}['lr'] cannot be given (got {value['lr']!r}): the learning rate is MPRSPPO's learning_rate "
+            f"(--algo learning_rate=..., MPRSPPO(learning_rate=...)), which SB3 gives the optimizer itself"
+        )
+    unknown = sorted(set(value) - set(checks), key=str)
+    if unknown:
+        raise ValueError(f"{name}: unknown key(s) {unknown} of {optimizer}; allowed: {sorted(checks)}")
+    for key, item in value.items():
+        check = checks[key]
+        if check is not None:
+            check(f"{name}[{key!r}]", item)
+
+
+EXTRACTOR_KWARGS: dict[str, tuple[str, ...]] = {
+    "flatten": ("key", "normalize", "prior_block"),
+    "map": ("key", "map_block", "grid_size", "position", "channels", "strides", "cnn_dim", "normalize", "prior_block"),
+}
+"""The keyword arguments of each features extractor by name (``features_extractor``; the classes of
+:data:`sb3_mprs.torch_layers.FEATURES_EXTRACTORS`, listed here without importing torch; a test checks them against
+the classes' signatures) that ``policy_kwargs['features_extractor_kwargs']`` may give."""
+
+
+def check_policy_context(
+    name: str,
+    value: Mapping[str, Any],
+    *,
+    extractor: str,
+    extractor_kwargs: Collection[str] | None,
+    width: int | None,
+    n_actions: int | None,
+) -> None:
+    """The checks of ``policy_kwargs`` that need the model they build: the keys of ``features_extractor_kwargs``
+    against the extractor's arguments, and each ``prior_block`` against the actor's entry and the actions.
+
+    :param name: how the messages name them (``"RunSpec.algo_overrides['policy_kwargs']"``)
+    :param value: the policy's keyword arguments (their types already checked)
+    :param extractor: the features extractor's name, for the messages
+    :param extractor_kwargs: the extractor's keyword arguments (``None``: it takes any)
+    :param width: the width of the actor's flat entry, or ``None`` where unknown
+    :param n_actions: the number of actions, or ``None`` where unknown
+    :raises ValueError: a key the extractor does not take, or a ``prior_block`` past the entry or of another
+        length than the actions
+    """
+    fx = value.get("features_extractor_kwargs") or {}
+    if extractor_kwargs is not None:
+        unknown = sorted(set(fx) - set(extractor_kwargs), key=str)
+        if unknown:
+            raise ValueError(
+                f"{name}['features_extractor_kwargs']: unknown key(s) {unknown} of the features extractor "
+                f"{extractor}; allowed: {sorted(extractor_kwargs)}"
+            )
+    check_prior_block(f"{name}['prior_block']", value.get("prior_block"), width, n_actions)
+    check_prior_block(f"{name}['features_extractor_kwargs']['prior_block']", fx.get("prior_block"), width)
 
 
 POLICY_KWARGS_CHECKS: dict[str, Callable[[str, Any], object]] = {
@@ -168,20 +287,22 @@ POLICY_KWARGS_CHECKS: dict[str, Callable[[str, Any], object]] = {
     "features_extractor_kwargs": check_json_object,
     "share_features_extractor": _check_false,
     "normalize_images": check_bool,
-    "optimizer_kwargs": check_json_object,
+    "optimizer_kwargs": check_optimizer_kwargs,
     # CentralisedCriticPolicy's own
     "actor_key": lambda n, v: check_choice(n, v, ("local", "state")),
     "critic_key": lambda n, v: check_choice(n, v, ("local", "state")),
     "value_normalization": check_bool,
     "feature_norm": check_bool,
     "action_prior": lambda n, v: check_real(n, v, 0),
-    "prior_block": _index_pair,
+    "prior_block": check_prior_block,
 }
 """The keyword arguments of the policy (:class:`~sb3_mprs.policies.CentralisedCriticPolicy` and SB3's
 ``ActorCriticPolicy``) that a JSON value can give, each with the check of its value (``check(name, value)``).
 The others (``activation_fn``, ``features_extractor_class``, ``optimizer_class``) take a Python class: give them
 to :class:`~sb3_mprs.MPRSPPO` from Python.  tests/test_faults.py checks that every key is an argument of the
-policy, so a key the policy does not take is refused here rather than when the model is built."""
+policy, so a key the policy does not take is refused here rather than when the model is built.  ``optimizer_kwargs``
+are checked against :data:`ADAM_CHECKS`; what needs the world (the extractor's keys, ``prior_block``'s bounds) is
+:func:`check_policy_context`'s, which ``RunSpec`` and ``MPRSPPO`` apply."""
 
 
 def check_policy_kwargs(name: str, value: Any) -> None:

@@ -3,11 +3,15 @@
 
 from __future__ import annotations
 
+import inspect
 from typing import Any
+
+import gymnasium
 
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.envs.kinematics import N_ACTIONS
 from sb3_mprs.envs.state import LocalLayout
+from sb3_mprs.mprs_ppo import arguments
 
 
 def layout_kwargs(
@@ -43,3 +47,68 @@ def layout_kwargs(
             start = blocks["lookahead"].start + N_ACTIONS
             policy_kwargs.setdefault("prior_block", (start, start + N_ACTIONS))
     policy_kwargs["features_extractor_kwargs"] = kwargs
+
+
+PYTHON_POLICY_KWARGS = ("activation_fn", "features_extractor_class", "optimizer_class")
+"""The policy's keyword arguments that take a Python class (given from Python, never from a spec)."""
+
+
+def _keywords(cls: type, skip: tuple[str, ...]) -> tuple[str, ...] | None:
+    """The keyword arguments of ``cls.__init__`` less ``skip``; ``None`` when it takes ``**kwargs``."""
+    parameters = inspect.signature(cls.__init__).parameters.values()  # type: ignore[misc]
+    if any(p.kind is p.VAR_KEYWORD for p in parameters):
+        return None
+    return tuple(p.name for p in parameters if p.name not in ("self", *skip) and p.kind is not p.VAR_POSITIONAL)
+
+
+def check_policy_kwargs(
+    policy_kwargs: Any, extractor: type, extractor_name: str, observation_space: Any, action_space: Any
+) -> None:
+    """Check the ``policy_kwargs`` of a :class:`~sb3_mprs.policies.CentralisedCriticPolicy` before it is built.
+
+    The spec's checks (:data:`~sb3_mprs.mprs_ppo.arguments.POLICY_KWARGS_CHECKS`), less the JSON rule for the keys
+    that take a Python class; ``optimizer_kwargs`` against the optimizer class's signature (no ``lr``: that is
+    ``learning_rate``), ``features_extractor_kwargs`` against the extractor class's, ``prior_block`` against the
+    actor's entry and the actions.
+
+    :raises TypeError: not a dict, or a value of the wrong type
+    :raises ValueError: a key the policy, its optimizer or its extractor does not take, or a value out of range
+    """
+    import torch as th
+
+    name = "policy_kwargs"
+    if not isinstance(policy_kwargs, dict):
+        raise TypeError(f"{name} must be None or a dict, got {policy_kwargs!r} ({type(policy_kwargs).__name__})")
+    allowed = {*arguments.POLICY_KWARGS_CHECKS, *PYTHON_POLICY_KWARGS}
+    unknown = sorted(set(policy_kwargs) - allowed, key=str)
+    if unknown:
+        raise ValueError(f"{name}: unknown key(s) {unknown} of CentralisedCriticPolicy; allowed: {sorted(allowed)}")
+    for key, value in policy_kwargs.items():
+        if key in arguments.POLICY_KWARGS_CHECKS and key not in ("optimizer_kwargs", "prior_block"):  # below
+            arguments.POLICY_KWARGS_CHECKS[key](f"{name}[{key!r}]", value)
+    optimizer = policy_kwargs.get("optimizer_class") or th.optim.Adam
+    if policy_kwargs.get("optimizer_kwargs") is not None:
+        if optimizer is th.optim.Adam:
+            checks: dict[str, Any] = dict(arguments.ADAM_CHECKS)
+        else:
+            keys = _keywords(optimizer, ("params", "lr"))
+            checks = dict.fromkeys(keys or policy_kwargs["optimizer_kwargs"])
+        arguments.check_optimizer_kwargs(
+            f"{name}['optimizer_kwargs']",
+            policy_kwargs["optimizer_kwargs"],
+            checks,
+            getattr(optimizer, "__name__", repr(optimizer)),
+        )
+    extractor = policy_kwargs.get("features_extractor_class") or extractor
+    spaces = getattr(observation_space, "spaces", None)
+    key = policy_kwargs.get("actor_key", "local")
+    width = gymnasium.spaces.flatdim(spaces[key]) if isinstance(spaces, dict) and key in spaces else None
+    n_actions = getattr(action_space, "n", None)
+    arguments.check_policy_context(
+        name,
+        policy_kwargs,
+        extractor=getattr(extractor, "__name__", extractor_name),
+        extractor_kwargs=_keywords(extractor, ("observation_space",)),
+        width=width,
+        n_actions=None if n_actions is None else int(n_actions),
+    )

@@ -17,10 +17,9 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 from sb3_mprs._validation import check_bool
 from sb3_mprs.envs.config import SCENARIOS
 from sb3_mprs.envs.state import StateLayout
-from sb3_mprs.mprs_ppo import arguments, saving
+from sb3_mprs.mprs_ppo import arguments, layout, saving
 from sb3_mprs.mprs_ppo import warm_start as warm
 from sb3_mprs.mprs_ppo.defaults import LEGACY, learner_defaults
-from sb3_mprs.mprs_ppo.layout import layout_kwargs
 from sb3_mprs.policies import CentralisedCriticPolicy, PopArtValueHead
 from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState, PotentialCache, unnormalized
 from sb3_mprs.shaping.config import ShapingConfig, resolve_preset
@@ -130,14 +129,24 @@ class MPRSPPO(PPO):
             from sb3_mprs.vec_env import make_vec_env
 
             env = make_vec_env(env, n_envs=8, seed=kwargs.get("seed"))
-        policy_kwargs = dict(kwargs.pop("policy_kwargs", None) or {})
-        arguments.check_net_arch(policy_kwargs)
-        if _init_setup_model and env is not None and hasattr(env, "num_envs"):
-            arguments.check_rollout_memory(n_steps, env.num_envs, getattr(env, "observation_space", None))
+        policy_kwargs = kwargs.pop("policy_kwargs", None) or {}
         policy_class = self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
         extractor = features_extractor_class(features_extractor)
-        self.features_extractor = features_extractor
         custom_policy = not (isinstance(policy_class, type) and issubclass(policy_class, CentralisedCriticPolicy))
+        if custom_policy:
+            arguments.check_net_arch(policy_kwargs)
+        else:
+            layout.check_policy_kwargs(
+                policy_kwargs,
+                extractor,
+                features_extractor,
+                getattr(env, "observation_space", None),
+                getattr(env, "action_space", None),
+            )
+        policy_kwargs = dict(policy_kwargs)
+        if _init_setup_model and env is not None and hasattr(env, "num_envs"):
+            arguments.check_rollout_memory(n_steps, env.num_envs, getattr(env, "observation_space", None))
+        self.features_extractor = features_extractor
         if custom_policy or not _init_setup_model:
             # the options need a CentralisedCriticPolicy (their default is off without one); on load, a zip saved
             # before they existed is the learner without them, and a newer zip restores its own values
@@ -151,7 +160,7 @@ class MPRSPPO(PPO):
             policy_kwargs.setdefault("feature_norm", self.feature_norm)
             policy_kwargs.setdefault("action_prior", self.action_prior)
             if features_extractor != "flatten" or self.action_prior:
-                layout_kwargs(policy_kwargs, extractor, features_extractor, self.action_prior, config)
+                layout.layout_kwargs(policy_kwargs, extractor, features_extractor, self.action_prior, config)
         else:
             for name, value, default in (
                 ("value_norm", value_norm, False),

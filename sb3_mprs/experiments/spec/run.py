@@ -25,8 +25,11 @@ from typing import Any
 from sb3_mprs._validation import SEED_MAX, check_choice, check_int
 from sb3_mprs.baselines.benchmarl_bridge.options import TASK_OPTIONS, check_reward_scale, check_task_overrides
 from sb3_mprs.envs.config import SCENARIOS, SearchConfig, make_config
+from sb3_mprs.envs.kinematics import N_ACTIONS
+from sb3_mprs.envs.state import LocalLayout
 from sb3_mprs.experiments import methods as registry
 from sb3_mprs.experiments.overrides import ALGO_FIELDS, Overrides, check_algo_overrides
+from sb3_mprs.mprs_ppo.arguments import EXTRACTOR_KWARGS, check_policy_context
 from sb3_mprs.shaping.config import PRESETS, ShapingConfig
 
 # Views of the registry (sb3_mprs.experiments.methods), for callers that want the keys of one kind
@@ -252,6 +255,16 @@ class RunSpec:
         if self.method in PRESETS:
             self.shaping_config()  # validates shaping_overrides
         check_algo_overrides(self.algo_overrides, "RunSpec.algo_overrides[{key!r}]")  # values and ranges
+        if self.algo_overrides.get("policy_kwargs"):  # what needs the world: the extractor's keys, prior_block
+            extractor = self.algo_overrides.get("features_extractor", "flatten")
+            check_policy_context(
+                "RunSpec.algo_overrides['policy_kwargs']",
+                self.algo_overrides["policy_kwargs"],
+                extractor=extractor,
+                extractor_kwargs=EXTRACTOR_KWARGS[extractor],
+                width=LocalLayout.from_config(config).size,
+                n_actions=N_ACTIONS,
+            )
         if self.heuristic_overrides:
             self.method_info.check_options(self.heuristic_overrides, "RunSpec.heuristic_overrides[{key!r}]")
         planner = self.algo_overrides.get("warm_start")

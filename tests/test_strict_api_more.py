@@ -1,0 +1,125 @@
+"""More of the Python API as strict as the command line (issue 28).
+
+- ``policy_kwargs`` sub-objects are checked, not only their types: ``optimizer_kwargs`` (no ``lr``: that is
+  ``learning_rate``; Adam's keys and ranges), ``features_extractor_kwargs`` (the extractor's keys), ``prior_block``
+  (inside the actor's entry, one score per action), by ``MPRSPPO``, ``RunSpec`` and ``sb3-mprs train --algo``
+  alike, before anything is built or written;
+- ``learn(log_interval=...)``, ``predict`` of a dict with other keys, and learning-rate / clip-range schedules
+  that return a bad value later in training are refused with a ``ValueError`` naming the argument.
+"""
+
+from __future__ import annotations
+
+import inspect
+import re
+
+import pytest
+import torch as th
+
+from sb3_mprs import MPRSPPO, make_vec_env
+from sb3_mprs.cli import main
+from sb3_mprs.experiments.spec import RunSpec
+from sb3_mprs.mprs_ppo.arguments import ADAM_CHECKS, EXTRACTOR_KWARGS
+from sb3_mprs.torch_layers import FEATURES_EXTRACTORS
+
+th.set_num_threads(1)
+
+TINY = dict(n_steps=16, batch_size=32, n_epochs=1)
+WORLD = dict(grid_size=6, max_steps=20)
+PRIOR = [19, 24]  # the lookahead's second row in 2v3 on a 6x6 grid (the block MPRSPPO fills itself)
+
+
+def tiny_env(n_envs: int = 1):
+    return make_vec_env("2v3", n_envs=n_envs, seed=0, **WORLD)
+
+
+def tiny_model(**kwargs) -> MPRSPPO:
+    return MPRSPPO("MlpPolicy", tiny_env(), shaping="none", seed=0, device="cpu", **{**TINY, **kwargs})
+
+
+# ------------------------------------------------------------------------------ policy_kwargs (Q2)
+BAD_POLICY_KWARGS = [
+    ({"optimizer_kwargs": {"lr": -1}}, ValueError, r"\['optimizer_kwargs'\]\['lr'\].*learning_rate"),
+    ({"optimizer_kwargs": {"bogus": 1}}, ValueError, r"unknown key\(s\) \['bogus'\] of Adam; allowed: \['amsgrad'"),
+    ({"optimizer_kwargs": {"betas": [0.9, 1.5]}}, ValueError, r"\['betas'\]\[1\] must be a finite number in \[0.0"),
+    ({"optimizer_kwargs": {"eps": -1.0}}, ValueError, r"\['eps'\] must be a finite number in \[0.0, inf\)"),
+    (
+        {"features_extractor_kwargs": {"bogus": 1}},
+        ValueError,
+        r"\['features_extractor_kwargs'\]: unknown key\(s\) \['bogus'\].*allowed: \['key', 'normalize', 'prior_",
+    ),
+    ({"prior_block": [40, 2], "action_prior": 2.0}, ValueError, r"0 <= start < stop <= .*got \[40, 2\]"),
+    ({"prior_block": [0, 100000], "action_prior": 2.0}, ValueError, r"stop <= 62 and stop - start = 5.*100000"),
+    ({"prior_block": [0, 3], "action_prior": 2.0}, ValueError, r"stop - start = 5 \(one score per action\)"),
+    ({"prior_block": [0, "a"]}, TypeError, r"two ints"),
+]
+
+
+@pytest.mark.parametrize(("policy_kwargs", "error", "match"), BAD_POLICY_KWARGS)
+def test_mprs_ppo_refuses_policy_kwargs_the_policy_cannot_build(policy_kwargs, error, match):
+    with pytest.raises(error, match=r"policy_kwargs\[?.*" + match):
+        tiny_model(policy_kwargs=policy_kwargs)
+
+
+@pytest.mark.parametrize(("policy_kwargs", "error", "match"), BAD_POLICY_KWARGS)
+def test_run_spec_refuses_the_same_policy_kwargs(policy_kwargs, error, match):
+    with pytest.raises(error, match=r"RunSpec.algo_overrides\['policy_kwargs'\].*" + match):
+        RunSpec("none", "2v3", 0, 1000, 0, 1, env_overrides=WORLD, algo_overrides={"policy_kwargs": policy_kwargs})
+
+
+def test_the_map_extractor_refuses_a_key_it_does_not_take():
+    with pytest.raises(ValueError, match=r"of the features extractor MapEncoderExtractor; allowed: \['channels'"):
+        tiny_model(features_extractor="map", policy_kwargs={"features_extractor_kwargs": {"bogus": 1}})
+    with pytest.raises(ValueError, match=r"features extractor map; allowed: \['channels'"):
+        RunSpec(
+            "none",
+            "2v3",
+            0,
+            1000,
+            0,
+            1,
+            env_overrides=WORLD,
+            algo_overrides={"features_extractor": "map", "policy_kwargs": {"features_extractor_kwargs": {"x": 1}}},
+        )
+
+
+def test_good_policy_kwargs_still_build():
+    model = tiny_model(policy_kwargs={"prior_block": PRIOR, "action_prior": 2.0, "optimizer_kwargs": {"eps": 1e-5}})
+    assert model.policy.prior_block == tuple(PRIOR)
+    assert model.policy.optimizer.defaults["eps"] == 1e-5
+    sgd = tiny_model(policy_kwargs={"optimizer_class": th.optim.SGD, "optimizer_kwargs": {"momentum": 0.9}})
+    assert isinstance(sgd.policy.optimizer, th.optim.SGD)
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['betas'\] of SGD; allowed: \["):
+        tiny_model(policy_kwargs={"optimizer_class": th.optim.SGD, "optimizer_kwargs": {"betas": [0.9, 0.99]}})
+    RunSpec("none", "2v3", 0, 1000, 0, 1, env_overrides=WORLD, algo_overrides={"policy_kwargs": {"prior_block": PRIOR}})
+
+
+def test_the_torch_free_tables_are_the_signatures_of_adam_and_the_extractors():
+    assert set(ADAM_CHECKS) == set(inspect.signature(th.optim.Adam).parameters) - {"params", "lr"}
+    assert set(EXTRACTOR_KWARGS) == set(FEATURES_EXTRACTORS)
+    for name, cls in FEATURES_EXTRACTORS.items():
+        assert set(EXTRACTOR_KWARGS[name]) == set(inspect.signature(cls.__init__).parameters) - {
+            "self",
+            "observation_space",
+        }
+
+
+@pytest.mark.parametrize(
+    ("policy_kwargs", "match"),
+    [
+        ('{"prior_block": [40, 2], "action_prior": 2}', "--algo policy_kwargs.*prior_block.*got \\[40, 2\\]"),
+        ('{"prior_block": [0, 100000], "action_prior": 2}', "--algo policy_kwargs.*prior_block.*<= 62"),
+        ('{"optimizer_kwargs": {"lr": -1}}', "--algo policy_kwargs\\['optimizer_kwargs'\\]\\['lr'\\].*learning_rate"),
+        ('{"features_extractor_kwargs": {"bogus": 1}}', "--algo policy_kwargs.*unknown key\\(s\\) \\['bogus'\\]"),
+    ],
+)
+def test_train_refuses_them_as_a_usage_error_before_writing(policy_kwargs, match, tmp_path, capsys):
+    out = tmp_path / "o"
+    argv = ["train", "--method", "none", "--scenario", "2v3", "--env", "grid_size=6", "--n-envs", "1"]
+    argv += ["--budget", "128", "--no-progress", "--algo", "n_steps=64", "batch_size=64"]
+    argv += [f"policy_kwargs={policy_kwargs}", "--out-dir", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert re.search(match, err), err
+    assert "--debug" not in err
+    assert not out.exists()
