@@ -663,6 +663,39 @@ def test_model_class_fields_take_a_torch_nn_name(monkeypatch: pytest.MonkeyPatch
         bb.check_model_overrides({"activation_class": "Relu"})
 
 
+@pytest.mark.parametrize(
+    ("num_cells", "error", "match"),
+    [
+        ([64, "a"], TypeError, r"\['num_cells'\] must be a list of layer sizes, ints >= 1.*\[64, 'a'\] \(element 1"),
+        ([64, 0], ValueError, r"\['num_cells'\] must be a list of layer sizes, ints >= 1.*\(element 1: 0\)"),
+        ([64, True], TypeError, r".*element 1: True, bool"),
+        (64, TypeError, r"\['num_cells'\] must be a list of layer sizes.*got 64 \(int\)"),
+    ],
+)
+def test_model_layer_sizes_are_checked_one_by_one(num_cells: Any, error: type, match: str, monkeypatch) -> None:
+    # issue 28: [64, "a"] passed the up-front checks, and the run failed in torch ('empty(): argument size')
+    with pytest.raises(error, match=r"--benchmarl-model" + match):
+        bb.check_model_overrides({"num_cells": num_cells}, "--benchmarl-model")
+    with pytest.raises(TypeError, match=r"\['norm_kwargs'\] must be None or an object"):
+        bb.check_model_overrides({"norm_kwargs": [1]})
+    good = {"num_cells": [8, 8], "norm_kwargs": None}
+    assert bb.check_model_overrides(good) == good
+    monkeypatch.setattr(availability, "_import_error", lambda: "ModuleNotFoundError: No module named 'benchmarl'")
+    with pytest.raises(error):  # without the extra too
+        bb.check_model_overrides({"num_cells": num_cells})
+
+
+def test_reproduce_refuses_a_bad_layer_size_before_anything_runs(tmp_path: Path, capsys) -> None:
+    from sb3_mprs.cli import main
+
+    argv = ["reproduce", "table3", "--methods", "qmix", "--seeds", "0", "--budget", "2048", "--env", "grid_size=6"]
+    argv += ["--workers", "0", "--no-progress", "--benchmarl-model", 'num_cells=[64,"a"]']
+    argv += ["--out-dir", str(tmp_path / "exp"), "--report-dir", str(tmp_path / "rep")]
+    assert main(argv) == 2
+    assert "--benchmarl-model['num_cells'] must be a list of layer sizes" in capsys.readouterr().err
+    assert not (tmp_path / "exp").exists()
+
+
 @requires_benchmarl
 def test_overrides_reach_benchmarl_configs(monkeypatch: pytest.MonkeyPatch) -> None:
     """What the bridge hands BenchMARL's ``Experiment``: the three configs with the overrides set (no training)."""

@@ -194,16 +194,38 @@ def check_model_overrides(overrides: Mapping[str, Any] | None, name: str = "mode
     :param overrides: field -> value (``{"num_cells": [64, 64], "activation_class": "ReLU"}``)
     :param name: how the message names the overrides (``"--benchmarl-model"``)
     :return: the overrides as a dict, as given (class names are resolved by :func:`resolve_model_overrides`)
-    :raises ValueError: an unknown field or ``torch.nn`` name
-    :raises TypeError: a value of the wrong type
+    :raises ValueError: an unknown field or ``torch.nn`` name, a layer size below 1
+    :raises TypeError: a value of the wrong type (``num_cells`` is checked element by element)
     """
     out = _as_dict(overrides, name)
     resolve_model_overrides(out, name)
+    _check_model_values(out, name)
     if out and benchmarl_available():
         from benchmarl.models.mlp import MlpConfig
 
         _check_keys_and_types(MlpConfig, out, "MlpConfig", name)
     return out
+
+
+def _check_model_values(overrides: Mapping[str, Any], name: str) -> None:
+    """The values of ``MlpConfig``'s typed containers, element by element (its ``Sequence[int]`` and
+    ``Optional[dict]`` fields, which the plain-type check does not read)."""
+    cells = overrides.get("num_cells")
+    if "num_cells" in overrides:
+        rule = "a list of layer sizes, ints >= 1 (e.g. [256, 256])"
+        if not isinstance(cells, (list, tuple)):
+            raise TypeError(f"{name}['num_cells'] must be {rule}, got {cells!r} ({type(cells).__name__})")
+        for i, size in enumerate(cells):
+            if isinstance(size, bool) or not isinstance(size, numbers.Integral):
+                raise TypeError(
+                    f"{name}['num_cells'] must be {rule}, got {cells!r} (element {i}: {size!r}, {type(size).__name__})"
+                )
+            if size < 1:
+                raise ValueError(f"{name}['num_cells'] must be {rule}, got {cells!r} (element {i}: {size!r})")
+    for key in ("activation_kwargs", "norm_kwargs"):
+        value = overrides.get(key)
+        if value is not None and not isinstance(value, Mapping):
+            raise TypeError(f"{name}[{key!r}] must be None or an object of keyword arguments, got {value!r}")
 
 
 def resolve_model_overrides(overrides: Mapping[str, Any] | None, name: str = "model_overrides") -> dict[str, Any]:
