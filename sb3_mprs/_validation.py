@@ -20,6 +20,10 @@ SEED_MAX = 2**31 - 1
 :func:`sb3_mprs.evaluate`).  Episodes seeded ``seed .. seed + n - 1`` with ``n <= SEED_MAX`` stay within
 NumPy's ``2**32 - 1``; ``check_int(name, seed, 0, SEED_MAX)`` is the check."""
 
+NUMPY_SEED_MAX = 2**32 - 1
+"""The largest seed of one env (``env.reset(seed=...)``, a copy of :func:`sb3_mprs.make_vec_env`): NumPy's bound,
+which ``make_vec_env`` also checks ``seed + n_envs - 1`` against."""
+
 
 def interval(low: float | None, high: float | None, low_open: bool = False, high_open: bool = False) -> str:
     """The range ``[low, high]`` as text (``None`` = unbounded), e.g. ``"[1, inf)"`` or ``"(0.0, 1.0)"``."""

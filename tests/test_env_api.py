@@ -428,3 +428,32 @@ def test_pettingzoo_registry():
         aec.step(None if term or trunc else 0)
         steps += 1
     assert steps <= 7 * 4 + 4
+
+
+def test_reset_checks_its_seed_and_options():
+    """issue 28: a NumPy int seed was refused with gymnasium.error.Error, seed=-1 raised gymnasium.error.Error;
+    options must be a dict (any key is taken: PettingZoo's API tests pass one the env does not read)."""
+    env = parallel_env("2v3", grid_size=6, max_steps=20)
+    plain, _ = env.reset(seed=3)
+    numpy_seeded, _ = env.reset(seed=np.int64(3))  # as make_vec_env takes it
+    for agent in env.possible_agents:
+        np.testing.assert_array_equal(plain[agent]["local"], numpy_seeded[agent]["local"])
+    env.reset(seed=2**32 - 1)
+    for bad in (-1, 2**32):
+        with pytest.raises(ValueError, match=rf"seed must be None or an int in \[0, 4294967295\], got {bad}"):
+            env.reset(seed=bad)
+    for bad in (1.5, "3", True):
+        with pytest.raises(TypeError, match=r"seed must be None or an int in \[0, 4294967295\]"):
+            env.reset(seed=bad)
+    # options are taken and not read: PettingZoo's API tests pass options={"options": 1} and expect that
+    assert sorted(env.reset(seed=0, options={"options": 1})[0]) == ["uav_0", "uav_1"]
+    with pytest.raises(TypeError, match=r"UAVSearchEnv.reset: options must be None or a dict, got \[1\] \(list\)"):
+        env.reset(options=[1])
+    assert sorted(env.reset(seed=0, options={})[0]) == ["uav_0", "uav_1"]
+    assert sorted(env.reset(options=None)[0]) == ["uav_0", "uav_1"]
+    aec = uav_search_v0.env("2v3", grid_size=6, max_steps=20)  # the AEC env resets the parallel one
+    with pytest.raises(ValueError, match=r"seed must be None or an int"):
+        aec.reset(seed=-1)
+    with pytest.raises(TypeError, match=r"options must be None or a dict"):
+        aec.reset(seed=np.int64(3), options="x")
+    aec.reset(seed=np.int64(3))

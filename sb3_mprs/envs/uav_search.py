@@ -82,12 +82,23 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from sb3_mprs._arrays import readonly
+from sb3_mprs._validation import NUMPY_SEED_MAX, check_int
 from sb3_mprs.envs.config import SearchConfig, make_config
 from sb3_mprs.envs.engine import SearchEngine
 from sb3_mprs.envs.kinematics import N_ACTIONS
 from sb3_mprs.envs.observations import spaces
 
 ObsDict = dict[str, dict[str, np.ndarray]]
+
+
+def check_reset_options(options: Any, owner: str) -> None:
+    """``TypeError`` unless ``options`` is ``None`` or a dict.
+
+    The env reads none of its keys, and takes any: PettingZoo's API tests (``parallel_api_test``, ``api_test``)
+    call ``reset(seed=0, options={"options": 1})`` and expect it to be taken, so a key is not refused.
+    """
+    if options is not None and not isinstance(options, dict):
+        raise TypeError(f"{owner}: options must be None or a dict, got {options!r} ({type(options).__name__})")
 
 
 class UAVSearchEnv(ParallelEnv):
@@ -212,6 +223,16 @@ class UAVSearchEnv(ParallelEnv):
 
     # -------------------------------------------------------------- PettingZoo
     def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[ObsDict, dict]:
+        """A new episode; ``seed`` (an int, NumPy's included, in ``[0, 2**32 - 1]``) reseeds the world first.
+
+        ``options`` (``None`` or a dict) are not read: the world is the config's (see
+        :func:`check_reset_options` for why a key is taken all the same).
+
+        :raises TypeError: ``seed`` is not an int, or ``options`` not ``None`` or a dict
+        :raises ValueError: ``seed`` out of range
+        """
+        seed = check_int("seed", seed, 0, NUMPY_SEED_MAX, allow_none=True)
+        check_reset_options(options, f"{type(self).__name__}.reset")
         if seed is not None:
             self.engine.seed([self.copy], [seed])
         self.engine.reset([self.copy])
