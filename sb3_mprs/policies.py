@@ -336,14 +336,20 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
         deterministic: bool = False,
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
         """SB3's ``predict``, for the dict observation this policy reads (a list or an array is a ``TypeError``
-        naming the keys, where SB3 failed with a bare ``IndexError``)."""
+        naming the keys, where SB3 failed with a bare ``IndexError``; a dict of other keys a ``ValueError`` naming
+        them, where SB3 failed with a bare ``KeyError``)."""
+        keys = list(self.observation_space.spaces) if isinstance(self.observation_space, gymnasium.spaces.Dict) else []
         if not isinstance(observation, dict):
-            keys = (
-                list(self.observation_space.spaces) if isinstance(self.observation_space, gymnasium.spaces.Dict) else []
-            )
             raise TypeError(
                 f"observation must be a dict observation with keys {keys} (e.g. {{'local': ..., 'state': ...}}, as the "
                 f"env of sb3_mprs.make_vec_env gives), got {type(observation).__name__}"
+            )
+        if keys and set(observation) != set(keys):
+            extra, missing = sorted(set(observation) - set(keys), key=str), sorted(set(keys) - set(observation))
+            raise ValueError(
+                f"observation must be a dict with the keys {keys} of the observation space, got keys "
+                f"{list(observation)} ({'unexpected: ' + str(extra) if extra else ''}"
+                f"{'; ' if extra and missing else ''}{'missing: ' + str(missing) if missing else ''})"
             )
         return super().predict(observation, state, episode_start, deterministic)
 

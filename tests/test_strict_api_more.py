@@ -13,6 +13,7 @@ from __future__ import annotations
 import inspect
 import re
 
+import numpy as np
 import pytest
 import torch as th
 
@@ -123,3 +124,45 @@ def test_train_refuses_them_as_a_usage_error_before_writing(policy_kwargs, match
     assert re.search(match, err), err
     assert "--debug" not in err
     assert not out.exists()
+
+
+# ------------------------------------------------------------------------------ learn / predict / schedules (Q15)
+def test_learn_checks_log_interval():
+    model = tiny_model()
+    for bad, error in ((0, ValueError), (-1, ValueError), (1.5, TypeError), (True, TypeError)):
+        with pytest.raises(error, match=r"log_interval must be None or an int in \[1, inf\)"):
+            model.learn(64, log_interval=bad)  # 0 was a bare ZeroDivisionError
+    assert model.num_timesteps == 0
+    assert model.learn(64, log_interval=None).num_timesteps == 64
+
+
+def test_predict_names_keys_the_policy_does_not_read():
+    model = tiny_model()
+    obs = tiny_env().reset()
+    with pytest.raises(ValueError, match=r"keys \['local', 'state'\] of the observation space.*unexpected: \['extra"):
+        model.predict({**obs, "extra": np.zeros(3)}, deterministic=True)  # was a bare KeyError: 'extra'
+    with pytest.raises(ValueError, match=r"missing: \['state'\]"):
+        model.predict({"local": obs["local"]}, deterministic=True)
+    assert model.predict(obs, deterministic=True)[0].shape == (2,)
+
+
+@pytest.mark.parametrize(
+    ("argument", "schedule"),
+    [
+        ("learning_rate", lambda p: 3e-4 if p >= 1 else float("nan")),
+        ("learning_rate", lambda p: 3e-4 if p >= 1 else -1e-3),
+        ("clip_range", lambda p: 0.2 if p >= 1 else float("inf")),
+        ("clip_range_vf", lambda p: 0.2 if p >= 1 else 0.0),
+    ],
+)
+def test_a_schedule_is_checked_each_time_it_is_applied(argument, schedule):
+    # issue 28: checked at progress 1 only, a NaN learning rate later turned every weight NaN
+    model = tiny_model(**{argument: schedule})
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    with pytest.raises(ValueError, match=rf"{argument}: the schedule returned .* at progress_remaining=0.5 "):
+        model.learn(64)
+    for old, new in zip(before, model.policy.parameters(), strict=True):
+        assert th.isfinite(new).all()
+        assert th.equal(old, new)  # refused before the update that would have used it
+    good = tiny_model(learning_rate=lambda p: 1e-3 * p + 1e-5, clip_range=lambda p: 0.1 + 0.1 * p)
+    assert good.learn(64).num_timesteps == 64

@@ -49,6 +49,23 @@ def check_rate(name: str, value: Any, *, allow_none: bool = False) -> Any:
         raise ValueError(f"{name} must be {rule}, got {value!r}") from None
 
 
+def check_schedule_value(name: str, value: Any, progress: float) -> float:
+    """The value a ``learning_rate`` / ``clip_range`` schedule returned at ``progress``, as a finite float > 0.
+
+    :class:`~sb3_mprs.MPRSPPO` checks it each time it applies it: a schedule is a function, known only by
+    what it returns, and one NaN learning rate turns every weight NaN.
+
+    :raises ValueError: not a finite number > 0, naming the argument, the progress and the value
+    """
+    try:
+        return cast(float, check_real(name, value, 0, low_open=True))
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{name}: the schedule returned {value!r} at progress_remaining={float(progress):.6g} (1 -> 0); it must "
+            f"return a finite number in {interval(0, None, low_open=True)} at every progress"
+        ) from None
+
+
 PPO_CHECKS: dict[str, Callable[[str, Any], object]] = {
     "learning_rate": check_rate,
     "n_steps": lambda n, v: check_int(n, v, 1),

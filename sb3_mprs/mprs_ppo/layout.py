@@ -61,9 +61,23 @@ def _keywords(cls: type, skip: tuple[str, ...]) -> tuple[str, ...] | None:
     return tuple(p.name for p in parameters if p.name not in ("self", *skip) and p.kind is not p.VAR_POSITIONAL)
 
 
-def check_policy_kwargs(
-    policy_kwargs: Any, extractor: type, extractor_name: str, observation_space: Any, action_space: Any
+def check_custom_policy(
+    policy: Any, value_norm: bool, feature_norm: bool, features_extractor: str, action_prior: float
 ) -> None:
+    """``ValueError`` for an option of MPRSPPO's own policy given to another policy class (off by default)."""
+    for name, value, default in (
+        ("value_norm", value_norm, False),
+        ("feature_norm", feature_norm, False),
+        ("features_extractor", features_extractor, "flatten"),
+        ("action_prior", action_prior, 0.0),
+    ):
+        if value != default:
+            raise ValueError(
+                f"{name}={value!r} needs a CentralisedCriticPolicy (the 'MlpPolicy' of MPRSPPO), got policy {policy!r}"
+            )
+
+
+def check_policy_kwargs(policy_kwargs: Any, extractor: type, extractor_name: str, env: Any) -> None:
     """Check the ``policy_kwargs`` of a :class:`~sb3_mprs.policies.CentralisedCriticPolicy` before it is built.
 
     The spec's checks (:data:`~sb3_mprs.mprs_ppo.arguments.POLICY_KWARGS_CHECKS`), less the JSON rule for the keys
@@ -100,10 +114,10 @@ def check_policy_kwargs(
             getattr(optimizer, "__name__", repr(optimizer)),
         )
     extractor = policy_kwargs.get("features_extractor_class") or extractor
-    spaces = getattr(observation_space, "spaces", None)
+    spaces = getattr(getattr(env, "observation_space", None), "spaces", None)
     key = policy_kwargs.get("actor_key", "local")
     width = gymnasium.spaces.flatdim(spaces[key]) if isinstance(spaces, dict) and key in spaces else None
-    n_actions = getattr(action_space, "n", None)
+    n_actions = getattr(getattr(env, "action_space", None), "n", None)
     arguments.check_policy_context(
         name,
         policy_kwargs,

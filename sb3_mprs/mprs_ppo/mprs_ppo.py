@@ -14,14 +14,14 @@ from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
-from sb3_mprs._validation import check_bool
+from sb3_mprs._validation import check_bool, check_int
 from sb3_mprs.envs.config import SCENARIOS
 from sb3_mprs.envs.state import StateLayout
 from sb3_mprs.mprs_ppo import arguments, layout, saving
 from sb3_mprs.mprs_ppo import warm_start as warm
 from sb3_mprs.mprs_ppo.defaults import LEGACY, learner_defaults
 from sb3_mprs.policies import CentralisedCriticPolicy, PopArtValueHead
-from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState, PotentialCache, unnormalized
+from sb3_mprs.shaping.callback import FusionShapingCallback, FusionState, PotentialCache
 from sb3_mprs.shaping.config import ShapingConfig, resolve_preset
 from sb3_mprs.shaping.potentials import FIELDS
 from sb3_mprs.torch_layers import features_extractor_class
@@ -136,13 +136,7 @@ class MPRSPPO(PPO):
         if custom_policy:
             arguments.check_net_arch(policy_kwargs)
         else:
-            layout.check_policy_kwargs(
-                policy_kwargs,
-                extractor,
-                features_extractor,
-                getattr(env, "observation_space", None),
-                getattr(env, "action_space", None),
-            )
+            layout.check_policy_kwargs(policy_kwargs, extractor, features_extractor, env)
         policy_kwargs = dict(policy_kwargs)
         if _init_setup_model and env is not None and hasattr(env, "num_envs"):
             arguments.check_rollout_memory(n_steps, env.num_envs, getattr(env, "observation_space", None))
@@ -162,17 +156,7 @@ class MPRSPPO(PPO):
             if features_extractor != "flatten" or self.action_prior:
                 layout.layout_kwargs(policy_kwargs, extractor, features_extractor, self.action_prior, config)
         else:
-            for name, value, default in (
-                ("value_norm", value_norm, False),
-                ("feature_norm", self.feature_norm, False),
-                ("features_extractor", features_extractor, "flatten"),
-                ("action_prior", self.action_prior, 0.0),
-            ):
-                if value != default:
-                    raise ValueError(
-                        f"{name}={value!r} needs a CentralisedCriticPolicy (the 'MlpPolicy' of MPRSPPO), got policy "
-                        f"{policy!r}"
-                    )
+            layout.check_custom_policy(policy, value_norm, self.feature_norm, features_extractor, self.action_prior)
         if warm_start is not None and not callable(getattr(warm_start, "predict", None)):
             raise TypeError(
                 f"warm_start must be None or a planner with SB3's predict (e.g. GreedyBeliefPolicy(config)), got "
@@ -246,7 +230,14 @@ class MPRSPPO(PPO):
         self.logger.record("bc/demonstration_steps", steps)
 
     def train(self) -> None:
-        """SB3's PPO update, with the warm start's critic-only updates and imitation term around it."""
+        """SB3's PPO update, with the warm start's critic-only updates and imitation term around it.
+
+        :raises ValueError: a ``clip_range`` / ``clip_range_vf`` schedule returns other than a finite number > 0
+        """
+        progress = self._current_progress_remaining
+        arguments.check_schedule_value("clip_range", self.clip_range(progress), progress)  # type: ignore[operator]
+        if self.clip_range_vf is not None:
+            arguments.check_schedule_value("clip_range_vf", self.clip_range_vf(progress), progress)  # type: ignore[operator]
         actor = warm.actor_parameters(self.policy) if self._critic_only_left > 0 else []
         flags = [p.requires_grad for p in actor]
         for p in actor:
@@ -259,32 +250,14 @@ class MPRSPPO(PPO):
         if actor:
             self._critic_only_left -= 1
         elif self.warm_start is not None and self._warm_started:
-            self._imitation_update()
+            warm.imitation_update(self)
         self._update_input_statistics()
 
-    def _imitation_update(self) -> None:
-        """One pass of the decaying cross-entropy to the planner's actions on the rollout's observations."""
-        weight = self.warm_start_config.bc_weight(self.num_timesteps - self._warm_start_end)
-        self.logger.record("bc/weight", weight)
-        if weight <= 0:
-            return
-        buffer = self.rollout_buffer
-        n = buffer.buffer_size * buffer.n_envs
-        stored: Any = buffer.observations  # a DictRolloutBuffer's
-        observations = {k: v.reshape(n, -1) for k, v in stored.items()}
-        raw_local = unnormalized(self.get_vec_normalize_env(), "local", observations["local"])
-        labels = warm.planner_actions(self.warm_start, raw_local)
-        batch = {k: th.as_tensor(v, device=self.device).float() for k, v in observations.items()}
-        loss = warm.imitation_step(
-            self.policy,
-            batch,
-            th.as_tensor(labels, device=self.device),
-            weight,
-            self.warm_start_config.batch_size,
-            self.max_grad_norm,
-            np.random.default_rng(self.num_timesteps),
-        )
-        self.logger.record("bc/imitation_loss", loss)
+    def _update_learning_rate(self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer) -> None:
+        """SB3's, with the rate the schedule returns checked each time it is applied (a NaN spoils the weights)."""
+        progress = self._current_progress_remaining
+        arguments.check_schedule_value("learning_rate", self.lr_schedule(progress), progress)
+        super()._update_learning_rate(optimizers)
 
     def _ppo_update(self) -> None:
         """SB3's PPO update; with value normalisation, on normalised value targets.
@@ -339,9 +312,11 @@ class MPRSPPO(PPO):
         the potentials this one ends with are kept for the next (:meth:`potential_cache`).
 
         :raises TypeError: ``total_timesteps`` is not an int
-        :raises ValueError: ``total_timesteps < 1`` (SB3 would return at once, having trained nothing)
+        :raises ValueError: ``total_timesteps < 1`` (SB3 would return at once, having trained nothing), or
+            ``log_interval`` not ``None`` or an int >= 1
         """
         total_timesteps = arguments.check_total_timesteps(total_timesteps)
+        log_interval = check_int("log_interval", log_interval, 1, allow_none=True)  # type: ignore[assignment]
         if self.env is None:  # SB3 would stop at an empty AssertionError
             raise ValueError(
                 "MPRSPPO.learn needs an env: build the model with one, MPRSPPO.load(path, env=...), or set_env(env)"

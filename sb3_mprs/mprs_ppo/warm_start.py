@@ -207,3 +207,31 @@ def imitation_step(
         policy.optimizer.step()
         total, batches = total + float(loss.detach()), batches + 1
     return total / max(batches, 1)
+
+
+def imitation_update(model: Any) -> None:
+    """One pass of ``model``'s (an :class:`~sb3_mprs.MPRSPPO`) decaying cross-entropy to the planner's actions on
+    its rollout's observations, after a PPO update."""
+    from sb3_mprs.shaping.callback import unnormalized
+
+    weight = model.warm_start_config.bc_weight(model.num_timesteps - model._warm_start_end)
+    model.logger.record("bc/weight", weight)
+    if weight <= 0:
+        return
+    buffer = model.rollout_buffer
+    n = buffer.buffer_size * buffer.n_envs
+    stored: Any = buffer.observations  # a DictRolloutBuffer's
+    observations = {k: v.reshape(n, -1) for k, v in stored.items()}
+    raw_local = unnormalized(model.get_vec_normalize_env(), "local", observations["local"])
+    labels = planner_actions(model.warm_start, raw_local)
+    batch = {k: th.as_tensor(v, device=model.device).float() for k, v in observations.items()}
+    loss = imitation_step(
+        model.policy,
+        batch,
+        th.as_tensor(labels, device=model.device),
+        weight,
+        model.warm_start_config.batch_size,
+        model.max_grad_norm,
+        np.random.default_rng(model.num_timesteps),
+    )
+    model.logger.record("bc/imitation_loss", loss)
