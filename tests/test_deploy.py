@@ -160,6 +160,39 @@ def test_exported_actor_checks_its_input(exported: dict[str, Path]) -> None:
         actor.predict(np.zeros(123), deterministic=False)
 
 
+@pytest.mark.parametrize("fmt", FORMATS)
+def test_exported_actor_refuses_nan_and_inf_observations(exported: dict[str, Path], fmt: str) -> None:
+    # issue 28: NaN observations gave NaN logits, whose argmax (action 0) was returned without a word
+    actor = load_actor(exported[fmt])
+    batch = np.zeros((4, actor.obs_size), dtype=np.float32)
+    batch[1, 5], batch[3, 0] = np.nan, -np.inf
+    for call in (actor.predict, actor.logits, actor):
+        with pytest.raises(ValueError, match=r"must be finite: row\(s\) \[1, 3\] of 4 hold NaN or inf"):
+            call(batch)
+    with pytest.raises(ValueError, match=r"must be finite: it holds NaN or inf"):
+        actor.predict(batch[1])
+    with pytest.raises(ValueError, match=r"row\(s\) \[1\] of 2"):
+        actor.predict({"local": batch[:2], "state": np.zeros(3)})
+    assert actor.predict(batch[[0, 2]])[0].shape == (2,)  # the finite rows still act
+
+
+def test_load_actor_names_a_model_zip_and_other_zips(model: MPRSPPO, tmp_path: Path) -> None:
+    # issue 28: a model.zip gave torch's '[enforce fail at inline_container.cc:180]', naming no file
+    zip_path = tmp_path / "model.zip"
+    model.save(zip_path)
+    with pytest.raises(ValueError, match=r"model.zip' is a Stable-Baselines3 model zip.*export_actor"):
+        load_actor(zip_path)
+    with pytest.raises(ValueError, match=r"model.zip' is a Stable-Baselines3 model zip"):
+        load_actor(zip_path, format="onnx")
+    import zipfile
+
+    other = tmp_path / "other.zip"
+    with zipfile.ZipFile(other, "w") as archive:
+        archive.writestr("notes.txt", "x")
+    with pytest.raises(ValueError, match=r"other.zip' is a zip archive but not a TorchScript actor"):
+        load_actor(other)
+
+
 # -------------------------------------------------------------------- coordinates
 ORIGIN = (-37.25, 512.5)
 

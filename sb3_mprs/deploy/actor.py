@@ -97,7 +97,8 @@ class ExportedActor:
         """SB3's ``predict``: greedy actions (``deterministic`` must be True) and ``state`` unchanged.
 
         :return: int64 ``(B,)`` for a batch, a Python ``int`` for one observation; ``state``
-        :raises ValueError: ``deterministic=False`` (the actor has no sampling), or a wrong shape
+        :raises ValueError: ``deterministic=False`` (the actor has no sampling), a wrong shape, or NaN / inf in an
+            observation (naming the rows)
         :raises KeyError: a dict without ``"local"``
         """
         if not deterministic:
@@ -123,7 +124,15 @@ class ExportedActor:
                 f"local observations must have shape ({self.obs_size},) or (B, {self.obs_size}), got {array.shape}"
             )
         single = array.ndim == 1
-        return np.ascontiguousarray(array.reshape(-1, self.obs_size), dtype=np.float32), single
+        batch = np.ascontiguousarray(array.reshape(-1, self.obs_size), dtype=np.float32)
+        if not np.isfinite(batch).all():  # the argmax of NaN logits is action 0, taken without a word
+            rows = np.flatnonzero(~np.isfinite(batch).all(axis=1)).tolist()
+            more = " ..." if len(rows) > 10 else ""
+            where = "it holds" if single else f"row(s) {rows[:10]}{more} of {len(batch)} hold"
+            raise ValueError(
+                f"local observations must be finite: {where} NaN or inf (the actor would act on them without a word)"
+            )
+        return batch, single
 
     def __repr__(self) -> str:
         return (
@@ -147,15 +156,18 @@ def load_actor(
     :return: an :class:`ExportedActor`
     :raises FileNotFoundError: no such file
     :raises TypeError: a ``num_threads`` that is not an int
-    :raises ValueError: an unknown ``format``, ``num_threads < 1``, or a file without the
-        :data:`METADATA_KEY` record
+    :raises ValueError: an unknown ``format``, ``num_threads < 1``, a file without the
+        :data:`METADATA_KEY` record, or a zip that is no TorchScript actor (an SB3 model zip, named as one)
     :raises ImportError: an ONNX file without ``onnxruntime`` installed (or TorchScript without torch)
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no exported actor at {str(path)!r}")
+    is_zip = zipfile.is_zipfile(path)
+    if is_zip:
+        _check_not_a_model_zip(path)
     if format is None:
-        format = "torchscript" if zipfile.is_zipfile(path) else "onnx"
+        format = "torchscript" if is_zip else "onnx"
     check_choice("format", format, FORMATS)
     check_int("num_threads", num_threads, 1, allow_none=True)
     if format == "torchscript":
@@ -165,6 +177,23 @@ def load_actor(
     if raw is None:
         raise ValueError(f"{str(path)!r} has no {METADATA_KEY!r} record: it was not written by sb3_mprs export_actor")
     return ExportedActor(run, json.loads(raw), path)
+
+
+def _check_not_a_model_zip(path: Path) -> None:
+    """``ValueError`` for a zip that is a Stable-Baselines3 model (``data`` and ``policy.pth`` at its root), or any
+    zip that is not TorchScript's (whose entries sit in one folder), where torch failed naming no file."""
+    with zipfile.ZipFile(path) as archive:
+        names = archive.namelist()
+    if {"data", "policy.pth"} <= set(names):
+        raise ValueError(
+            f"{str(path)!r} is a Stable-Baselines3 model zip (MPRSPPO.save's), not an exported actor: load it with "
+            f"MPRSPPO.load, or write an actor with sb3_mprs.deploy.export_actor(model, 'actor.onnx')"
+        )
+    if not names or any("/" not in name for name in names):
+        raise ValueError(
+            f"{str(path)!r} is a zip archive but not a TorchScript actor (entries {names[:5]}): give a file written "
+            f"by sb3_mprs.deploy.export_actor"
+        )
 
 
 def _load_torchscript(path: Path) -> tuple[Callable[[np.ndarray], np.ndarray], str | None]:
