@@ -166,3 +166,20 @@ def test_a_schedule_is_checked_each_time_it_is_applied(argument, schedule):
         assert th.equal(old, new)  # refused before the update that would have used it
     good = tiny_model(learning_rate=lambda p: 1e-3 * p + 1e-5, clip_range=lambda p: 0.1 + 0.1 * p)
     assert good.learn(64).num_timesteps == 64
+
+
+def test_a_key_no_policy_takes_is_refused_but_a_subclass_keeps_its_own():
+    from sb3_mprs.policies import CentralisedCriticPolicy
+
+    class WiderPolicy(CentralisedCriticPolicy):
+        def __init__(self, *args, extra_width: int = 3, **kwargs):
+            self.extra_width = extra_width
+            super().__init__(*args, **kwargs)
+
+    with pytest.raises(ValueError, match=r"policy_kwargs: unknown key\(s\) \['bogus'\] of CentralisedCriticPolicy"):
+        tiny_model(policy_kwargs={"bogus": 1})  # was SB3's TypeError from the policy's constructor
+    env = tiny_env()
+    model = MPRSPPO(WiderPolicy, env, shaping="none", seed=0, device="cpu", policy_kwargs={"extra_width": 5}, **TINY)
+    assert model.policy.extra_width == 5
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['bogus'\] of WiderPolicy; allowed: \[.*'extra_width'"):
+        MPRSPPO(WiderPolicy, env, shaping="none", seed=0, device="cpu", policy_kwargs={"bogus": 1}, **TINY)

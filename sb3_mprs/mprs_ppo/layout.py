@@ -49,6 +49,8 @@ def layout_kwargs(
     policy_kwargs["features_extractor_kwargs"] = kwargs
 
 
+_SPACES = ("observation_space", "action_space", "lr_schedule")
+
 PYTHON_POLICY_KWARGS = ("activation_fn", "features_extractor_class", "optimizer_class")
 """The policy's keyword arguments that take a Python class (given from Python, never from a spec)."""
 
@@ -77,7 +79,9 @@ def check_custom_policy(
             )
 
 
-def check_policy_kwargs(policy_kwargs: Any, extractor: type, extractor_name: str, env: Any) -> None:
+def check_policy_kwargs(
+    policy_kwargs: Any, extractor: type, extractor_name: str, env: Any, policy_class: Any = None
+) -> None:
     """Check the ``policy_kwargs`` of a :class:`~sb3_mprs.policies.CentralisedCriticPolicy` before it is built.
 
     The spec's checks (:data:`~sb3_mprs.mprs_ppo.arguments.POLICY_KWARGS_CHECKS`), less the JSON rule for the keys
@@ -85,6 +89,7 @@ def check_policy_kwargs(policy_kwargs: Any, extractor: type, extractor_name: str
     ``learning_rate``), ``features_extractor_kwargs`` against the extractor class's, ``prior_block`` against the
     actor's entry and the actions.
 
+    :param policy_class: the policy class (a subclass of CentralisedCriticPolicy may take keys of its own)
     :raises TypeError: not a dict, or a value of the wrong type
     :raises ValueError: a key the policy, its optimizer or its extractor does not take, or a value out of range
     """
@@ -94,9 +99,15 @@ def check_policy_kwargs(policy_kwargs: Any, extractor: type, extractor_name: str
     if not isinstance(policy_kwargs, dict):
         raise TypeError(f"{name} must be None or a dict, got {policy_kwargs!r} ({type(policy_kwargs).__name__})")
     allowed = {*arguments.POLICY_KWARGS_CHECKS, *PYTHON_POLICY_KWARGS}
+    named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    for cls in getattr(policy_class, "__mro__", ()):  # a user's subclass's own keywords (its **kwargs reach ours)
+        if "__init__" in vars(cls) and not cls.__module__.startswith(("sb3_mprs.", "stable_baselines3.")):
+            parameters = inspect.signature(cls.__init__).parameters.values()
+            allowed |= {p.name for p in parameters if p.kind in named} - {"self", *_SPACES}
     unknown = sorted(set(policy_kwargs) - allowed, key=str)
     if unknown:
-        raise ValueError(f"{name}: unknown key(s) {unknown} of CentralisedCriticPolicy; allowed: {sorted(allowed)}")
+        owner = getattr(policy_class, "__name__", "CentralisedCriticPolicy")
+        raise ValueError(f"{name}: unknown key(s) {unknown} of {owner}; allowed: {sorted(allowed)}")
     for key, value in policy_kwargs.items():
         if key in arguments.POLICY_KWARGS_CHECKS and key not in ("optimizer_kwargs", "prior_block"):  # below
             arguments.POLICY_KWARGS_CHECKS[key](f"{name}[{key!r}]", value)

@@ -136,7 +136,7 @@ class MPRSPPO(PPO):
         if custom_policy:
             arguments.check_net_arch(policy_kwargs)
         else:
-            layout.check_policy_kwargs(policy_kwargs, extractor, features_extractor, env)
+            layout.check_policy_kwargs(policy_kwargs, extractor, features_extractor, env, policy_class)
         policy_kwargs = dict(policy_kwargs)
         if _init_setup_model and env is not None and hasattr(env, "num_envs"):
             arguments.check_rollout_memory(n_steps, env.num_envs, getattr(env, "observation_space", None))
