@@ -676,6 +676,10 @@ def test_model_layer_sizes_are_checked_one_by_one(num_cells: Any, error: type, m
     # issue 28: [64, "a"] passed the up-front checks, and the run failed in torch ('empty(): argument size')
     with pytest.raises(error, match=r"--benchmarl-model" + match):
         bb.check_model_overrides({"num_cells": num_cells}, "--benchmarl-model")
+    from sb3_mprs.experiments.spec import RunSpec
+
+    with pytest.raises(error, match=r"RunSpec.benchmarl_model_overrides\['num_cells'\] must be a list of layer"):
+        RunSpec("qmix", "2v3", 0, 1000, 0, 1, benchmarl_model_overrides={"num_cells": num_cells})
     with pytest.raises(TypeError, match=r"\['norm_kwargs'\] must be None or an object"):
         bb.check_model_overrides({"norm_kwargs": [1]})
     good = {"num_cells": [8, 8], "norm_kwargs": None}
