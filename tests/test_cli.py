@@ -324,9 +324,13 @@ def test_shaping_and_algo_overrides_reach_only_the_sb3_runs():
     for method in ("scanline", "greedy", "oracle", "qmix", "masac"):
         assert tuned[method].run_id == default[method].run_id, method
     for method in ("mprs", "none"):
-        assert tuned[method].shaping_overrides == {"scale": 3} and tuned[method].algo_overrides == {"n_epochs": 5}
+        assert tuned[method].algo_overrides == {"n_epochs": 5}
         assert tuned[method].run_id != default[method].run_id, method
-    assert tuned["mprs"].shaping_config()[0].scale == 3
+    assert tuned["mprs"].shaping_overrides == {"scale": 3} and tuned["mprs"].shaping_config()[0].scale == 3
+    assert tuned["none"].shaping_overrides == {}  # MAPPO's shaping is off: a scale would change only its id
+    scaled = cli.Reproduce("table3", shaping=("scale=3",)).experiment_spec()
+    shaped = {r.method: r for r in scaled.runs() if r.seed == 0}
+    assert shaped["none"].run_id == default["none"].run_id and shaped["mprs"].run_id != default["mprs"].run_id
 
 
 def test_train_says_when_the_shaping_never_became_active(tmp_path, capsys):

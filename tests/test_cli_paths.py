@@ -164,10 +164,11 @@ def test_shaping_on_a_method_that_does_not_shape_is_refused(capsys, method):
 
 
 def test_shaping_that_acts_is_still_taken():
-    """A shaping method takes --shaping; a grid that holds one keeps handing it to its MAPPO runs too (their ids as
-    before); --shaping that turns MAPPO's shaping on acts, so it is taken."""
+    """A shaping method takes --shaping; a grid that holds one hands it to its shaping runs, and its MAPPO runs keep
+    their ids; --shaping that turns MAPPO's shaping on acts, so it is taken."""
     assert cli.Train(method="mprs", shaping=("eta=0.9",), out_dir=Path("a")).run_spec().shaping_config()[0].eta == 0.9
     turned_on = cli.Train(method="none", shaping=('fields=["edge"]',), out_dir=Path("b")).run_spec()
     assert turned_on.shaping_config()[0].enabled
     runs = {r.method: r for r in cli.Reproduce("table5", shaping=("eta=0.9",)).experiment_spec().runs() if r.seed == 0}
-    assert runs["none"].shaping_overrides == {"eta": 0.9} and runs["mprs"].shaping_overrides == {"eta": 0.9}
+    assert runs["mprs"].shaping_overrides == {"eta": 0.9}
+    assert runs["none"].shaping_overrides == {}  # MAPPO's shaping stays off: its runs keep their ids

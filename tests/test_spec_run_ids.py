@@ -104,14 +104,15 @@ PINNED: dict[str, tuple[RunSpec, dict[str, Any], str]] = {
             n_envs=2,
             env_overrides={"grid_size": 6},
             algo_overrides={"n_steps": 64, "learning_rate": 0.0003},
-            shaping_overrides={"scale": 3.0},
         ),
         learned(
             {**WORLD_2V3, "grid_size": 6},
-            {**SHAPING_NONE, "scale": 3.0},
+            SHAPING_NONE,
             {**ALGO, "n_steps": 64, "learning_rate": 0.0003},
         ),
-        "none-2v3-s3-d1788059d6",
+        # computed by ef299a1 with shaping_overrides={"scale": 3.0} as well (d1788059d6), a spec refused since
+        # (MAPPO's shaping is off: the scale only changed the id); recomputed without it
+        "none-2v3-s3-315a622568",
     ),
     "greedy_4v6_s1": (
         RunSpec("greedy", "4v6", 1, 1_000_000, 40_000, 20),

@@ -183,3 +183,26 @@ def test_a_key_no_policy_takes_is_refused_but_a_subclass_keeps_its_own():
     assert model.policy.extra_width == 5
     with pytest.raises(ValueError, match=r"unknown key\(s\) \['bogus'\] of WiderPolicy; allowed: \[.*'extra_width'"):
         MPRSPPO(WiderPolicy, env, shaping="none", seed=0, device="cpu", policy_kwargs={"bogus": 1}, **TINY)
+
+
+def test_shaping_overrides_that_change_nothing_are_refused_by_a_run_and_dropped_by_a_grid():
+    """MAPPO's and IPPO's shaping is off: an ``eta`` or a ``scale`` only changed their run ids (runs retrained for
+    nothing).  A RunSpec refuses them; a grid hands them only to the runs they act on; turning shaping on acts."""
+    from sb3_mprs.experiments import ExperimentSpec, RunSpec
+    from sb3_mprs.shaping.config import shaping_takes_effect
+
+    with pytest.raises(ValueError, match=r"RunSpec.shaping_overrides \{'eta': 0.9\} have no effect on method 'none'"):
+        RunSpec("none", "2v3", 0, 128, 0, 1, shaping_overrides={"eta": 0.9})
+    with pytest.raises(ValueError, match=r"no effect on method 'ippo'"):
+        RunSpec("ippo", "2v3", 0, 128, 0, 1, shaping_overrides={"scale": 3.0})
+    turned_on = RunSpec("none", "2v3", 0, 128, 0, 1, shaping_overrides={"fields": ["edge"]})
+    assert turned_on.shaping_config()[0].enabled
+    assert RunSpec("mprs", "2v3", 0, 128, 0, 1, shaping_overrides={"scale": 0.0}).shaping_config()[0].scale == 0.0
+    assert shaping_takes_effect("mprs", {"eta": 0.9}) and not shaping_takes_effect("none", {"eta": 0.9})
+    assert not shaping_takes_effect("mprs", {}) and not shaping_takes_effect("scanline", {"eta": 0.9})
+    grid = {"name": "g", "scenarios": ("2v3",), "seeds": (0,), "budget": 128, "eval_every": 0, "eval_episodes": 1}
+    plain = {r.method: r for r in ExperimentSpec(methods=("mprs", "none"), **grid).runs()}
+    eta = ExperimentSpec(methods=("mprs", "none"), shaping_overrides={"eta": 0.9}, **grid)
+    tuned = {r.method: r for r in eta.runs()}
+    assert tuned["none"].run_id == plain["none"].run_id and tuned["none"].shaping_overrides == {}
+    assert tuned["mprs"].run_id != plain["mprs"].run_id and tuned["mprs"].shaping_config()[0].eta == 0.9

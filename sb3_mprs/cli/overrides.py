@@ -8,7 +8,7 @@ Each field is an option and its docstring the option's ``--help``; the pairs are
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,6 +17,7 @@ from sb3_mprs.baselines.benchmarl_bridge.options import check_model_overrides, c
 from sb3_mprs.envs.config import SearchConfig
 from sb3_mprs.experiments import methods
 from sb3_mprs.experiments.overrides import check_algo_overrides, parse_algorithm_overrides, parse_overrides
+from sb3_mprs.shaping.config import shaping_takes_effect
 
 
 def world_config(scenario: str, env: Sequence[str]) -> SearchConfig:
@@ -40,24 +41,6 @@ def heuristic_options(policy: str, pairs: Sequence[str]) -> dict[str, Any]:
         )
     methods.get(policy).check_options(options, "--heuristic {key}")
     return options
-
-
-def shaping_takes_effect(method: str, overrides: Mapping[str, Any]) -> bool:
-    """Whether ``--shaping`` ``overrides`` change how a run of ``method`` trains: a shaping preset whose shaping is
-    on (the overrides tune it, or turn it off), or one whose shaping is off that they turn on (``fields=[...]``).
-
-    A preset whose shaping is off (``none`` = MAPPO, ``ippo``: no potential fields) and stays off reads no field
-    of its :class:`~sb3_mprs.ShapingConfig`: ``eta``, ``warmup_rollouts``... change its run id and nothing else.
-    """
-    from sb3_mprs.shaping.config import PRESETS
-
-    if method not in PRESETS:
-        return False
-    preset, _ = PRESETS[method]
-    try:
-        return preset.enabled or preset.replace(**dict(overrides)).enabled
-    except (TypeError, ValueError):  # a bad key or value: the spec's own check names it
-        return True
 
 
 def shaping_methods() -> tuple[str, ...]:
@@ -114,7 +97,7 @@ class OverrideOptions:
 
     def check_shaping_applies(self, run_methods: Sequence[str], where: str) -> None:
         """``ValueError`` when ``--shaping`` is given and changes how none of ``run_methods`` trains
-        (:func:`shaping_takes_effect`): it would only give the runs other ids.
+        (:func:`~sb3_mprs.shaping.config.shaping_takes_effect`): it would only give the runs other ids.
 
         :param run_methods: the methods of the command's runs
         :param where: how the message names them (``"--method none"``)

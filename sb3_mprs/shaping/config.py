@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -153,6 +154,25 @@ PRESET_NAMES = {
     "none": "MAPPO (no shaping)",
     "ippo": "IPPO",
 }
+
+
+def shaping_takes_effect(preset: str, overrides: Mapping[str, Any]) -> bool:
+    """Whether ``overrides`` of a preset's :class:`ShapingConfig` change how a run of it trains: a preset whose
+    shaping is on (they tune it, or turn it off), or one whose shaping is off that they turn on (``fields=[...]``).
+
+    A preset whose shaping is off (``none`` = MAPPO, ``ippo``: no potential fields) and stays off reads no field of
+    its config, so ``eta``, ``scale``, ``warmup_rollouts``... would change its run id and nothing else.  Overrides
+    that do not build a config (a bad key or value) count as taking effect: their own check names them.
+    """
+    if preset not in PRESETS:
+        return False
+    config, _ = PRESETS[preset]
+    if not overrides:
+        return False
+    try:
+        return config.enabled or config.replace(**dict(overrides)).enabled
+    except (TypeError, ValueError):
+        return True
 
 
 def resolve_preset(shaping: str | ShapingConfig | None) -> tuple[ShapingConfig, bool | None]:

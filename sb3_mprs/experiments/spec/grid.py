@@ -29,6 +29,7 @@ from sb3_mprs.experiments.spec.run import (
     RunSpec,
     check_final_eval_episodes,
 )
+from sb3_mprs.shaping.config import shaping_takes_effect
 
 _PER_ALGORITHM = ("benchmarl_algorithm_overrides", "benchmarl_task_overrides")
 """ExperimentSpec fields keyed by BenchMARL method (``{"masac": {...}}``); the RunSpec gets its method's entry."""
@@ -49,9 +50,11 @@ def _prefixed(overrides: Mapping[str, Any]) -> dict[str, Any]:
 class ExperimentSpec:
     """A grid of runs: every method x scenario x seed (x cooperative count, for Table 6).
 
-    The overrides are applied to the runs they concern: ``algo_overrides`` / ``shaping_overrides``
-    to learned methods, ``benchmarl_overrides`` (and the other ``benchmarl_*`` fields) to BenchMARL methods,
-    ``env_overrides`` to all.
+    The overrides are applied to the runs they concern: ``algo_overrides`` to learned methods,
+    ``shaping_overrides`` to the learned methods on which they take effect
+    (:func:`~sb3_mprs.shaping.config.shaping_takes_effect`: not MAPPO's or IPPO's runs, whose shaping stays off and
+    whose ids stay those of the runs without them, unless they turn shaping on), ``benchmarl_overrides`` (and the
+    other ``benchmarl_*`` fields) to BenchMARL methods, ``env_overrides`` to all.
 
     :param name: experiment name (its results go to ``out_dir/<name>/``)
     :param methods: methods, from :data:`~sb3_mprs.experiments.spec.run.METHODS`
@@ -251,6 +254,8 @@ class ExperimentSpec:
             }
             if "benchmarl_overrides" in extra:  # the shared fields and this method's own
                 extra["benchmarl_overrides"] = self.experiment_overrides_of(method)
+            if "shaping_overrides" in extra and not shaping_takes_effect(method, self.shaping_overrides):
+                extra["shaping_overrides"] = {}  # MAPPO's shaping stays off: its runs keep their ids
             if "heuristic_overrides" in extra:  # the options this method takes
                 extra["heuristic_overrides"] = {k: v for k, v in self.heuristic_overrides.items() if k in info.options}
             for scenario in self.scenarios:

@@ -30,7 +30,7 @@ from sb3_mprs.envs.state import LocalLayout
 from sb3_mprs.experiments import methods as registry
 from sb3_mprs.experiments.overrides import ALGO_FIELDS, Overrides, check_algo_overrides
 from sb3_mprs.mprs_ppo.arguments import EXTRACTOR_KWARGS, check_policy_context
-from sb3_mprs.shaping.config import PRESETS, ShapingConfig
+from sb3_mprs.shaping.config import PRESETS, ShapingConfig, shaping_takes_effect
 
 # Views of the registry (sb3_mprs.experiments.methods), for callers that want the keys of one kind
 BENCHMARL_METHODS: tuple[str, ...] = registry.keys(registry.BENCHMARL)
@@ -254,6 +254,14 @@ class RunSpec:
             check_int("RunSpec.cooperative", self.cooperative, 0, config.n_uavs)
         if self.method in PRESETS:
             self.shaping_config()  # validates shaping_overrides
+            if self.shaping_overrides and not shaping_takes_effect(self.method, self.shaping_overrides):
+                raise ValueError(
+                    f"RunSpec.shaping_overrides {dict(self.shaping_overrides)} have no effect on method "
+                    f"{self.method!r}: its shaping is off (no potential fields) and stays off with them, so the run "
+                    f"would train as without them under another run id; drop them, turn shaping on "
+                    f"(fields=[...]), or use a method that shapes "
+                    f"({', '.join(m for m, (c, _) in PRESETS.items() if c.enabled)})"
+                )
         check_algo_overrides(self.algo_overrides, "RunSpec.algo_overrides[{key!r}]")  # values and ranges
         if self.algo_overrides.get("policy_kwargs"):  # what needs the world: the extractor's keys, prior_block
             extractor = self.algo_overrides.get("features_extractor", "flatten")
