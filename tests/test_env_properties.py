@@ -35,7 +35,7 @@ def configs(draw) -> SearchConfig:
     )
 
 
-seeds = st.integers(0, 2**32 - 1)
+seeds = st.integers(0, 2**32 - 2)  # the env takes seeds in [0, 2**32 - 1]; a test re-seeds with seed + 1
 action_lists = st.lists(st.integers(0, 4), min_size=1, max_size=MAX_STEPS * 4)
 
 
