@@ -336,16 +336,18 @@ class CentralisedCriticPolicy(MultiInputActorCriticPolicy):
         deterministic: bool = False,
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
         """SB3's ``predict``, for the dict observation this policy reads (a list or an array is a ``TypeError``
-        naming the keys, where SB3 failed with a bare ``IndexError``; a dict of other keys a ``ValueError`` naming
-        them, where SB3 failed with a bare ``KeyError``)."""
+        naming the keys, where SB3 failed with a bare ``IndexError``; a dict with keys of no observation space, or
+        without the actor's key, a ``ValueError`` naming them, where SB3 failed with a bare ``KeyError``).  The
+        critic's key may be left out: acting never reads it (decentralised execution)."""
         keys = list(self.observation_space.spaces) if isinstance(self.observation_space, gymnasium.spaces.Dict) else []
         if not isinstance(observation, dict):
             raise TypeError(
                 f"observation must be a dict observation with keys {keys} (e.g. {{'local': ..., 'state': ...}}, as the "
                 f"env of sb3_mprs.make_vec_env gives), got {type(observation).__name__}"
             )
-        if keys and set(observation) != set(keys):
-            extra, missing = sorted(set(observation) - set(keys), key=str), sorted(set(keys) - set(observation))
+        needed = {self.actor_key} & set(keys)
+        if keys and (not set(observation) <= set(keys) or not needed <= set(observation)):
+            extra, missing = sorted(set(observation) - set(keys), key=str), sorted(needed - set(observation))
             raise ValueError(
                 f"observation must be a dict with the keys {keys} of the observation space, got keys "
                 f"{list(observation)} ({'unexpected: ' + str(extra) if extra else ''}"

@@ -120,7 +120,7 @@ def test_reproduce_experiment_folder_that_is_a_file_is_refused_before_any_run(ca
     argv = [*REPRODUCE, "--methods", "scanline", "--out-dir", "exp", "--no-report", "--no-progress"]
     code, err = run_cli(argv, capsys)
     what = "a file" if kind == "file" else "a broken symbolic link (to /nonexistent/table3)"
-    assert code == 2 and f"'exp/table3' is {what} where the experiment's folder goes" in err, err
+    assert code == 2 and f"'exp/table3' is {what} where the command keeps the experiment's folder" in err, err
     assert sorted(os.listdir("exp")) == ["table3"]  # no run made
 
 

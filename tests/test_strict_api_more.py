@@ -141,9 +141,12 @@ def test_predict_names_keys_the_policy_does_not_read():
     obs = tiny_env().reset()
     with pytest.raises(ValueError, match=r"keys \['local', 'state'\] of the observation space.*unexpected: \['extra"):
         model.predict({**obs, "extra": np.zeros(3)}, deterministic=True)  # was a bare KeyError: 'extra'
-    with pytest.raises(ValueError, match=r"missing: \['state'\]"):
-        model.predict({"local": obs["local"]}, deterministic=True)
-    assert model.predict(obs, deterministic=True)[0].shape == (2,)
+    with pytest.raises(ValueError, match=r"missing: \['local'\]"):
+        model.predict({"state": obs["state"]}, deterministic=True)  # the actor's own input
+    # acting never reads the critic's state (decentralised execution): without it, the same actions
+    actions = model.predict(obs, deterministic=True)[0]
+    assert actions.shape == (2,)
+    np.testing.assert_array_equal(model.predict({"local": obs["local"]}, deterministic=True)[0], actions)
 
 
 @pytest.mark.parametrize(

@@ -65,7 +65,7 @@ def check_folder_slot(option: str, folder: Path, name: str, what: str) -> None:
     :param option: the option of ``folder``, for the message (``--out-dir``)
     :param folder: the folder the option names
     :param name: the folder the command makes in it (``runs``, ``table3``)
-    :param what: what goes there, for the message (``"the experiment's folder"``)
+    :param what: what the command keeps there, for the message (``"the experiment's folder"``, ``"the run folders"``)
     """
     path = folder / name
     problem = link_problem(path)
@@ -73,8 +73,8 @@ def check_folder_slot(option: str, folder: Path, name: str, what: str) -> None:
         problem = "a file"
     if problem is not None:
         raise ValueError(
-            f"{option} {str(folder)!r}: {str(path)!r} is {problem} where {what} goes; move or delete it, or give "
-            f"another {option}"
+            f"{option} {str(folder)!r}: {str(path)!r} is {problem} where the command keeps {what}; move or delete "
+            f"it, or give another {option}"
         )
 
 
