@@ -411,25 +411,17 @@ def test_a_second_train_into_a_busy_out_dir_is_refused(tmp_path, capsys):
     assert not (tmp_path / "spec.json").exists()  # nothing touched
 
 
-@pytest.mark.parametrize("delay", [0.3, 1.0, 4.0])
-def test_a_ctrl_c_at_any_moment_is_one_line_and_130(tmp_path, delay):
-    """The installed command catches SIGINT from its first instant: during the imports, and after them."""
+@pytest.mark.parametrize(
+    ("sig", "delay"),
+    [(signal.SIGINT, 0.3), (signal.SIGINT, 1.0), (signal.SIGINT, 4.0), (signal.SIGHUP, 0.3), (signal.SIGHUP, 4.0)],
+)
+def test_a_ctrl_c_or_a_hangup_at_any_moment_is_one_line_and_130(tmp_path, sig, delay):
+    """The installed command catches SIGINT from its first instant: during the imports, and after them; SIGHUP (the
+    terminal closed) ends it as a Ctrl-C does."""
     argv = [SB3_MPRS, "train", "--method", "none", "--scenario", "2v3", "--budget", "100000", "--no-progress"]
     proc = subprocess.Popen(argv + ["--out-dir", str(tmp_path / "run")], stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
-    assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and "sb3-mprs: interrupted" in err, err
-
-
-@pytest.mark.parametrize("delay", [0.3, 4.0])
-def test_a_hangup_at_any_moment_is_one_line_and_130(tmp_path, delay):
-    """SIGHUP (the terminal closed) ends the command as a Ctrl-C does, while it imports and after."""
-    argv = [SB3_MPRS, "train", "--method", "none", "--scenario", "2v3", "--budget", "100000", "--no-progress"]
-    proc = subprocess.Popen(argv + ["--out-dir", str(tmp_path / "run")], stderr=subprocess.PIPE, text=True)
-    time.sleep(delay)
-    proc.send_signal(signal.SIGHUP)
+    proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and "sb3-mprs: interrupted" in err, err

@@ -94,21 +94,6 @@ def test_a_number_that_is_not_finite_is_a_damaged_run(finished, column, text):
     left_out(spec, out, folder, whole)
 
 
-def test_a_report_is_built_from_the_other_runs_when_one_holds_inf(finished, tmp_path):
-    from sb3_mprs.experiments.report import write_report
-
-    spec, out, folder, _ = finished
-
-    def put(rows, fields):
-        for row in rows:
-            row["global_return"] = "inf"
-
-    edit_rows(folder, put)
-    with pytest.warns(DamagedRunWarning, match=r"column global_return: 'inf' is not a finite number"):
-        path = write_report(spec, out, tmp_path / "rep", trajectories=False)
-    assert "Scanline" in path.read_text() and "inf" not in path.read_text()
-
-
 def test_a_renamed_or_missing_column_is_a_damaged_run_not_a_key_error(finished):
     spec, out, folder, whole = finished
 
@@ -284,19 +269,29 @@ def test_a_row_of_another_method_or_scenario_than_the_runs_spec_is_a_damaged_run
     )
 
 
-def test_a_report_leaves_out_a_run_whose_rate_cannot_be(finished, tmp_path):
+@pytest.mark.parametrize(
+    ("column", "text", "warning", "absent", "present"),
+    [
+        ("global_return", "inf", r"column global_return: 'inf' is not a finite number", "inf", "Scanline"),
+        ("detection_rate", "1.5", r"column detection_rate: 1.5 cannot be", "150.0", "| Scanline | "),
+    ],
+)
+def test_a_report_is_built_from_the_other_runs_and_leaves_the_damaged_one_out(
+    finished, tmp_path, column, text, warning, absent, present
+):
+    """A run holding inf, or a rate that cannot be, is left out of the report built from the others."""
     from sb3_mprs.experiments.report import write_report
 
     spec, out, folder, _ = finished
 
     def put(rows, fields):
         for row in rows:
-            row["detection_rate"] = "1.5"
+            row[column] = text
 
     edit_rows(folder, put)
-    with pytest.warns(DamagedRunWarning, match=r"column detection_rate: 1.5 cannot be"):
-        text = write_report(spec, out, tmp_path / "rep", trajectories=False).read_text()
-    assert "150.0" not in text and "| Scanline | " in text
+    with pytest.warns(DamagedRunWarning, match=warning):
+        report = write_report(spec, out, tmp_path / "rep", trajectories=False).read_text()
+    assert present in report and absent not in report
 
 
 def test_a_damaged_run_redone_by_a_pool_worker_is_said_once(finished, capfd):
