@@ -3,12 +3,13 @@
 Prints, with ``torch.set_num_threads(1)``, for MAPPO (``shaping="none"``) on 4v6 with 8 env copies:
 
 - SB3 training fps (agent-steps/s over a whole ``learn``, PPO updates included) of each learner
-  configuration: today's MLP (``legacy``), ``feature_norm``, ``feature_norm`` + ``action_prior``,
-  ``feature_norm`` + the map encoder on the rich observation, ``feature_norm`` + a warm start from the
-  greedy planner (its recurring cost: the planner's labels and the imitation pass after each update), and
-  the map encoder on the paper observation (beside the MLP on the paper observation), best of
-  ``--repeats`` interleaved runs, and each one's cost per agent-step relative to ``legacy``
-  (``legacy fps / fps``: 2.0 means twice as expensive);
+  configuration: the learner before the options (``legacy``: ``feature_norm=False, action_prior=0``);
+  each option alone on it (``feature_norm``, ``action_prior=2``, the map encoder, the warm start from the
+  greedy planner: its recurring cost, the planner's labels and the imitation pass after each update);
+  ``feature_norm`` under the prior (today's default), the map encoder and the warm start; and the map
+  encoder on the paper observation (beside the MLP on the paper observation); best of ``--repeats``
+  interleaved runs, and each one's cost per agent-step relative to ``legacy`` (``legacy fps / fps``: 2.0
+  means twice as expensive);
 - the one-off cost of a warm start: the seconds to fly ``--demo-steps`` agent-steps of the greedy planner
   and to clone it (10 epochs), and that time in agent-steps of ``legacy`` training;
 - the median latency of one joint decision of the 4 UAVs by the exported ONNX actor of each configuration
@@ -33,13 +34,19 @@ import torch
 from sb3_mprs import MPRSPPO, make_vec_env
 from sb3_mprs.baselines import GreedyBeliefPolicy
 from sb3_mprs.envs import make_config
+from sb3_mprs.mprs_ppo.defaults import LEGACY
 from sb3_mprs.mprs_ppo.warm_start import WarmStartConfig, behaviour_clone, collect_demonstrations
 
 CONFIGS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
-    # name: (MPRSPPO arguments, SearchConfig overrides)
+    # name: (MPRSPPO arguments over LEGACY, SearchConfig overrides)
     "legacy": ({}, {}),
+    # each option alone on today's MLP (the rows of the learner table) ...
     "feature_norm": ({"feature_norm": True}, {}),
-    "norm + prior": ({"feature_norm": True, "action_prior": 2.0}, {}),
+    "prior": ({"action_prior": 2.0}, {}),
+    "map (rich)": ({"features_extractor": "map"}, {}),
+    "warm start": ({"warm_start": "greedy"}, {}),
+    # ... and with the normalisation under it
+    "norm + prior (default)": ({"feature_norm": True, "action_prior": 2.0}, {}),
     "norm + map (rich)": ({"feature_norm": True, "features_extractor": "map"}, {}),
     # the warm start's recurring cost: the planner labels every rollout and one imitation pass follows each update
     # (its one-off demonstrations are timed separately below; here 1,024 demonstration steps, critic_rollouts=0)
@@ -50,7 +57,9 @@ CONFIGS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
 
 
 def build(name: str, seed: int) -> MPRSPPO:
-    kwargs, env_overrides = dict(CONFIGS[name][0]), CONFIGS[name][1]
+    # every option is spelled out: what a configuration leaves out is the legacy learner's value, not today's
+    # default (MPRSPPO resolves feature_norm and action_prior from the world when they are not given)
+    kwargs, env_overrides = {**LEGACY, **CONFIGS[name][0]}, CONFIGS[name][1]
     if kwargs.get("warm_start") == "greedy":
         kwargs["warm_start"] = GreedyBeliefPolicy("4v6")
         kwargs["warm_start_kwargs"] = {"steps": 1024, "epochs": 1, "critic_rollouts": 0, "decay_steps": 10**9}

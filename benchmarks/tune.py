@@ -34,7 +34,11 @@ the parameters, each evaluation), and the best trial to ``--best`` (JSON).
     python benchmarks/tune.py --space legacy --budget 400000 --eval-every 100000   # the first study
 
 The SQLite file is not committed (``.gitignore``); the CSV and the JSON are.  Rerunning with the same
-storage adds trials until ``--trials`` are done; ``--trials 0`` only rewrites the CSV and the JSON.
+storage adds trials until ``--trials`` are done; ``--trials 0`` only rewrites the CSV and the JSON.  A
+study whose SQLite file is gone (a fresh clone, another machine) is rebuilt from the committed CSV: its
+finished trials go back into a new storage with their parameters, values and evaluations, so the
+study goes on from them instead of training them again.  Rows that record another scenario, budget or
+``--env`` than the command's (older rows: the ``--best`` JSON's) are refused, in one line.
 """
 
 from __future__ import annotations
@@ -179,17 +183,85 @@ def objective(trial: optuna.Trial, args: argparse.Namespace) -> float:
     return value
 
 
+def restore_from_csv(study: optuna.Study, args: argparse.Namespace) -> int:
+    """Put the finished trials of ``args.csv`` into the empty ``study``; the number restored.
+
+    The distributions are the search space's own (its sampler run once on a throwaway trial), so a cell
+    goes back as the value the sampler proposed (``"True"`` as ``True``, ``"512"`` as ``512``).
+    """
+    if study.trials or not args.csv.exists():
+        return 0
+    with open(args.csv, newline="") as fh:
+        rows = [row for row in csv.DictReader(fh) if row.get("state") in ("COMPLETE", "PRUNED")]
+    if not rows:
+        return 0
+    recorded = json.loads(args.best.read_text()) if args.best.exists() else {}
+    for row in rows:
+        for name, wanted in (("scenario", args.scenario), ("budget", args.budget), ("space", args.space)):
+            have = row.get(name) or recorded.get(name)
+            if have is None or str(have) != str(wanted):
+                raise SystemExit(
+                    f"{args.csv}: trial {row['number']} was run with {name}={have} (the command: {wanted}); "
+                    f"pass --csv and --storage of a new study, or the study's own arguments"
+                )
+        env = json.loads(row["env_overrides"]) if row.get("env_overrides") else recorded.get("env_overrides", {})
+        if env != args.env_overrides:
+            raise SystemExit(f"{args.csv}: trial {row['number']} was run with --env {env}, not {args.env_overrides}")
+    probe = optuna.create_study().ask()
+    SPACES[args.space](probe, args.budget)
+    space = probe.distributions
+    for row in rows:
+        params, distributions = {}, {}
+        for name, distribution in space.items():
+            cell = row.get(f"params_{name}", "")
+            if cell == "":
+                continue
+            if isinstance(distribution, optuna.distributions.CategoricalDistribution):
+                matches = [c for c in distribution.choices if str(c) == cell]
+                if not matches:
+                    raise SystemExit(f"{args.csv}: trial {row['number']}: {name}={cell!r} is not in {distribution}")
+                params[name] = matches[0]
+            elif isinstance(distribution, optuna.distributions.IntDistribution):
+                params[name] = int(cell)
+            else:
+                params[name] = float(cell)
+            distributions[name] = distribution
+        curve = json.loads(row.get("curve") or "[]")
+        pruned = row["state"] == "PRUNED"
+        study.add_trial(
+            optuna.trial.create_trial(
+                state=optuna.trial.TrialState.PRUNED if pruned else optuna.trial.TrialState.COMPLETE,
+                value=None if pruned else float(row["value"]),
+                params=params,
+                distributions=distributions,
+                intermediate_values={int(step): float(rate) for step, rate in curve if int(step) > 0},
+                user_attrs={
+                    "curve": curve,
+                    "final_return": float(row["final_return"]) if row.get("final_return") else None,
+                    "critic_state": row.get("critic_state") or "global",
+                    "env_overrides": env,
+                    "duration_s": float(row["duration_s"]) if row.get("duration_s") else None,
+                },
+            )
+        )
+    return len(rows)
+
+
 def write_outputs(study: optuna.Study, csv_path: Path, best_path: Path, args: argparse.Namespace) -> None:
     """The study's trials as CSV and its best trial as JSON (both atomically)."""
     names = sorted({name for t in study.trials for name in t.params})
     rows = []
     for t in study.trials:
         duration = t.duration.total_seconds() if t.duration is not None else None
+        duration = t.user_attrs.get("duration_s", duration)  # a trial restored from the CSV keeps its own
         row = {"number": t.number, "state": t.state.name, "value": t.value, "duration_s": duration}
         row.update({f"params_{name}": t.params.get(name) for name in names})
         row["final_return"] = t.user_attrs.get("final_return")
         row["critic_state"] = t.user_attrs.get("critic_state", "global")  # trials before the option ran "global"
         row["curve"] = json.dumps(t.user_attrs.get("curve", []))  # [[agent-steps, detection rate], ...]
+        # what the trial was run under: a study rebuilt from this file (restore_from_csv) checks them
+        row.update({"scenario": args.scenario, "budget": args.budget, "space": args.space})
+        row["env_overrides"] = json.dumps(t.user_attrs.get("env_overrides", args.env_overrides))
         rows.append(row)
 
     def write(tmp: str) -> None:
@@ -263,19 +335,18 @@ def main() -> None:
         parser.error(f"--eval-every ({args.eval_every}) must be <= --budget ({args.budget}), or nothing is pruned")
     args.storage.parent.mkdir(parents=True, exist_ok=True)
     storage = f"sqlite:///{args.storage}"
-    try:
-        n_before = len(optuna.load_study(study_name=args.study, storage=storage).trials)
-    except KeyError:  # a new study
-        n_before = 0
     study = optuna.create_study(
         study_name=args.study,
         storage=storage,
         load_if_exists=True,
         direction="maximize",
-        # seeded by the trials already there: a resumed (or second) process does not repeat the first proposals
-        sampler=optuna.samplers.TPESampler(seed=args.sampler_seed + n_before, n_startup_trials=8),
         pruner=optuna.pruners.MedianPruner(n_startup_trials=5 if args.space == "legacy" else 3, n_warmup_steps=0),
     )
+    restored = restore_from_csv(study, args)
+    if restored:
+        print(f"{args.storage} had no trials: {restored} finished trials restored from {args.csv}")
+    # seeded by the trials already there: a resumed (or second) process does not repeat the first proposals
+    study.sampler = optuna.samplers.TPESampler(seed=args.sampler_seed + len(study.trials), n_startup_trials=8)
     finished = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)
     if args.space == "learner" and not study.trials:
         study.enqueue_trial(DEFAULT_LEARNER)  # the baseline, on the study's own seeds and episodes

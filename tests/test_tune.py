@@ -53,6 +53,17 @@ def test_a_study_runs_resumes_and_records_every_trial(tmp_path):
     # nothing left to do: --trials 3 again trains nothing and rewrites the same records
     third = _run(tmp_path, "--space", "legacy", "--trials", "3")
     assert third.returncode == 0 and _rows(tmp_path) == rows_after
+    # the SQLite file lost (a fresh clone): the study is rebuilt from the CSV and goes on from its trials
+    (tmp_path / "s.db").unlink()
+    refused = _run(tmp_path, "--space", "legacy", "--trials", "4", "--budget", "8192")
+    assert refused.returncode != 0 and "trial 0 was run with budget=4096 (the command: 8192)" in refused.stderr
+    assert _rows(tmp_path) == rows_after  # the records are left as they were
+    fourth = _run(tmp_path, "--space", "legacy", "--trials", "4")
+    assert fourth.returncode == 0 and "3 finished trials restored" in fourth.stdout, fourth.stdout + fourth.stderr
+    rows_restored = _rows(tmp_path)
+    assert rows_restored[:3] == rows_after  # parameters, values, durations and curves as they were
+    assert rows_restored[3]["number"] == "3" and rows_restored[3]["state"] == "COMPLETE"
+    assert {k: v for k, v in rows_restored[3].items() if k.startswith("params_")} not in params
 
 
 def test_a_learner_study_starts_from_the_default_learner(tmp_path):
