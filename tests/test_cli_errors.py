@@ -411,6 +411,18 @@ def test_a_second_train_into_a_busy_out_dir_is_refused(tmp_path, capsys):
     assert not (tmp_path / "spec.json").exists()  # nothing touched
 
 
+def _as_from_a_terminal(*ignored: signal.Signals):
+    """A ``preexec_fn``: the child starts with SIGINT and SIGHUP at their default action, as a command typed at a
+    terminal does, then ignores ``ignored``. Without it the child inherits pytest's dispositions, which are
+    "ignored" when the suite itself runs in the background (``cmd &`` ignores SIGINT, ``nohup`` SIGHUP)."""
+
+    def preexec() -> None:
+        for sig in (signal.SIGINT, signal.SIGHUP):
+            signal.signal(sig, signal.SIG_IGN if sig in ignored else signal.SIG_DFL)
+
+    return preexec
+
+
 @pytest.mark.parametrize(
     ("sig", "delay"),
     [(signal.SIGINT, 0.3), (signal.SIGINT, 1.0), (signal.SIGINT, 4.0), (signal.SIGHUP, 0.3), (signal.SIGHUP, 4.0)],
@@ -419,7 +431,9 @@ def test_a_ctrl_c_or_a_hangup_at_any_moment_is_one_line_and_130(tmp_path, sig, d
     """The installed command catches SIGINT from its first instant: during the imports, and after them; SIGHUP (the
     terminal closed) ends it as a Ctrl-C does."""
     argv = [SB3_MPRS, "train", "--method", "none", "--scenario", "2v3", "--budget", "100000", "--no-progress"]
-    proc = subprocess.Popen(argv + ["--out-dir", str(tmp_path / "run")], stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        argv + ["--out-dir", str(tmp_path / "run")], stderr=subprocess.PIPE, text=True, preexec_fn=_as_from_a_terminal()
+    )
     time.sleep(delay)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
@@ -430,12 +444,11 @@ def test_a_ctrl_c_or_a_hangup_at_any_moment_is_one_line_and_130(tmp_path, sig, d
 def test_a_hangup_the_command_was_started_to_ignore_stays_ignored(tmp_path):
     """Under ``nohup`` (SIGHUP ignored from the start) a hangup does not stop the command; a Ctrl-C still does."""
     argv = [SB3_MPRS, "train", "--method", "none", "--scenario", "2v3", "--budget", "100000", "--no-progress"]
-
-    def ignore_hangups() -> None:
-        signal.signal(signal.SIGHUP, signal.SIG_IGN)
-
     proc = subprocess.Popen(
-        argv + ["--out-dir", str(tmp_path / "run")], stderr=subprocess.PIPE, text=True, preexec_fn=ignore_hangups
+        argv + ["--out-dir", str(tmp_path / "run")],
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_as_from_a_terminal(signal.SIGHUP),
     )
     for delay in (0.3, 3.0):  # during the imports, then while it trains
         time.sleep(delay)
@@ -449,14 +462,17 @@ def test_a_hangup_the_command_was_started_to_ignore_stays_ignored(tmp_path):
     ], err
 
 
-def _stop_reproduce(tmp_path, signals, preexec_fn=None) -> None:
+def _stop_reproduce(tmp_path, signals, ignored=()) -> None:
     """Start a two-worker reproduce, send ``signals`` (0.3 s apart) to its process alone once both runs train, and
     check: one line, 130, no worker left training, no lock left, both ``.partial`` folders kept."""
     out = tmp_path / "out"
     argv = [SB3_MPRS, "reproduce", "table3", "--methods", "none", "--seeds", "0", "1", "--budget", "10000000"]
     argv += ["--eval-every", "5000000", "--eval-episodes", "1", "--n-envs", "1", "--workers", "2", "--no-progress"]
     proc = subprocess.Popen(
-        [*argv, "--no-report", "--out-dir", str(out)], stderr=subprocess.PIPE, text=True, preexec_fn=preexec_fn
+        [*argv, "--no-report", "--out-dir", str(out)],
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_as_from_a_terminal(*ignored),
     )
     deadline = time.time() + 120
     while len(list((out / "runs").glob("*.partial"))) < 2 and time.time() < deadline:
@@ -489,11 +505,7 @@ def test_a_signal_to_reproduce_alone_stops_its_workers(tmp_path, sig):
 def test_a_background_reproduce_stops_its_workers_though_it_ignores_ctrl_c(tmp_path):
     """A job started in the background of a script (``cmd &``) ignores SIGINT, and its pool workers inherited that:
     the SIGINT the runner stops them with did nothing, and ``kill <pid>`` waited for their runs to end (hours)."""
-
-    def ignore_ctrl_c() -> None:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-    _stop_reproduce(tmp_path, [signal.SIGTERM], preexec_fn=ignore_ctrl_c)
+    _stop_reproduce(tmp_path, [signal.SIGTERM], ignored=(signal.SIGINT,))
 
 
 def test_a_second_kill_while_reproduce_stops_is_let_go(tmp_path):
@@ -570,7 +582,14 @@ def test_a_ctrl_c_while_the_interpreter_exits_is_one_line_and_130_or_nothing(tmp
     script.write_text(LATE_SIGNAL)
     root = str(Path(__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
-    proc = subprocess.run([sys.executable, str(script), when], capture_output=True, text=True, env=env, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, str(script), when],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+        preexec_fn=_as_from_a_terminal(),
+    )
     assert proc.stdout == "report: written\n"
     if when == "atexit":  # Python code still runs: the one line and 130
         assert proc.returncode == 130 and proc.stderr.splitlines() == [
