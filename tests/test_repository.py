@@ -19,13 +19,14 @@ TRACKED = ("results", "docs/results")
 
 FILE_LIMIT = 1_000_000
 """Bytes a tracked results file may have.  The largest now is an experiment's ``results.csv``, which
-holds the rows of all its runs (872 KB: ``results/calibrated_5m/fig12``, 60 runs); the next are the
-reports' trajectory figures (under 600 KB).  A model, a checkpoint, a TensorBoard events file or a
-folder's logs is larger: it belongs on disk, not in git."""
+holds the rows of all its runs (872 KB: ``results/calibrated_5m/fig12``, 60 runs); the reports' figures
+are 256-colour PNGs under 200 KB (:data:`sb3_mprs.experiments.report.figures.PNG_COLOURS`).  A model, a
+checkpoint, a TensorBoard events file or a folder's logs is larger: it belongs on disk, not in git."""
 TOTAL_LIMIT = 15_000_000
 """Bytes all tracked results files may have together (11.3 MB when this test was written: 6.3 MB of
-rows and run records under ``results/``, 5.0 MB of reports and figures under ``docs/results/``).
-SB3's training logs of those runs would add 49 MB plain, 19 MB gzip-compressed: they are not tracked
+rows and run records under ``results/``, 5.0 MB of reports and figures under ``docs/results/``; 9.7 MB
+once the reports' figures became palette PNGs, 7.8 MB of RGBA PNGs becoming 2.7 MB).  SB3's training
+logs of those runs would add 49 MB plain, 19 MB gzip-compressed: they are not tracked
 (:mod:`sb3_mprs.experiments.progress_log`)."""
 
 

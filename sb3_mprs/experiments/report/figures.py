@@ -6,6 +6,7 @@ run's recorded episode (:mod:`~sb3_mprs.experiments.trajectory`).
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -26,6 +27,10 @@ FIGSIZE = (11.0, 3.6)
 """Size (inches) of a three-panel curve figure."""
 DPI = 120
 """Resolution of the PNGs."""
+PNG_COLOURS = 256
+"""Colours of a report PNG's palette.  A figure holds a few dozen line and fill colours plus their
+anti-aliasing; a 256-colour palette PNG of it is about a third of the size of Matplotlib's RGBA PNG,
+and the tracked reports must stay under the repository's size limit (``tests/test_repository.py``)."""
 X_AXES = ("agent-steps", "env-steps")
 """The x axes of :func:`plot_curves`: agent-steps (the budget's unit), or environment steps (agent-steps over
 the run's number of UAVs: the unit in which fig12's scaled budgets are equal)."""
@@ -50,7 +55,20 @@ def steps_axis(ax: Any) -> None:
 
 
 def save_png(fig: Any, path: str | os.PathLike) -> Path:
-    return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=DPI))
+    """Write ``fig`` atomically to ``path`` as a :data:`PNG_COLOURS`-colour palette PNG (undithered, so flat
+    areas stay flat)."""
+    from PIL import Image
+
+    def write(tmp: str) -> None:
+        rgba = io.BytesIO()
+        fig.savefig(rgba, format="png", dpi=DPI)
+        rgba.seek(0)
+        with Image.open(rgba) as image:
+            # method 0 median cut, dither 0 none: ints, which every Pillow the package allows reads
+            palette = image.convert("RGB").quantize(colors=PNG_COLOURS, method=0, dither=0)
+        palette.save(tmp, format="PNG", optimize=True)
+
+    return atomic_write(path, write)
 
 
 def _plot_group(
