@@ -98,7 +98,8 @@ class RunningNormalizer(nn.Module):
             shape = [1] * x.dim()
             shape[self.channel_dim] = self.size
             shift, scale = shift.reshape(shape), scale.reshape(shape)
-        return ((x - shift) * scale).clamp(-self.clip, self.clip)
+        # in place on the fresh difference: the same values as ((x - shift) * scale).clamp(...), two allocations fewer
+        return (x - shift).mul_(scale).clamp_(-self.clip, self.clip)
 
     @th.no_grad()
     def update(self, x: th.Tensor) -> None:
@@ -114,10 +115,12 @@ class RunningNormalizer(nn.Module):
             raise ValueError(
                 f"RunningNormalizer.update needs a non-empty batch of width {self.size}, got {tuple(x.shape)}"
             )
-        if not th.isfinite(x).all():
-            raise ValueError("RunningNormalizer.update got NaN or infinite values")
         batch_mean = x.mean(dim=0)
         batch_var = x.var(dim=0, unbiased=False)
+        # a NaN or an infinity in a column makes its mean or variance NaN or infinite: checking the two
+        # statistics is checking the batch, at a fraction of the cost of th.isfinite(x) on every value
+        if not (th.isfinite(batch_mean).all() and th.isfinite(batch_var).all()):
+            raise ValueError("RunningNormalizer.update got NaN or infinite values (or values whose variance overflows)")
         n = float(len(x))
         total = self.count + n
         delta = batch_mean - self.mean

@@ -68,10 +68,29 @@ def test_running_normalizer_per_channel_root_mean_square_keeps_zero():
     assert float(out[:, 1, 1, 1].abs().max()) == 0.0
 
 
-@pytest.mark.parametrize("bad", [th.zeros(0, 3), th.zeros(4, 2), th.tensor([[0.0, float("nan"), 1.0]])])
-def test_running_normalizer_rejects_empty_misshapen_and_nan_batches(bad):
+INF = float("inf")
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        th.zeros(0, 3),
+        th.zeros(4, 2),
+        th.tensor([[0.0, float("nan"), 1.0]]),
+        th.tensor([[0.0, 1.0, 1.0], [0.0, INF, 1.0]]),
+        th.tensor([[-INF, 1.0, 1.0], [0.0, 2.0, 1.0]]),
+        th.tensor([[INF, 1.0, 1.0], [-INF, 2.0, 1.0]]),  # a column whose mean is NaN
+        th.tensor([[1e300, 0.0, 0.0], [-1e300, 0.0, 0.0]], dtype=th.float64),  # finite, but the variance overflows
+    ],
+)
+def test_running_normalizer_rejects_empty_misshapen_and_non_finite_batches_and_keeps_its_statistics(bad):
+    norm = RunningNormalizer(3)
+    norm.update(th.tensor([[1.0, 2.0, 3.0], [3.0, 2.0, 1.0]]))
+    before = {name: buffer.clone() for name, buffer in norm.named_buffers()}
     with pytest.raises(ValueError, match="RunningNormalizer"):
-        RunningNormalizer(3).update(bad)
+        norm.update(bad)
+    for name, buffer in norm.named_buffers():
+        assert th.equal(buffer, before[name]), name
 
 
 # ------------------------------------------------------------------ feature_norm in MPRSPPO
