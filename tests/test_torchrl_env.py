@@ -151,12 +151,17 @@ def test_a_finished_copy_must_be_reset_before_it_steps() -> None:
     for _ in range(2):
         td["agents", "action"] = torch.zeros(2, 3, dtype=torch.int64)
         td = env.step(td)["next"]
-    assert bool(td["truncated"].all())
+    # a time limit ends the episode without terminating it (a TD target bootstraps through it)
+    assert bool(td["truncated"].all()) and bool(td["done"].all()) and not bool(td["terminated"].any())
+    assert bool(td["agents", "truncated"].all()) and not bool(td["agents", "terminated"].any())
     td["agents", "action"] = torch.zeros(2, 3, dtype=torch.int64)
     with pytest.raises(RuntimeError, match=r"copies \[0, 1\] finished their episode and were not reset"):
         env.step(td)
     td["agents", "action"] = torch.full((2, 3), 5)
-    env.reset()
+    start = env.reset()
+    for key in ("done", "terminated", "truncated"):  # separate tensors: writing one leaves the others
+        assert not bool(start[key].any())
+    assert start["terminated"].data_ptr() != start["truncated"].data_ptr()
     with pytest.raises(ValueError, match=r"actions must be in \[0, 4\]"):
         env.step(td)
 

@@ -121,7 +121,10 @@ class UAVSearchTask(BatchedTaskSpecs, PettingZooClass):
         scale, critic_input = self.reward_scale, self.critic_input
         base = 0 if seed is None else seed
         if self.env_backend == "batched":
-            # copy k gets env_seeds(base, num_envs)[k], as copy k of the one-copy path
+            # copy k gets env_seeds(base, num_envs)[k] and plays from that seed's first episode. Not the episodes
+            # of the one-copy path at the same seed: there BenchMARL's SerialEnv first builds a throwaway copy
+            # (seed index 0), and each PettingZoo wrapper resets once when built, so its training copies play
+            # env_seeds(base, n + 1)[1:] from their second episode (kept: the runs made on that path stay as run)
             return lambda: SearchTorchEnv(search, num_envs, base, device, scale, critic_input)
         counter = iter(range(1 << 62))
 

@@ -225,8 +225,8 @@ class SearchTorchEnv(EnvBase):
             copies = np.flatnonzero(mask.reshape(self.n_copies, -1).any(-1).cpu().numpy())
             if len(copies):
                 self.engine.reset(copies)
-        false = np.zeros(self.n_copies, dtype=bool)
-        return self._output(false, false)
+        # two arrays: the root "terminated" and "truncated" tensors must not share memory
+        return self._output(np.zeros(self.n_copies, dtype=bool), np.zeros(self.n_copies, dtype=bool))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         engine = self.engine
