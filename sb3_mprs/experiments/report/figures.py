@@ -64,8 +64,9 @@ def save_png(fig: Any, path: str | os.PathLike) -> Path:
         fig.savefig(rgba, format="png", dpi=DPI)
         rgba.seek(0)
         with Image.open(rgba) as image:
-            # method 0 median cut, dither 0 none: ints, which every Pillow the package allows reads
-            palette = image.convert("RGB").quantize(colors=PNG_COLOURS, method=0, dither=0)
+            palette = image.convert("RGB").quantize(
+                colors=PNG_COLOURS, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE
+            )
         palette.save(tmp, format="PNG", optimize=True)
 
     return atomic_write(path, write)
