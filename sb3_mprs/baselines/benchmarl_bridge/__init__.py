@@ -14,10 +14,11 @@ any other policy::
     print(evaluate(policy, "2v3", n_episodes=20).row("detection_rate"))
 
 One job per module, each importing only those listed before it; only
-:mod:`~sb3_mprs.baselines.benchmarl_bridge.torchrl_env` (TorchRL, TensorDict) and
-:mod:`~sb3_mprs.baselines.benchmarl_bridge.backend` (BenchMARL too) import the extra when they are
-imported (the checks of :mod:`~sb3_mprs.baselines.benchmarl_bridge.options` read BenchMARL's config
-classes when they run, with the extra installed), and importing this package does not import it:
+:mod:`~sb3_mprs.baselines.benchmarl_bridge.torchrl_env` (TorchRL, TensorDict),
+:mod:`~sb3_mprs.baselines.benchmarl_bridge.backend` and :mod:`~sb3_mprs.baselines.benchmarl_bridge.reload`
+(BenchMARL too) import the extra when they are imported (the checks of
+:mod:`~sb3_mprs.baselines.benchmarl_bridge.options` read BenchMARL's config classes when they run, with the
+extra installed), and importing this package does not import it:
 
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.availability`: whether the extra imports, and the install hint;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.budget`: agent-steps to frames;
@@ -29,11 +30,18 @@ classes when they run, with the extra installed), and importing this package doe
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.torchrl_env`: the batched TorchRL env over the search engine (and the
   one-copy PettingZoo wrapper it replaces); imports TorchRL and TensorDict;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.backend`: the BenchMARL task, the evaluation callback,
-  training and reloading;
+  training and the size of a run's replay buffer;
+- :mod:`~sb3_mprs.baselines.benchmarl_bridge.reload`: reloading a run's actor;
 - :mod:`~sb3_mprs.baselines.benchmarl_bridge.api`: the entry points (argument checks, then the backend).
 """
 
-from sb3_mprs.baselines.benchmarl_bridge.api import load_benchmarl, make_torchrl_env, task_for, train_benchmarl
+from sb3_mprs.baselines.benchmarl_bridge.api import (
+    benchmarl_replay_bytes,
+    load_benchmarl,
+    make_torchrl_env,
+    task_for,
+    train_benchmarl,
+)
 from sb3_mprs.baselines.benchmarl_bridge.availability import INSTALL_HINT, benchmarl_available, require_benchmarl
 from sb3_mprs.baselines.benchmarl_bridge.budget import FrameBudget, frame_budget
 from sb3_mprs.baselines.benchmarl_bridge.env import GROUP, LocalObservationEnv, env_seeds
@@ -62,6 +70,7 @@ __all__ = [
     "FrameBudget",
     "LocalObservationEnv",
     "benchmarl_available",
+    "benchmarl_replay_bytes",
     "check_algorithm_overrides",
     "check_critic_input",
     "check_env_backend",

@@ -144,7 +144,7 @@ def load_benchmarl(save_dir: str | Path) -> BenchMARLPolicy:
 
     Uses BenchMARL's own ``Experiment.reload_from_file`` on the last checkpoint (which holds the
     networks, not the replay buffer), with every device on CPU; see
-    :func:`~sb3_mprs.baselines.benchmarl_bridge.backend.load`.
+    :func:`~sb3_mprs.baselines.benchmarl_bridge.reload.load`.
 
     :param save_dir: the experiment folder (``BenchMARLPolicy.save_dir``; it holds ``config.pkl`` and
         ``checkpoints/checkpoint_<frames>.pt``), or the ``save_dir`` given to :func:`train_benchmarl`
@@ -154,9 +154,48 @@ def load_benchmarl(save_dir: str | Path) -> BenchMARLPolicy:
     :raises ImportError: the ``benchmarl`` extra is not installed
     """
     require_benchmarl()
+    from sb3_mprs.baselines.benchmarl_bridge import reload
+
+    return reload.load(Path(save_dir))
+
+
+def benchmarl_replay_bytes(
+    algorithm: str,
+    scenario_or_config: str | SearchConfig = "4v6",
+    agent_steps: int = 100_000,
+    *,
+    experiment_overrides: Mapping[str, Any] | None = None,
+    critic_input: str = "state",
+    **overrides: Any,
+) -> int:
+    """Bytes in RAM of the replay buffer of a :func:`train_benchmarl` run with these arguments, once it is full.
+
+    The size :func:`~sb3_mprs.baselines.benchmarl_bridge.budget.check_replay_memory` checks for one run; the
+    experiment runner adds them up over the runs it would train at once (``--workers``). An off-policy buffer
+    holds every frame of the run up to ``off_policy_memory_size`` (the bridge caps it at the budget), and it is
+    filled late: a run that does not fit is killed for memory near its end.
+
+    :param algorithm: one of :data:`~sb3_mprs.baselines.benchmarl_bridge.options.BENCHMARL_ALGORITHMS`
+    :param scenario_or_config: a scenario name or a :class:`SearchConfig`
+    :param agent_steps: the budget in agent-steps (>= 1)
+    :param experiment_overrides: ``ExperimentConfig`` fields, as for :func:`train_benchmarl`
+    :param critic_input: what the task's state holds
+        (:data:`~sb3_mprs.baselines.benchmarl_bridge.options.CRITIC_INPUTS`)
+    :param overrides: :class:`SearchConfig` fields to override
+    :return: the bytes; 0 for an on-policy algorithm (MAPPO: one batch at a time) or a buffer not in RAM
+        (``buffer_device`` other than ``"cpu"``)
+    :raises ValueError: an argument out of its range, or a buffer that alone would not fit in this machine's memory
+    :raises ImportError: the ``benchmarl`` extra is not installed (after the argument checks)
+    """
+    check_choice("algorithm", algorithm, BENCHMARL_ALGORITHMS)
+    check_int("agent_steps", agent_steps, 1)
+    check_experiment_overrides(experiment_overrides)
+    check_critic_input(critic_input)
+    config = make_config(scenario_or_config, **overrides)
+    require_benchmarl()
     from sb3_mprs.baselines.benchmarl_bridge import backend
 
-    return backend.load(Path(save_dir))
+    return backend.replay_buffer_bytes(algorithm, config, int(agent_steps), experiment_overrides, critic_input)
 
 
 def task_for(

@@ -1,9 +1,9 @@
-"""Everything that needs BenchMARL, TorchRL and TensorDict: the task, the evaluation callback, training, reloading.
+"""What needs BenchMARL, TorchRL and TensorDict: the task, the evaluation callback, training, a buffer's size.
 
-The one module of the bridge that imports the ``benchmarl`` extra, at its top: importing it without
-the extra raises an ``ImportError`` that says how to install it
-(:data:`~sb3_mprs.baselines.benchmarl_bridge.availability.INSTALL_HINT`).
-``import sb3_mprs.baselines.benchmarl_bridge`` does not import it; the package's functions
+This module and :mod:`~sb3_mprs.baselines.benchmarl_bridge.reload` (reloading a run) import the
+``benchmarl`` extra at their top: importing them without the extra raises an ``ImportError`` that says
+how to install it (:data:`~sb3_mprs.baselines.benchmarl_bridge.availability.INSTALL_HINT`).
+``import sb3_mprs.baselines.benchmarl_bridge`` imports neither; the package's functions
 (:mod:`~sb3_mprs.baselines.benchmarl_bridge.api`) do, once they have checked their arguments.
 
 BenchMARL pickles the task and the callbacks into its ``config.pkl``: :class:`UAVSearchTask` and
@@ -18,8 +18,8 @@ algorithm's ``get_from_yaml()``; an MLP ``[256, 256]``, lr 5e-5, ...) except wha
 set: every device ``"cpu"``; BenchMARL's evaluation, rendering and JSON output off (we evaluate
 with ours); no logger, or ``["csv"]`` with ``save_dir``; checkpointing only at the end and only
 with ``save_dir``, holding the networks and target networks, not the optimisers or the replay
-buffer (resuming from it restarts Adam; :func:`load` reloads the actor); the budget
-(:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.frame_budget`); the off-policy replay buffer no
+buffer (resuming from it restarts Adam; :func:`~sb3_mprs.baselines.benchmarl_bridge.reload.load` reloads the
+actor); the budget (:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.frame_budget`); the off-policy replay buffer no
 larger than the budget; minibatches no larger than a batch. The buffer matters: a frame holds
 observation, state and their successors
 (:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.replay_frame_bytes`; the baselines page gives the
@@ -39,11 +39,7 @@ to ``on_eval`` (:class:`PeriodicEvaluation`) and the one returned are only actor
 
 from __future__ import annotations
 
-import contextlib
 import copy
-import io
-import random
-import shutil
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -327,12 +323,31 @@ def experiment_config(
         exp.off_policy_memory_size = min(exp.off_policy_memory_size, budget.frames)
         exp.off_policy_init_random_frames = min(exp.off_policy_init_random_frames, budget.frames)
         if exp.buffer_device == "cpu":  # a buffer in RAM ("disk" memory-maps a file, a GPU has its own memory)
-            env = UAVSearchEnv(config)
-            local = LocalObservationEnv(env).observation_space(env.possible_agents[0]).shape[0]
-            state = critic_state_size(critic_input, env.state_space.shape[0], config.n_uavs, local)
-            frame_bytes = _budget.replay_frame_bytes(config.n_uavs, local, state)
+            frame_bytes = _frame_bytes(config, critic_input)
             _budget.check_replay_memory(exp.off_policy_memory_size, frame_bytes, _budget.physical_memory_bytes())
     return exp, budget
+
+
+def _frame_bytes(config: SearchConfig, critic_input: str) -> int:
+    env = UAVSearchEnv(config)
+    local = LocalObservationEnv(env).observation_space(env.possible_agents[0]).shape[0]
+    state = critic_state_size(critic_input, env.state_space.shape[0], config.n_uavs, local)
+    return _budget.replay_frame_bytes(config.n_uavs, local, state)
+
+
+def replay_buffer_bytes(
+    algorithm: str,
+    config: SearchConfig,
+    agent_steps: int,
+    overrides: Mapping[str, Any] | None = None,
+    critic_input: str = "state",
+) -> int:
+    """Bytes of a run's replay buffer in RAM when full: the body of ``benchmarl_replay_bytes`` (0: on-policy, or
+    a buffer not in RAM); a buffer too large alone raises as :func:`experiment_config` does."""
+    if getattr(benchmarl.algorithms, ALGORITHM_CONFIGS[algorithm]).on_policy():
+        return 0
+    exp, _ = experiment_config(config, agent_steps, False, None, overrides, critic_input)
+    return int(exp.off_policy_memory_size) * _frame_bytes(config, critic_input) if exp.buffer_device == "cpu" else 0
 
 
 def train(
@@ -409,86 +424,3 @@ def train(
         if tmp is not None:
             tmp.cleanup()
     return BenchMARLPolicy(module, algorithm, config, budget, train_seconds=elapsed, save_dir=exp_folder, act=act)
-
-
-# --------------------------------------------------------------------------- reloading
-_RELOAD_PATCH = {
-    "sampling_device": "cpu",
-    "train_device": "cpu",
-    "buffer_device": "cpu",
-    "restore_map_location": "cpu",
-    "parallel_collection": False,
-    "loggers": [],
-    "create_json": False,
-}
-
-
-def _experiment_folder(save_dir: Path) -> Path:
-    if (save_dir / "config.pkl").is_file():
-        return save_dir
-    inner = sorted(p.parent for p in save_dir.glob("*/config.pkl"))
-    if len(inner) != 1:
-        raise FileNotFoundError(
-            f"{save_dir} is not a BenchMARL experiment folder (no config.pkl) and holds {len(inner)} of them, "
-            f"expected exactly one; pass the experiment folder itself"
-        )
-    return inner[0]
-
-
-def load(save_dir: Path) -> BenchMARLPolicy:
-    """Reload the actor of a ``train_benchmarl`` run: the body of ``load_benchmarl``.
-
-    BenchMARL rewrites ``config.pkl`` and opens its loggers in the experiment folder it reloads:
-    this is done in a copy, so reloading leaves the run's files as they are (and works from a
-    moved folder); the checkpoint is linked, not copied. BenchMARL also seeds torch, numpy and
-    ``random`` globally, and builds env copies and a collector: the caller's random state is
-    restored and the experiment closed.
-
-    :param save_dir: the experiment folder, or a folder holding exactly one
-    :return: the ``BenchMARLPolicy``, in eval mode
-    :raises FileNotFoundError: no experiment folder or no checkpoint
-    :raises ValueError: the run is of an algorithm the bridge does not run
-    """
-    folder = _experiment_folder(save_dir)
-    checkpoints = sorted(folder.glob("checkpoints/checkpoint_*.pt"), key=lambda p: int(p.stem.split("_")[-1]))
-    if not checkpoints:
-        raise FileNotFoundError(f"no checkpoints/checkpoint_*.pt under {folder}: the run saved no checkpoint")
-    # the legacy global generator is what BenchMARL's seed_everything reseeds
-    numpy_state, python_state = np.random.get_state(), random.getstate()  # noqa: NPY002
-    with tempfile.TemporaryDirectory(prefix="sb3_mprs_benchmarl_reload_") as tmp, torch.random.fork_rng():
-        copy_dir = Path(tmp) / folder.name
-        (copy_dir / "checkpoints").mkdir(parents=True)
-        shutil.copy2(folder / "config.pkl", copy_dir / "config.pkl")
-        restore = copy_dir / "checkpoints" / checkpoints[-1].name
-        restore.symlink_to(checkpoints[-1].resolve())
-        try:
-            with contextlib.redirect_stdout(io.StringIO()):  # its "Reloaded experiment ..." line
-                experiment = Experiment.reload_from_file(
-                    str(restore), experiment_patch={**_RELOAD_PATCH, "save_folder": tmp}
-                )
-            try:
-                module = copy.deepcopy(experiment.policy).eval()
-                total_frames = int(experiment.total_frames)
-                on_policy = experiment.on_policy
-                per_batch = int(experiment.config.collected_frames_per_batch(on_policy))
-                n_envs = int(experiment.config.n_envs_per_worker(on_policy))
-                config: SearchConfig = experiment.task.config["search"]
-                algorithm_config = type(experiment.algorithm_config).__name__
-            finally:
-                experiment.close()
-        finally:
-            np.random.set_state(numpy_state)  # noqa: NPY002
-            random.setstate(python_state)
-    algorithms = {v: k for k, v in ALGORITHM_CONFIGS.items()}
-    if algorithm_config not in algorithms:
-        raise ValueError(
-            f"{folder} holds a BenchMARL {algorithm_config} run; load_benchmarl reloads {sorted(algorithms)} only"
-        )
-    budget = FrameBudget(  # the requested count is not stored: the collected one stands in for it
-        requested_agent_steps=total_frames * config.n_uavs,
-        n_agents=config.n_uavs,
-        frames_per_batch=per_batch,
-        n_iters=total_frames // per_batch,
-        n_envs=n_envs,
-    )
-    return BenchMARLPolicy(module, algorithms[algorithm_config], config, budget, save_dir=folder, act=act)

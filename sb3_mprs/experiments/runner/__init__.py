@@ -81,6 +81,8 @@ One module per job, their public names importable from here:
 - :mod:`~sb3_mprs.experiments.runner.folders`: the layout, a run's paths, the rows of a finished run;
 - :mod:`~sb3_mprs.experiments.runner.run`: one run, its work (:func:`~sb3_mprs.experiments.runner.run.execute`)
   and the crash-safe folder protocol (:func:`~sb3_mprs.experiments.runner.run.claim_and_run`);
+- :mod:`~sb3_mprs.experiments.runner.memory`: the replay buffers of the BenchMARL runs the local backend trains at
+  once, kept within the machine's memory;
 - :mod:`~sb3_mprs.experiments.runner.local` and :mod:`~sb3_mprs.experiments.runner.ray_backend`: the backends;
 - :mod:`~sb3_mprs.experiments.runner.resume`: what an experiment still has to do, the rows it has, its files;
 - :mod:`~sb3_mprs.experiments.runner.grid`: :func:`~sb3_mprs.experiments.runner.grid.run_experiment`.

@@ -18,6 +18,7 @@ from sb3_mprs._validation import check_bool, check_choice, check_int
 from sb3_mprs.experiments.lock import holder
 from sb3_mprs.experiments.runner.folders import finished_rows, has_marker, is_finished, lock_path, run_dir
 from sb3_mprs.experiments.runner.local import run_local
+from sb3_mprs.experiments.runner.memory import memory_limit, replay_bytes
 from sb3_mprs.experiments.runner.ray_backend import import_ray, run_ray
 from sb3_mprs.experiments.runner.resume import check_experiment_files, plan, write_experiment
 from sb3_mprs.experiments.runner.run import EXECUTED, FINISHED, LOCK_FAULT, POLL_S
@@ -95,14 +96,17 @@ def run_experiment(
     :param backend: ``"local"`` (a process pool, ``spawn`` context) or ``"ray"`` (``ray.init(address)``;
         a remote cluster needs ``out_dir`` on a filesystem every node shares)
     :param workers: parallel runs (default: the CPU count); ``0`` with ``"local"``: in this process,
-        one after the other
+        one after the other. The local backend starts a BenchMARL run only while the replay buffers of the runs
+        in training fit together in memory (:mod:`~sb3_mprs.experiments.runner.memory`); the Ray backend does not
+        check
     :param address: Ray cluster address (``None``: start a local cluster of ``workers`` CPUs, or use the
         one already initialised in this process)
     :param progress: show a tqdm bar over the runs
     :param tensorboard: also write TensorBoard events for each SB3 run
     :param wait: after its own runs, wait for the runs other live runners hold (``False``: return
         and list them in :attr:`ExperimentResult.pending`, their rows missing)
-    :param on_wait: called with a line of text when this call starts waiting for other runners
+    :param on_wait: called with a line of text when this call starts waiting for other runners, or a BenchMARL run
+        waits for memory
     :param checkpoint_every: agent-steps between a learned run's checkpoints, from which a killed run
         resumes (``None``: a twentieth of its budget rounded up to a multiple of its ``eval_every``;
         ``0``: none)
@@ -126,6 +130,9 @@ def run_experiment(
     check_experiment_files(spec, out_dir)  # (written last: a folder in their place would fail after every run)
     phases, skipped = plan(spec, out_dir, keep_damaged)
     total = sum(len(p) for p in phases)
+    # the replay buffers of the BenchMARL runs trained at once must fit together (the local backend's pool)
+    need = replay_bytes([r for p in phases for r in p]) if backend == "local" and workers > 1 else {}
+    limit = memory_limit() if need else None
     executed: list[str] = []
     by_others: list[str] = []
     held: dict[str, str] = {}  # run id -> who holds it (another live runner)
@@ -159,7 +166,18 @@ def run_experiment(
             while todo or waiting:
                 if todo:
                     if backend == "local":
-                        run_local(todo, out_dir, workers, tensorboard, on_done, failures, checkpoint_every)
+                        run_local(
+                            todo,
+                            out_dir,
+                            workers,
+                            tensorboard,
+                            on_done,
+                            failures,
+                            checkpoint_every,
+                            need=need,
+                            memory_limit=limit,
+                            on_wait=on_wait,
+                        )
                     else:
                         run_ray(todo, out_dir, workers, address, tensorboard, on_done, failures, checkpoint_every)
                     waiting += [r for r in todo if r.run_id in held]

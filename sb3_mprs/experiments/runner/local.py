@@ -6,11 +6,12 @@ import multiprocessing
 import os
 import signal
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
 
 from sb3_mprs.experiments.runner.folders import show_damaged_runs_in_one_line
+from sb3_mprs.experiments.runner.memory import next_run, wait_line
 from sb3_mprs.experiments.runner.run import worker
 from sb3_mprs.experiments.spec import RunSpec
 
@@ -38,11 +39,16 @@ def run_local(
     on_done: Callable[[str, float, str], None],
     failures: dict[str, str],
     checkpoint_every: int | None = None,
+    need: Mapping[str, int] | None = None,
+    memory_limit: int | None = None,
+    on_wait: Callable[[str], None] | None = None,
 ) -> None:
     """Run ``runs`` in a pool of ``workers`` processes (``0``: in this process, one after the other).
 
     Each finished run goes to ``on_done`` (``(run_id, seconds, status)``), each exception to ``failures`` by run id;
-    the other runs go on.
+    the other runs go on. A run starts only while the replay buffers of the runs in training stay within
+    ``memory_limit`` bytes (``need``: each BenchMARL run's buffer, by run id; :mod:`.memory`): one that does not fit
+    waits, said once to ``on_wait``, and the queued runs that fit go first.
     """
     if workers == 0:  # in this process, one after the other
         for run in runs:
@@ -51,20 +57,32 @@ def run_local(
             except Exception as err:  # noqa: BLE001 - reported with the run id, the others go on
                 failures[run.run_id] = f"{type(err).__name__}: {err}"
         return
+    need = dict(need or {})
+    queue = list(runs)
+    said: set[str] = set()
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(workers, len(runs)), mp_context=context, initializer=init_worker) as pool:
-        futures: dict[Future, RunSpec] = {
-            pool.submit(worker, run.to_dict(), str(out_dir), tensorboard, checkpoint_every): run for run in runs
-        }
-        pending = set(futures)
+        futures: dict[Future, RunSpec] = {}
         try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            while queue or futures:
+                while queue and len(futures) < workers:
+                    running = [r.run_id for r in futures.values()]
+                    index = next_run(queue, running, need, memory_limit)
+                    if index is None:
+                        blocked = next(r for r in queue if r.run_id in need)  # only a BenchMARL run can be refused
+                        if on_wait is not None and memory_limit is not None and blocked.run_id not in said:
+                            said.add(blocked.run_id)
+                            on_wait(wait_line(blocked, running, need, memory_limit))
+                        break
+                    run = queue.pop(index)
+                    futures[pool.submit(worker, run.to_dict(), str(out_dir), tensorboard, checkpoint_every)] = run
+                done, _ = wait(futures, return_when=FIRST_COMPLETED)
                 for future in done:
+                    run = futures.pop(future)
                     try:
                         on_done(*future.result())
                     except Exception as err:  # noqa: BLE001
-                        failures[futures[future].run_id] = f"{type(err).__name__}: {err}"
+                        failures[run.run_id] = f"{type(err).__name__}: {err}"
         except BaseException:  # e.g. Ctrl-C: drop the queued runs, stop the running ones, then leave
             processes = list((getattr(pool, "_processes", None) or {}).values())  # shutdown() forgets them
             pool.shutdown(wait=False, cancel_futures=True)
