@@ -178,8 +178,9 @@ def test_builds_without_the_benchmarl_extra(built: tuple[Path, list[list[str]]])
     page = (bare / "api.html").read_text(encoding="utf-8")
     start = page.index('id="module-sb3_mprs.baselines.benchmarl_bridge"')
     section = page[start : page.index('id="module-sb3_mprs.experiments"', start)]
-    for name in ("UAVSearchTask", "PeriodicEvaluation", "train", "load"):
+    for name in ("UAVSearchTask", "PeriodicEvaluation", "train", "replay_buffer_bytes"):
         assert f'id="sb3_mprs.baselines.benchmarl_bridge.backend.{name}"' in section, name
+    assert 'id="sb3_mprs.baselines.benchmarl_bridge.reload.load"' in section  # reloading, a module of its own
     assert "PettingZooClass" in section  # the task's base class, though mocked
     # the guide's references into the mocked module resolve
     baselines = (bare / "baselines.html").read_text(encoding="utf-8")

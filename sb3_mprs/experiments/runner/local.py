@@ -47,7 +47,8 @@ def run_local(
 
     Each finished run goes to ``on_done`` (``(run_id, seconds, status)``), each exception to ``failures`` by run id;
     the other runs go on. A run starts only while the replay buffers of the runs in training stay within
-    ``memory_limit`` bytes (``need``: each BenchMARL run's buffer, by run id; :mod:`.memory`): one that does not fit
+    ``memory_limit`` bytes (``need``: each BenchMARL run's buffer, by run id;
+    :mod:`~sb3_mprs.experiments.runner.memory`): one that does not fit
     waits, said once to ``on_wait``, and the queued runs that fit go first.
     """
     if workers == 0:  # in this process, one after the other
