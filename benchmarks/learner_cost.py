@@ -16,6 +16,7 @@ Prints, with ``torch.set_num_threads(1)``, for MAPPO (``shaping="none"``) on 4v6
   (``onnxruntime``, one thread; needs the ``deploy`` extra).
 
     python benchmarks/learner_cost.py [--timesteps 16384] [--repeats 3] [--demo-steps 100000]
+                                      [--configs NAME ...] [--fps-only]
 
 Compare only the ratios of one run: the machine is shared and its speed varies between days.
 """
@@ -113,9 +114,13 @@ def main() -> None:
         "--demo-steps", type=int, default=100_000, help="agent-steps of the warm start's demonstrations"
     )
     parser.add_argument("--decisions", type=int, default=2000, help="ONNX calls timed per configuration")
+    parser.add_argument(
+        "--configs", nargs="+", choices=list(CONFIGS), help="configurations to time (default: all; legacy always)"
+    )
+    parser.add_argument("--fps-only", action="store_true", help="only the training fps: no warm start, no ONNX")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    names = list(CONFIGS)
+    names = ["legacy", *[n for n in args.configs if n != "legacy"]] if args.configs else list(CONFIGS)
     for name in names:  # warm-up, not timed: imports, numba's cached kernels, torch's first calls
         fps(name, 2048, seed=1000)
     results: dict[str, list[float]] = {name: [] for name in names}
@@ -128,6 +133,8 @@ def main() -> None:
     for name in names:
         runs = ", ".join(f"{v:,.0f}" for v in results[name])
         print(f"  {name:<24} {best[name]:>8,.0f} {best['legacy'] / best[name]:>14.2f}   ({runs})")
+    if args.fps_only:
+        return
     fly, clone = warm_start_seconds(args.demo_steps)
     print(
         f"warm start, {args.demo_steps:,} demonstration agent-steps (greedy planner): flying {fly:.1f} s, cloning "
