@@ -228,3 +228,16 @@ def test_a_run_time_that_is_no_number_is_damage_of_done_json_never_nan_in_a_repo
         text = write_report(spec, out, tmp_path / "rep", trajectories=False).read_text()
     compute = [line for line in text.splitlines() if line.startswith("- compute: ")]
     assert compute and compute[0].startswith("- compute: 1 finished runs took ") and "nan" not in compute[0]
+
+
+@pytest.mark.parametrize("earlier", [float("nan"), "fast", -1.0, True])
+def test_an_earlier_attempts_time_that_is_no_number_is_damage_of_done_json(finished, earlier):
+    _, out, first, _ = finished
+    marker = run_dir(out, first) / MARKER
+    recorded = json.loads(marker.read_text())
+    marker.write_text(json.dumps({**recorded, "earlier_seconds": None}))  # unknown: a resume before the record
+    assert damage(marker.parent) is None
+    marker.write_text(json.dumps({**recorded, "earlier_seconds": earlier}))
+    assert damage(marker.parent) == (
+        f"{MARKER} records earlier_seconds={earlier!r}, not a run time (a finite number of seconds >= 0 or null)"
+    )

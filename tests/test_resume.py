@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import pickle
 import random
 import shutil
 import signal
@@ -83,7 +84,8 @@ def test_finished_run_keeps_no_checkpoint_and_records_no_resume(uninterrupted):
     assert [r["timesteps"] for r in rows] == POINTS
     assert not (final / checkpoint.FOLDER).exists() and not list(final.rglob("*.pkl"))
     assert not (final / progress_log.PLAIN).exists() and (final / progress_log.COMPRESSED).is_file()
-    assert json.loads((final / "done.json").read_text())["resumed_from"] == []
+    done = json.loads((final / "done.json").read_text())
+    assert done["resumed_from"] == [] and done["earlier_seconds"] == 0.0 and done["seconds"] > 0
 
 
 def test_checkpoints_are_pruned_to_the_newest(with_checkpoints):
@@ -110,8 +112,18 @@ def test_resume_in_process_reproduces_the_uninterrupted_run(with_checkpoints, un
     start = listing(folder)[0]  # resume from the older of the two kept checkpoints
     (tmp_path / checkpoint.FOLDER).mkdir()
     shutil.copy(start.path, tmp_path / checkpoint.FOLDER / start.path.name)
+    before = time.perf_counter()
     resumed = runner_mod.execute(SPEC, tmp_path, checkpoint_every=EVERY, keep_checkpoints=True)
+    took = time.perf_counter() - before
     assert checkpoint.resumed_from(tmp_path) == [start.timesteps]
+    # the earlier attempt's training time up to the checkpoint is carried over; the resumed one's newest
+    # checkpoint holds that plus its own (less than the whole resumed attempt)
+    with open(start.path, "rb") as fh:
+        at_start = pickle.load(fh)["seconds"]
+    assert checkpoint.earlier_seconds(tmp_path) == at_start > 0
+    with open(listing(tmp_path)[-1].path, "rb") as fh:
+        at_newest = pickle.load(fh)["seconds"]
+    assert at_start < at_newest < at_start + took
     assert resumed == rows  # every evaluation row, exactly (those before the checkpoint restored)
     assert (tmp_path / "results.csv").read_bytes() == csv_bytes
     assert (tmp_path / "trajectory.json").read_bytes() == (folder / "trajectory.json").read_bytes()
@@ -148,6 +160,29 @@ def test_resumed_run_with_a_final_evaluation_gives_the_same_results(uninterrupte
     assert (resumed_dir / "trajectory.json").read_bytes() == (whole / "trajectory.json").read_bytes()
 
 
+def test_a_run_resumed_from_a_checkpoint_without_its_time_says_it_counts_its_last_attempt(with_checkpoints, tmp_path):
+    """A checkpoint written before the run time was recorded: the run resumes, its earlier time is unknown."""
+    from sb3_mprs.experiments.report.header import compute_line
+
+    folder, rows = with_checkpoints
+    start = listing(folder)[0]
+    with open(start.path, "rb") as fh:
+        state = pickle.load(fh)
+    del state["seconds"]
+    staging = run_dir(tmp_path, SPEC).with_name(SPEC.run_id + runner_mod.PARTIAL_SUFFIX)
+    (staging / checkpoint.FOLDER).mkdir(parents=True)
+    with open(staging / checkpoint.FOLDER / start.path.name, "wb") as fh:
+        pickle.dump(state, fh)
+    shutil.copy(folder / "spec.json", staging / "spec.json")
+    assert run_one(SPEC, tmp_path, checkpoint_every=EVERY) == rows
+    done = json.loads((run_dir(tmp_path, SPEC) / "done.json").read_text())
+    assert done["resumed_from"] == [start.timesteps] and done["earlier_seconds"] is None and done["seconds"] > 0
+    line = compute_line(tmp_path, {SPEC.run_id: SPEC}, set())
+    assert line.startswith("- compute: 1 finished runs took")
+    assert line.endswith("1 of them resumed from a checkpoint written before the earlier attempts' time was recorded, "
+                         "and count their last attempt only (an undercount)")
+
+
 def test_checkpoint_of_another_spec_is_not_resumed(with_checkpoints, tmp_path):
     folder, _ = with_checkpoints
     other = dataclasses.replace(SPEC, seed=1)
@@ -175,6 +210,7 @@ run_one(RunSpec.from_dict(json.loads(sys.argv[1])), sys.argv[2], checkpoint_ever
 def test_run_killed_after_a_checkpoint_resumes_to_the_same_results(uninterrupted, tmp_path):
     _, _, csv_bytes = uninterrupted
     staging = run_dir(tmp_path, SPEC).with_name(SPEC.run_id + runner_mod.PARTIAL_SUFFIX)
+    launched = time.perf_counter()
     proc = subprocess.Popen(
         [sys.executable, "-c", _TRAIN, json.dumps(SPEC.to_dict()), str(tmp_path), str(EVERY)],
         stdout=subprocess.PIPE,
@@ -189,6 +225,7 @@ def test_run_killed_after_a_checkpoint_resumes_to_the_same_results(uninterrupted
         delay = random.uniform(0.0, 0.5)  # a random point after the first checkpoint, before the end
         time.sleep(delay)
         proc.send_signal(signal.SIGKILL)
+        killed_after = time.perf_counter() - launched
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
@@ -201,8 +238,11 @@ def test_run_killed_after_a_checkpoint_resumes_to_the_same_results(uninterrupted
     final = run_dir(tmp_path, SPEC)
     assert (final / "results.csv").read_bytes() == csv_bytes, f"killed {delay:.2f} s after the first checkpoint"
     assert rows == uninterrupted[1]
-    (resumed,) = json.loads((final / "done.json").read_text())["resumed_from"]
+    done = json.loads((final / "done.json").read_text())
+    (resumed,) = done["resumed_from"]
     assert resumed == left[-1].timesteps and resumed in POINTS[1:-1]
+    # the run's time: the killed attempt's up to its checkpoint (not its lost work after), plus the resumed one's
+    assert 0 < done["earlier_seconds"] < killed_after and done["seconds"] > done["earlier_seconds"]
     assert not staging.exists() and not (final / checkpoint.FOLDER).exists()
     # the compressed log holds both attempts' rows: the training statistics of the run in one go, row for row
     full = progress_log.read_progress(run_dir(uninterrupted[0], SPEC))
@@ -227,6 +267,7 @@ def test_ray_retries_a_killed_worker_which_resumes(uninterrupted, tmp_path, monk
     assert result.rows == uninterrupted[1]
     marker = json.loads((final / "done.json").read_text())
     assert marker["resumed_from"] == [EVERY]  # the retry started from the first checkpoint, not from zero
+    assert marker["earlier_seconds"] > 0 and marker["seconds"] > marker["earlier_seconds"]
     assert not list((out / "runs").glob("*.lock")) and not list((out / "runs").glob("*.partial"))
 
 

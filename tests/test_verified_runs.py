@@ -268,6 +268,17 @@ def test_a_damaged_trajectory_or_resume_record_names_the_file(tmp_path):
     (checkpoint.folder(run) / checkpoint.RESUMED).write_text('[1024, "x"]')
     with pytest.raises(DamagedFileError, match=r"is not a list of agent-step counts"):
         checkpoint.resumed_from(run)
+    # the earlier attempts' time: 0 when never resumed, unknown (None) when resumed without the record
+    (checkpoint.folder(run) / checkpoint.RESUMED).write_text("[1024]")
+    assert checkpoint.earlier_seconds(run) is None
+    (checkpoint.folder(run) / checkpoint.EARLIER).write_text("12.5")
+    assert checkpoint.earlier_seconds(run) == 12.5
+    for bad in ('"12"', "-1", "true", "NaN"):
+        (checkpoint.folder(run) / checkpoint.EARLIER).write_text(bad)
+        with pytest.raises(DamagedFileError, match=r"is not a number of seconds >= 0 or null"):
+            checkpoint.earlier_seconds(run)
+    shutil.rmtree(checkpoint.folder(run))
+    assert checkpoint.earlier_seconds(run) == 0.0
 
 
 def test_keep_damaged_leaves_a_damaged_run_as_it_is_and_out_of_the_rows(finished):

@@ -6,7 +6,11 @@ writes ``checkpoints/ckpt-<agent-steps>.pkl`` there every ``checkpoint_every`` a
 it keeps the ``.partial`` folder and the run goes on from its newest checkpoint (:func:`find`,
 :meth:`Resumed.restore`) instead of from zero.  The checkpoints are deleted before the folder is
 renamed to ``runs/<run_id>`` (:func:`clear`), so a finished run holds none; ``done.json`` records the
-agent-steps each attempt resumed from (``resumed_from``).
+agent-steps each attempt resumed from (``resumed_from``).  Each checkpoint also holds the run's training time so
+far (``seconds``: the earlier attempts' up to their checkpoint, plus this attempt's); a resumed attempt records
+the time of the checkpoint it resumed from (:data:`EARLIER`, :func:`earlier_seconds`), so that ``done.json``'s
+``seconds`` is the whole run's and not only its last attempt's.  The work a killed attempt did after its last
+checkpoint is lost and not counted.
 
 When
 ----
@@ -60,6 +64,7 @@ import random
 import re
 import shutil
 import signal
+import time
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -88,6 +93,9 @@ PER_RUN = 20
 FORMAT = 1
 """Version of the checkpoint's content; a checkpoint of another format is not resumed."""
 RESUMED = "resumed.json"
+EARLIER = "earlier_seconds.json"
+"""In the checkpoint folder of a resumed run: the training seconds of its earlier attempts, up to the checkpoint
+the last resume started from (``null`` where that checkpoint predates the record)."""
 """File (in :data:`FOLDER`) listing the agent-steps each attempt of the run resumed from."""
 PROGRESS = progress_log.PLAIN
 """SB3's CSV log in the run folder (kept across resumes; compressed once the run has finished, :mod:`.progress_log`)."""
@@ -178,6 +186,24 @@ def resumed_from(directory: str | os.PathLike) -> list[int]:
     if not isinstance(data, list) or not all(isinstance(t, int) and not isinstance(t, bool) for t in data):
         raise DamagedFileError(path, f"is not a list of agent-step counts: {data!r}", "delete it")
     return list(data)
+
+
+def earlier_seconds(directory: str | os.PathLike) -> float | None:
+    """Seconds the earlier attempts of the run in ``directory`` count for: ``0.0`` if it never resumed, ``None``
+    where the checkpoint it resumed from predates this record (its time is unknown)."""
+    from sb3_mprs.experiments.storage import DamagedFileError, read_json
+
+    path = folder(directory) / EARLIER
+    if not path.is_file():
+        return None if resumed_from(directory) else 0.0
+    data = read_json(path, todo="delete it (the run's time then counts its last attempt only)")
+    if data is not None and not _is_seconds(data):
+        raise DamagedFileError(path, f"is not a number of seconds >= 0 or null: {data!r}", "delete it")
+    return None if data is None else float(data)
+
+
+def _is_seconds(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value) and value >= 0
 
 
 def clear(directory: str | os.PathLike) -> None:
@@ -288,6 +314,15 @@ class CheckpointCallback(BaseCallback):
         """The checkpoints this callback wrote, in order."""
         self._next = self.every
         self._earlier_progress = ""  # progress.csv rows of the attempts before this one (a resumed run)
+        self._started = time.perf_counter()
+        self._earlier_seconds: float | None = 0.0  # the earlier attempts' time up to the resumed checkpoint
+
+    def seconds_so_far(self) -> float | None:
+        """The run's training seconds so far: the earlier attempts' (up to the checkpoint this one resumed from)
+        plus this attempt's since the callback was made (``None`` where the earlier time is unknown)."""
+        if self._earlier_seconds is None:
+            return None
+        return self._earlier_seconds + time.perf_counter() - self._started
 
     def _on_step(self) -> bool:
         return True
@@ -339,6 +374,7 @@ class CheckpointCallback(BaseCallback):
                 "excluded": dict(model.logger.name_to_excluded),
             },
             "progress": self.progress_so_far(),
+            "seconds": self.seconds_so_far(),
             "rng": _rng_state(),
         }
         path = folder(self.directory) / f"ckpt-{int(model.num_timesteps):012d}.pkl"
@@ -393,7 +429,7 @@ class Resumed:
 
         Call it last before ``learn(budget - num_timesteps, reset_num_timesteps=False)``, after the
         model's logger is set: loading a model reseeds the global generators, which this restores.
-        It also records the resume in :data:`RESUMED`.
+        It also records the resume in :data:`RESUMED`, and the earlier attempts' time in :data:`EARLIER`.
         """
         from sb3_mprs.shaping.callback import PotentialCache
 
@@ -408,6 +444,8 @@ class Resumed:
         evaluator.set_state(state["evaluator"])
         checkpointer._next = int(state["next_checkpoint"])
         checkpointer._earlier_progress = state["progress"]
+        seconds = state.get("seconds")  # absent from the checkpoints written before it was recorded
+        checkpointer._earlier_seconds = float(seconds) if _is_seconds(seconds) else None
         logger = model.logger
         logger.name_to_value.update(state["logger"]["values"])
         logger.name_to_count.update(state["logger"]["counts"])
@@ -415,6 +453,7 @@ class Resumed:
         atomic_write_json(
             folder(checkpointer.directory) / RESUMED, [*resumed_from(checkpointer.directory), self.timesteps]
         )
+        atomic_write_json(folder(checkpointer.directory) / EARLIER, checkpointer._earlier_seconds)
         _set_rng_state(state["rng"])
 
     def finish(self, checkpointer: CheckpointCallback) -> None:

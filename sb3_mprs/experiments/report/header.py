@@ -25,6 +25,7 @@ def compute_line(out_dir: Path, runs: Mapping[str, RunSpec], unfinished: set[str
     about 2.5 times a 2v3 one, so one mean per method would hide the spread.
     """
     per_method: dict[str, list[float]] = defaultdict(list)
+    last_attempt_only = 0
     by_scenario = len({run.scenario for run in runs.values()}) > 1
     for run_id, run in runs.items():
         if run_id in unfinished:
@@ -35,6 +36,8 @@ def compute_line(out_dir: Path, runs: Mapping[str, RunSpec], unfinished: set[str
             coop = " (cooperation, evaluation only)" if run.cooperative is not None else ""
             label = display_name(run.method) + (f" {run.scenario}" if by_scenario else "") + coop
             per_method[label].append(float(done["seconds"]))
+            # resumed, and its earlier attempts' time unknown: written before it was recorded
+            last_attempt_only += bool(done.get("resumed_from")) and done.get("earlier_seconds") is None
     if not per_method:
         return ""
     total = sum(sum(v) for v in per_method.values())
@@ -44,6 +47,12 @@ def compute_line(out_dir: Path, runs: Mapping[str, RunSpec], unfinished: set[str
         f"- compute: {sum(len(v) for v in per_method.values())} finished runs took {took} of "
         f"run time (each run's wall time from its done.json, summed: runs done in parallel overlap, so the "
         f"grid took less elapsed time); mean minutes per run: {means}"
+        + (
+            f"; {last_attempt_only} of them resumed from a checkpoint written before the earlier attempts' "
+            "time was recorded, and count their last attempt only (an undercount)"
+            if last_attempt_only
+            else ""
+        )
     )
 
 

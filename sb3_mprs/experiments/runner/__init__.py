@@ -43,7 +43,9 @@ at a killed run keeps a ``.partial`` folder that holds a checkpoint (and the run
 have given; it deletes any other ``.partial`` folder and redoes the run from zero (BenchMARL and
 heuristic runs, or a learned run killed before its first checkpoint).  The checkpoints are deleted
 before ``done.json`` is written; ``done.json``'s ``resumed_from`` lists the agent-steps each attempt
-resumed from (``[]``: the run went through in one go).
+resumed from (``[]``: the run went through in one go), and its ``seconds`` is the whole run's time: the last
+attempt's plus, in ``earlier_seconds``, the earlier attempts' up to the checkpoint it resumed from (``null`` where
+that checkpoint was written before this was recorded: ``seconds`` then counts the last attempt only).
 
 Several runners on one ``out_dir``
 ----------------------------------

@@ -189,6 +189,9 @@ def damage(directory: str | os.PathLike) -> str | None:
     seconds = recorded.get("seconds")
     if "seconds" in recorded and not _is_run_time(seconds):
         return f"{MARKER} records seconds={seconds!r}, not a run time (a finite number of seconds >= 0)"
+    earlier = recorded.get("earlier_seconds")
+    if earlier is not None and not _is_run_time(earlier):
+        return f"{MARKER} records earlier_seconds={earlier!r}, not a run time (a finite number of seconds >= 0 or null)"
     bad = [key for key in CHECKED.values() if key in recorded and not isinstance(recorded[key], str)]
     if bad:
         return f"{MARKER} records {bad[0]}={recorded[bad[0]]!r}, not a sha256"

@@ -227,12 +227,17 @@ def claim_and_run(
         # before the checkpoints go: killed here, the next attempt resumes, and its log replaces this one
         progress_log.compress(staging)
         resumed_from = checkpoint.resumed_from(staging)
+        earlier = checkpoint.earlier_seconds(staging)
         checkpoint.clear(staging)
+        this_attempt = time.perf_counter() - start
         atomic_write_json(
             staging / MARKER,
             {
                 "run_id": spec.run_id,
-                "seconds": round(time.perf_counter() - start, 3),
+                # the whole run's: this attempt plus the earlier ones up to the checkpoint it resumed from (where
+                # that checkpoint predates the record, earlier_seconds is null and this counts this attempt only)
+                "seconds": round(this_attempt + (earlier or 0.0), 3),
+                "earlier_seconds": None if earlier is None else round(earlier, 3),
                 **checksums(staging),  # n_rows and the sha256 of results.csv, spec.json, trajectory.json
                 **training_model(out_dir, spec),  # a cooperation run: the model it evaluated
                 "resumed_from": resumed_from,
