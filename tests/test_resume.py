@@ -179,8 +179,10 @@ def test_a_run_resumed_from_a_checkpoint_without_its_time_says_it_counts_its_las
     assert done["resumed_from"] == [start.timesteps] and done["earlier_seconds"] is None and done["seconds"] > 0
     line = compute_line(tmp_path, {SPEC.run_id: SPEC}, set())
     assert line.startswith("- compute: 1 finished runs took")
-    assert line.endswith("1 of them resumed from a checkpoint written before the earlier attempts' time was recorded, "
-                         "and count their last attempt only (an undercount)")
+    assert line.endswith(
+        "1 of them resumed from a checkpoint written before the earlier attempts' time was recorded, "
+        "and count their last attempt only (an undercount)"
+    )
 
 
 def test_checkpoint_of_another_spec_is_not_resumed(with_checkpoints, tmp_path):

@@ -444,7 +444,7 @@ class Resumed:
         evaluator.set_state(state["evaluator"])
         checkpointer._next = int(state["next_checkpoint"])
         checkpointer._earlier_progress = state["progress"]
-        seconds = state.get("seconds")  # absent from the checkpoints written before it was recorded
+        seconds: Any = state.get("seconds")  # absent from the checkpoints written before it was recorded
         checkpointer._earlier_seconds = float(seconds) if _is_seconds(seconds) else None
         logger = model.logger
         logger.name_to_value.update(state["logger"]["values"])
