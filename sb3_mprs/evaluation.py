@@ -1,6 +1,7 @@
 """``evaluate``: one evaluation API for trained models, heuristics and callables.
 
-Each episode is :func:`sb3_mprs.rollout.run_episode`: every UAV acts on its own ``"local"``
+Each episode is :func:`sb3_mprs.rollout.run_episode` (or, for a model, many at once with the same rows:
+:func:`sb3_mprs.rollout.run_episodes`): every UAV acts on its own ``"local"``
 observation only, the policy being called through SB3's ``predict`` with the ``"state"`` entry
 zeroed (see :mod:`sb3_mprs.rollout`).  Episodes are seeded ``seed, seed+1, ...``, so two policies
 evaluated with the same seed face the same target starts.  A privileged policy that needs the env
@@ -20,7 +21,7 @@ from scipy import stats
 from sb3_mprs._validation import SEED_MAX, check_bool, check_int
 from sb3_mprs.envs.config import SearchConfig, make_config
 from sb3_mprs.envs.uav_search import UAVSearchEnv
-from sb3_mprs.rollout import PolicyLike, as_policy, objective, run_episode
+from sb3_mprs.rollout import PolicyLike, acts_on_teams, as_policy, objective, run_episode, run_episodes
 
 __all__ = [
     "METRICS",
@@ -41,6 +42,9 @@ METRICS = (
     "objective",
 )
 """The per-episode metrics :func:`evaluate` summarises (mean and 95% bootstrap CI each)."""
+
+N_ENVS = 64
+"""At most this many episodes are played together by default (:func:`evaluate`'s ``n_envs``)."""
 
 
 @dataclass(frozen=True)
@@ -109,6 +113,7 @@ def evaluate(
     n_episodes: int = 100,
     seed: int = 0,
     deterministic: bool = True,
+    n_envs: int | None = None,
     **overrides: Any,
 ) -> EvaluationResult:
     """Score a policy on the search world.
@@ -121,21 +126,39 @@ def evaluate(
     :param n_episodes: episodes, seeded ``seed .. seed + n_episodes - 1``
     :param seed: first episode seed, in ``[0, 2147483647]`` (train's bound)
     :param deterministic: greedy actions (passed to ``predict``)
+    :param n_envs: episodes played together (:func:`sb3_mprs.rollout.run_episodes`: the same rows, faster);
+        ``None``: up to :data:`N_ENVS` for a policy that acts on teams (:func:`sb3_mprs.rollout.acts_on_teams`: an
+        SB3 model, the BenchMARL policy) with deterministic actions, else 1, one episode at a time
+        (:func:`sb3_mprs.rollout.run_episode`)
     :param overrides: :class:`SearchConfig` fields to override
     :return: an :class:`EvaluationResult`
     :raises TypeError: a ``policy`` with neither ``predict`` nor a call, or arguments of the wrong type
-    :raises ValueError: ``n_episodes`` not in ``[1, 2147483647]``, ``seed`` not in ``[0, 2147483647]``, or actions
-        of the wrong shape or range
+    :raises ValueError: ``n_episodes`` not in ``[1, 2147483647]``, ``seed`` not in ``[0, 2147483647]``, ``n_envs``
+        not in ``[1, 2147483647]`` or above 1 for a policy that does not act on teams, or actions of the wrong
+        shape or range
     """
     check_int("n_episodes", n_episodes, 1, SEED_MAX)
     check_int("seed", seed, 0, SEED_MAX)  # (seed + n_episodes - 1 < 2**32, NumPy's bound, follows)
     seed = int(seed)
     deterministic = check_bool("deterministic", deterministic)
+    check_int("n_envs", n_envs, 1, SEED_MAX, allow_none=True)
     actor = as_policy(policy)
+    teams = acts_on_teams(policy)
+    if n_envs is not None and n_envs > 1 and not teams:
+        raise ValueError(
+            f"n_envs={n_envs} plays episodes together, which needs a policy that acts on teams (an SB3 model, the "
+            f"BenchMARL policy, or one with acts_on_teams = True; see sb3_mprs.rollout.acts_on_teams), not "
+            f"{type(policy).__name__}: give n_envs=1 or None"
+        )
     config = make_config(scenario_or_config, **overrides)
     env = UAVSearchEnv(config)
     _check_spaces(policy, env)
-    episodes = [run_episode(env, actor, seed + e, deterministic) for e in range(n_episodes)]
+    together = (min(N_ENVS, n_episodes) if teams and deterministic else 1) if n_envs is None else n_envs
+    seeds = range(seed, seed + n_episodes)
+    if together > 1:
+        episodes = run_episodes(config, actor, seeds, deterministic, together)
+    else:
+        episodes = [run_episode(env, actor, s, deterministic) for s in seeds]
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)  # no silent NaN in a summary
         summary = summarise(episodes, seed=seed)

@@ -32,6 +32,13 @@ after every step.
 :func:`predict_actions` is the single place where a policy is asked for actions: the loop and
 :class:`~sb3_mprs.deploy.SearchMission` both go through it.
 
+**Many episodes at once.**  :func:`run_episodes` plays a list of seeded episodes together, ``n_envs`` copies
+of the world in one :class:`~sb3_mprs.envs.engine.SearchEngine`, asking the policy once per step for every
+UAV of every copy still flying.  Its rows are :func:`run_episode`'s, episode for episode (tested), for a policy
+that acts on teams (:func:`acts_on_teams`): one whose actions for a team depend on that team's rows alone and,
+with deterministic actions, on nothing else.  An SB3 model is one (its policy acts row by row); so is the
+BenchMARL policy; a policy says so itself with an ``acts_on_teams = True`` attribute.
+
 **The recorder.**  :func:`record_episode` is that loop keeping what it saw: every step's joint
 actions (:class:`RecordedEpisode`, what a run's ``trajectory.json`` holds:
 :func:`sb3_mprs.experiments.trajectory.record`) and, when asked, a GIF of every step and a still of
@@ -43,7 +50,8 @@ Nothing here imports torch; Matplotlib is imported only when :func:`record_episo
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
@@ -52,6 +60,7 @@ import numpy as np
 from sb3_mprs.envs.kinematics import N_ACTIONS
 
 if TYPE_CHECKING:
+    from sb3_mprs.envs.config import SearchConfig
     from sb3_mprs.envs.uav_search import UAVSearchEnv
 
 __all__ = [
@@ -60,6 +69,7 @@ __all__ = [
     "Policy",
     "PolicyLike",
     "RecordedEpisode",
+    "acts_on_teams",
     "as_policy",
     "attach_env",
     "episode_row",
@@ -68,6 +78,7 @@ __all__ = [
     "predict_actions",
     "record_episode",
     "run_episode",
+    "run_episodes",
 ]
 
 
@@ -281,6 +292,78 @@ def run_episode(
         if not env.agents:
             metrics = infos[agents[0]]["search"]
     return episode_row(metrics, env.config.max_steps, seed)
+
+
+def acts_on_teams(policy: Any) -> bool:
+    """Whether :func:`run_episodes` may ask ``policy`` for many teams in one call (see the module docstring).
+
+    ``policy.acts_on_teams`` when it has that attribute; else True for a Stable-Baselines3 model or policy that
+    carries no recurrent state (sb3-contrib's recurrent policies do), False for anything else (a heuristic may
+    read a team as a whole, or draw from a generator in call order). Nothing is imported: a model exists only
+    where SB3 has been.
+    """
+    flag = getattr(policy, "acts_on_teams", None)
+    if flag is not None:
+        return bool(flag)
+    base = sys.modules.get("stable_baselines3.common.base_class")
+    policies = sys.modules.get("stable_baselines3.common.policies")
+    if base is not None and isinstance(policy, base.BaseAlgorithm):
+        policy = policy.policy
+    if policies is None or not isinstance(policy, policies.BasePolicy):
+        return False
+    return not hasattr(policy, "lstm_actor")
+
+
+def run_episodes(
+    config: SearchConfig,
+    policy: PolicyLike,
+    seeds: Sequence[int],
+    deterministic: bool = True,
+    n_envs: int = 64,
+) -> list[dict[str, Any]]:
+    """Play the episodes of ``seeds`` together, up to ``n_envs`` at a time: :func:`run_episode`'s rows, in order.
+
+    Each group of ``n_envs`` seeds is one :class:`~sb3_mprs.envs.engine.SearchEngine` whose copy ``k`` is reset
+    with the group's ``k``-th seed, as :meth:`UAVSearchEnv.reset <sb3_mprs.envs.UAVSearchEnv.reset>` seeds its
+    world; every step asks the policy once for the UAVs of the copies still flying (whole teams, in copy and
+    agent order) and a copy's row is taken the step its episode ends. A finished copy is stepped on with
+    action 0 until its group ends, and nothing is read from it.
+
+    :param config: the world
+    :param policy: a policy that acts on teams (:func:`acts_on_teams`); not an env-aware one
+    :param seeds: the episodes' seeds, each in ``[0, 2**32 - 1]``
+    :param deterministic: passed to ``predict`` (sampled actions are drawn in another order than one episode at
+        a time would draw them)
+    :param n_envs: copies of the world played together, at least 1
+    :return: :func:`episode_row` of each episode, in the order of ``seeds``
+    """
+    from sb3_mprs.envs.engine import SearchEngine
+    from sb3_mprs.envs.uav_search import UAVSearchEnv
+
+    policy = as_policy(policy)
+    n_uavs = config.n_uavs
+    probe = UAVSearchEnv(config)
+    state_shape = probe.observation_space(probe.possible_agents[0])["state"].shape or (0,)
+    state_size = int(state_shape[0])
+    rows: list[dict[str, Any]] = []
+    seeds = [int(s) for s in seeds]
+    for first in range(0, len(seeds), n_envs):
+        group = seeds[first : first + n_envs]
+        engine = SearchEngine(config, len(group))
+        engine.seed(range(len(group)), group)
+        engine.reset()
+        ended: dict[int, dict[str, Any]] = {}
+        actions = np.zeros((len(group), n_uavs), dtype=np.int64)
+        while engine.running.any():
+            live = np.flatnonzero(engine.running)
+            local = engine.local_observations(live).reshape(len(live) * n_uavs, -1)
+            actions[:] = 0
+            actions[live] = predict_actions(policy, local, state_size, deterministic).reshape(len(live), n_uavs)
+            engine.step(actions)
+            for c in live[~engine.running[live]].tolist():
+                ended[c] = episode_row(engine.episode_metrics(c), config.max_steps, group[c])
+        rows.extend(ended[c] for c in range(len(group)))
+    return rows
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ from sb3_mprs.envs import make_config, parallel_env
 from sb3_mprs.envs.engine import SearchEngine
 from sb3_mprs.envs.uav_search import UAVSearchEnv
 from sb3_mprs.evaluation import evaluate
+from sb3_mprs.rollout import acts_on_teams
 
 # one thread for the whole session: the networks are tiny, and switching the count back and forth
 # slows small ops down (see train_benchmarl's note)
@@ -573,6 +574,10 @@ def test_trains_and_is_scored_by_evaluate(trained: tuple[bb.BenchMARLPolicy, int
     # greedy actions are deterministic: the same episodes score the same
     again = evaluate(policy, "2v3", n_episodes=5, seed=0, **WORLD)
     assert again.episodes == result.episodes
+    # it acts on teams, so evaluate played the five together: the rows of one episode at a time
+    assert acts_on_teams(policy) and evaluate(policy, "2v3", n_episodes=5, seed=0, n_envs=1, **WORLD).episodes == (
+        result.episodes
+    )
 
 
 @requires_benchmarl

@@ -35,6 +35,10 @@ class BenchMARLPolicy:
         (:func:`~sb3_mprs.baselines.benchmarl_bridge.backend.act`, which the backend passes)
     """
 
+    acts_on_teams = True
+    """Each team's actions depend on its own rows alone: :func:`~sb3_mprs.evaluate` plays many episodes at once
+    (:func:`sb3_mprs.rollout.acts_on_teams`)."""
+
     def __init__(
         self,
         module: Any,
