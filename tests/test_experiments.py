@@ -540,9 +540,13 @@ def test_benchmarl_runs_use_the_bridge(monkeypatch, tmp_path):
         on_eval,
         eval_every,
         reward_scale,
+        checkpoint_every,
+        resume_hooks,
+        on_resume,
     ):
         # the bridge calls on_eval before training, then on its schedule (here: every batch of 1000)
-        calls.append((algorithm, agent_steps, seed, eval_every))
+        calls.append((algorithm, agent_steps, seed, eval_every, checkpoint_every))
+        assert resume_hooks.get_state() == [] and callable(on_resume)
         assert algorithm_overrides is None and model_overrides is None and reward_scale == 1.0
         policy = RandomPolicy(config, seed=seed)
         for step in (0, 1000, 2000, 3000):
@@ -553,7 +557,8 @@ def test_benchmarl_runs_use_the_bridge(monkeypatch, tmp_path):
     monkeypatch.setattr(benchmarl_bridge, "train_benchmarl", fake_train)
     spec = tiny(methods=("masac",), seeds=1, std_window=3)
     result = run_experiment(spec, tmp_path, workers=0, progress=False)
-    assert calls == [("masac", 2048, 0, spec.eval_every)]
+    # checkpoints a fifth of the budget apart, rounded up to the evaluation interval
+    assert calls == [("masac", 2048, 0, spec.eval_every, -(-410 // spec.eval_every) * spec.eval_every)]
     # the curve: one row per evaluation; the rolling std from the second point on, over the last 3
     assert [r["timesteps"] for r in result.rows] == [0, 1000, 2000, 3000]
     assert all(r["kind"] == "benchmarl" for r in result.rows)

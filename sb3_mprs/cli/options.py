@@ -323,7 +323,7 @@ class Reproduce(OverrideOptions):
     tensorboard: bool = False
     """also write TensorBoard events for each SB3 run"""
     checkpoint_every: int | None = None
-    """agent-steps between checkpoints of a learned run (a killed run resumes from the last); None: budget / 20"""
+    """agent-steps between checkpoints of a learned or BenchMARL run (a killed run resumes from the last); None: budget / 20 (BenchMARL: / 5), rounded up to --eval-every"""  # noqa: E501
     wait: bool = True
     """after its own runs, wait for the runs that other runners on --out-dir hold (--no-wait: list them, exit 0)"""
     keep_damaged: bool = False

@@ -6,11 +6,8 @@ writes ``checkpoints/ckpt-<agent-steps>.pkl`` there every ``checkpoint_every`` a
 it keeps the ``.partial`` folder and the run goes on from its newest checkpoint (:func:`find`,
 :meth:`Resumed.restore`) instead of from zero.  The checkpoints are deleted before the folder is
 renamed to ``runs/<run_id>`` (:func:`clear`), so a finished run holds none; ``done.json`` records the
-agent-steps each attempt resumed from (``resumed_from``).  Each checkpoint also holds the run's training time so
-far (``seconds``: the earlier attempts' up to their checkpoint, plus this attempt's); a resumed attempt records
-the time of the checkpoint it resumed from (:data:`EARLIER`, :func:`earlier_seconds`), so that ``done.json``'s
-``seconds`` is the whole run's and not only its last attempt's.  The work a killed attempt did after its last
-checkpoint is lost and not counted.
+agent-steps each attempt resumed from (``resumed_from``), and its ``seconds`` the whole run's: each checkpoint
+holds the training time so far, which a resume carries on (:func:`record_resume`, :func:`earlier_seconds`).
 
 When
 ----
@@ -137,18 +134,18 @@ class Checkpoint:
 
 
 # ------------------------------------------------------------------------------ schedule and files
-def default_every(spec: CheckpointedRun) -> int:
-    """Default agent-steps between checkpoints: ``budget / PER_RUN``, rounded up to a multiple of ``eval_every``."""
-    every = max(1, -(-spec.budget // PER_RUN))
+def default_every(spec: CheckpointedRun, per_run: int = PER_RUN) -> int:
+    """Default agent-steps between checkpoints: ``budget / per_run``, rounded up to a multiple of ``eval_every``."""
+    every = max(1, -(-spec.budget // per_run))
     if spec.eval_every > 0:
         every = -(-every // spec.eval_every) * spec.eval_every
     return every
 
 
-def resolve_every(spec: CheckpointedRun, every: int | None) -> int:
+def resolve_every(spec: CheckpointedRun, every: int | None, per_run: int = PER_RUN) -> int:
     """``every`` checked (agent-steps, ``0``: no checkpoints), or :func:`default_every` for ``None``."""
     if every is None:
-        return default_every(spec)
+        return default_every(spec, per_run)
     return int(check_int("checkpoint_every", every, 0) or 0)
 
 
@@ -186,6 +183,15 @@ def resumed_from(directory: str | os.PathLike) -> list[int]:
     if not isinstance(data, list) or not all(isinstance(t, int) and not isinstance(t, bool) for t in data):
         raise DamagedFileError(path, f"is not a list of agent-step counts: {data!r}", "delete it")
     return list(data)
+
+
+def record_resume(directory: str | os.PathLike, timesteps: int, seconds: float | None) -> None:
+    """Record in the run folder ``directory`` that an attempt resumed from ``timesteps`` agent-steps, after
+    ``seconds`` of earlier attempts (``None``: unknown); what ``done.json``'s ``resumed_from`` and ``seconds`` read.
+    A BenchMARL run records its resumes here too."""
+    folder(directory).mkdir(parents=True, exist_ok=True)
+    atomic_write_json(folder(directory) / RESUMED, [*resumed_from(directory), int(timesteps)])
+    atomic_write_json(folder(directory) / EARLIER, seconds)
 
 
 def earlier_seconds(directory: str | os.PathLike) -> float | None:
@@ -450,10 +456,7 @@ class Resumed:
         logger.name_to_value.update(state["logger"]["values"])
         logger.name_to_count.update(state["logger"]["counts"])
         logger.name_to_excluded.update(state["logger"]["excluded"])
-        atomic_write_json(
-            folder(checkpointer.directory) / RESUMED, [*resumed_from(checkpointer.directory), self.timesteps]
-        )
-        atomic_write_json(folder(checkpointer.directory) / EARLIER, checkpointer._earlier_seconds)
+        record_resume(checkpointer.directory, self.timesteps, checkpointer._earlier_seconds)
         _set_rng_state(state["rng"])
 
     def finish(self, checkpointer: CheckpointCallback) -> None:

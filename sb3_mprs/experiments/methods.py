@@ -26,11 +26,14 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import shutil
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
+from sb3_mprs.experiments.run_evaluation import evaluate_once
+from sb3_mprs.experiments.run_evaluation import final_evaluation as final_evaluation
 from sb3_mprs.shaping.config import PRESET_NAMES, PRESETS
 
 if TYPE_CHECKING:
@@ -142,8 +145,8 @@ class Kind:
 
         :param checkpoint_every: agent-steps between checkpoints in ``directory`` (``None``: the default of
             :func:`~sb3_mprs.experiments.checkpoint.default_every`, ``0``: none); a run that finds a
-            checkpoint there resumes from it.  Learned runs only; the other kinds ignore it (they are
-            redone from zero).
+            checkpoint there resumes from it.  Learned runs, and BenchMARL runs on the batched env; the other
+            runs ignore it (they are redone from zero).
         :return: the evaluation rows (without ``return_std``) and the final policy (SB3's ``predict``)
         """
         raise NotImplementedError
@@ -152,52 +155,13 @@ class Kind:
         """The policy of the finished run of ``spec`` whose folder is ``directory``."""
         raise NotImplementedError
 
+    def has_checkpoint(self, directory: Path) -> bool:
+        """Whether the unfinished run folder ``directory`` holds a checkpoint to resume from (the runner keeps it)."""
+        return False
+
     def seconds(self, spec: Run, speed: Speed) -> float | None:
         """Estimated run time of ``spec`` at the measured ``speed`` (``None``: not estimated)."""
         return None
-
-
-def evaluate_once(spec: Run, policy: Any, timesteps: int, n_episodes: int | None = None) -> Rows:
-    """One evaluation row of ``policy`` at ``timesteps`` agent-steps, on the episodes seeded ``eval_seed ..``.
-
-    :param spec: the run
-    :param policy: what to score (SB3's ``predict``)
-    :param timesteps: the row's ``timesteps``
-    :param n_episodes: episodes (default: the run's ``eval_episodes``)
-    :return: the row, in a list
-    """
-    from sb3_mprs.evaluation import evaluate
-    from sb3_mprs.experiments.metrics import evaluation_row
-
-    episodes = spec.eval_episodes if n_episodes is None else n_episodes
-    result = evaluate(policy, spec.search_config(), n_episodes=episodes, seed=spec.eval_seed)
-    weights = policy.fusion_weights() if callable(getattr(policy, "fusion_weights", None)) else None
-    updates = getattr(getattr(policy, "fusion_state", None), "updates", None)
-    return [evaluation_row(spec.identity(), timesteps, result.summary, result.episodes, weights, updates)]
-
-
-def final_evaluation(spec: Run, policy: Any, rows: Rows) -> Rows:
-    """The final evaluation of a trained run: ``policy`` (the final model) on ``final_eval_episodes`` episodes.
-
-    The row is at the ``timesteps`` of the last periodic row (the end of training), so it comes after
-    it; ``[]`` when the spec sets no ``final_eval_episodes`` (the last periodic row is the final one).
-
-    :param spec: the run (a trained method, not a cooperation run)
-    :param policy: the trained policy
-    :param rows: the periodic rows of the run
-    :return: ``[row]`` or ``[]``
-    """
-    if spec.final_eval_episodes is None:
-        return []
-    if not spec.method_info.kind.trained or spec.cooperative is not None:
-        raise ValueError(
-            f"run {spec.run_id} is evaluated once (no periodic evaluations), on final_eval_episodes episodes: "
-            f"it has no separate final evaluation"
-        )
-    if not rows:
-        raise ValueError(f"run {spec.run_id} has no periodic evaluation row to follow")
-    timesteps = max(int(row["timesteps"]) for row in rows)
-    return evaluate_once(spec, policy, timesteps, spec.final_eval_episodes)
 
 
 class _Learned(Kind):
@@ -261,6 +225,11 @@ class _Learned(Kind):
     def load(self, spec: Run, directory: Path) -> Any:
         return load_model(directory / MODEL)
 
+    def has_checkpoint(self, directory: Path) -> bool:
+        from sb3_mprs.experiments import checkpoint
+
+        return checkpoint.latest(directory) is not None
+
     def seconds(self, spec: Run, speed: Speed) -> float | None:
         points = 2 + (spec.budget // spec.eval_every if spec.eval_every else 0)
         episodes = points * spec.eval_episodes + (spec.final_eval_episodes or 0)
@@ -284,11 +253,19 @@ class _BenchMARL(Kind):
         with a ``benchmarl_reward_scale`` the rows are still in the world's units.
         """
         from sb3_mprs.baselines import benchmarl_bridge
+        from sb3_mprs.experiments import checkpoint
 
-        rows: Rows = []
+        rows = _Rows()
+        task = dict(spec.benchmarl_task_overrides)
+        # the one-copy PettingZoo path cannot be checkpointed (its copies live in TorchRL's SerialEnv): redone instead
+        # by default a fifth of the budget apart: each checkpoint holds the replay buffer at its whole capacity
+        every = 0 if task.get("env_backend") == "pettingzoo" else checkpoint.resolve_every(spec, checkpoint_every, 5)
 
         def on_eval(policy: Any, agent_steps: int) -> None:
-            rows.extend(evaluate_once(spec, policy, agent_steps))
+            rows.rows.extend(evaluate_once(spec, policy, agent_steps))
+
+        def on_resume(frames: int, earlier_seconds: float) -> None:
+            checkpoint.record_resume(directory, frames * spec.search_config().n_uavs, earlier_seconds)
 
         policy = benchmarl_bridge.train_benchmarl(
             spec.method,
@@ -302,14 +279,38 @@ class _BenchMARL(Kind):
             on_eval=on_eval,
             eval_every=spec.eval_every,
             reward_scale=spec.benchmarl_reward_scale,
-            **dict(spec.benchmarl_task_overrides),
+            checkpoint_every=every,
+            resume_hooks=rows,
+            on_resume=on_resume,
+            **task,
         )
-        return rows, policy
+        # an earlier attempt whose checkpoint could not be resumed leaves its experiment folder: one is reloaded
+        kept = getattr(policy, "save_dir", None)
+        for other in (directory / BENCHMARL_DIR).glob("*/"):
+            if kept is not None and other.resolve() != Path(kept).resolve():
+                shutil.rmtree(other)
+        return rows.rows, policy
 
     def load(self, spec: Run, directory: Path) -> Any:
         from sb3_mprs.baselines import benchmarl_bridge
 
         return benchmarl_bridge.load_benchmarl(directory / BENCHMARL_DIR)
+
+    def has_checkpoint(self, directory: Path) -> bool:
+        return any((directory / BENCHMARL_DIR).glob("*/checkpoints/checkpoint_*.pt"))
+
+
+class _Rows:
+    """A BenchMARL run's evaluation rows, kept with its checkpoints (the bridge's ``resume_hooks``)."""
+
+    def __init__(self) -> None:
+        self.rows: Rows = []
+
+    def get_state(self) -> Rows:
+        return list(self.rows)
+
+    def set_state(self, state: Rows) -> None:
+        self.rows = list(state)
 
 
 class _Heuristic(Kind):

@@ -47,6 +47,9 @@ def train_benchmarl(
     reward_scale: float = 1.0,
     env_backend: str = "batched",
     critic_input: str = "state",
+    checkpoint_every: int = 0,
+    resume_hooks: Any = None,
+    on_resume: Callable[[int, float], None] | None = None,
     **overrides: Any,
 ) -> BenchMARLPolicy:
     """Train one of BenchMARL's algorithms on the search world and return its actor.
@@ -97,6 +100,13 @@ def train_benchmarl(
         (:data:`~sb3_mprs.baselines.benchmarl_bridge.options.CRITIC_INPUTS`): ``"state"``, the global state;
         ``"observations"``, the agents' local observations (the task reports no state); ``"augmented"``, the
         global state followed by every UAV's local observation
+    :param checkpoint_every: agent-steps between checkpoints (>= 0, rounded up to whole collected batches; 0:
+        none), with the replay buffer, kept in ``save_dir`` until training ends; a ``save_dir`` that holds one
+        from an earlier call with the same arguments resumes from it, bit for bit
+        (:mod:`~sb3_mprs.baselines.benchmarl_bridge.resume`). Needs ``save_dir`` and ``env_backend="batched"``
+    :param resume_hooks: an object with ``get_state()`` and ``set_state(state)``: the caller's own state (e.g. its
+        evaluation rows), kept with each checkpoint and put back on resuming
+    :param on_resume: called as ``on_resume(frames, earlier_seconds)`` when the run resumes from a checkpoint
     :param overrides: :class:`SearchConfig` fields to override
     :return: the trained :class:`~sb3_mprs.baselines.benchmarl_bridge.policy.BenchMARLPolicy`
     :raises TypeError: an argument of the wrong type
@@ -108,6 +118,18 @@ def train_benchmarl(
     check_int("seed", seed, 0)
     check_int("num_threads", num_threads, 1, allow_none=True)
     check_int("eval_every", eval_every, 0)
+    check_int("checkpoint_every", checkpoint_every, 0)
+    if checkpoint_every and (save_dir is None or env_backend != "batched"):
+        raise ValueError(
+            f"checkpoint_every={checkpoint_every} needs a save_dir and env_backend='batched' (got save_dir="
+            f"{save_dir!r}, env_backend={env_backend!r}): only the batched env's copies can be checkpointed"
+        )
+    for name, hook in (
+        ("resume_hooks.get_state", getattr(resume_hooks, "get_state", None)),
+        ("resume_hooks.set_state", getattr(resume_hooks, "set_state", None)),
+    ):
+        if resume_hooks is not None and not callable(hook):
+            raise TypeError(f"{name} must be callable, got {type(hook).__name__}")
     if on_eval is not None and not callable(on_eval):
         raise TypeError(f"on_eval must be callable (policy, agent_steps) -> None, got {type(on_eval).__name__}")
     check_experiment_overrides(experiment_overrides)
@@ -136,6 +158,9 @@ def train_benchmarl(
         reward_scale=scale,
         env_backend=env_backend,
         critic_input=critic_input,
+        checkpoint_every=int(checkpoint_every),
+        hooks=resume_hooks,
+        on_resume=on_resume,
     )
 
 

@@ -42,6 +42,7 @@ from __future__ import annotations
 import copy
 import tempfile
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -246,6 +247,16 @@ class PeriodicEvaluation(Callback):
         state["on_eval"] = None
         return state
 
+    def get_state(self) -> dict[str, Any]:
+        """The schedule so far (what a checkpoint keeps)."""
+        return {"evaluated": list(self.evaluated), "seconds": self.seconds, "next": self._next}
+
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        """Put back a schedule :meth:`get_state` gave."""
+        self.evaluated = list(state["evaluated"])
+        self.seconds = float(state["seconds"])
+        self._next = state["next"]
+
     def _evaluate(self, agent_steps: int) -> None:
         if self.on_eval is None:  # unpickled from config.pkl (a reloaded experiment): nothing to call
             return
@@ -367,8 +378,16 @@ def train(
     reward_scale: float = 1.0,
     env_backend: str = "batched",
     critic_input: str = "state",
+    checkpoint_every: int = 0,
+    hooks: Any = None,
+    on_resume: Callable[[int, float], None] | None = None,
 ) -> BenchMARLPolicy:
     """Run BenchMARL's ``Experiment``: the body of ``train_benchmarl``, whose arguments it takes, checked.
+
+    With ``checkpoint_every`` (agent-steps, > 0; needs ``save_dir`` and the batched env) the run checkpoints itself
+    and, when ``save_dir`` holds a checkpoint of an earlier attempt, goes on from it
+    (:mod:`~sb3_mprs.baselines.benchmarl_bridge.resume`); ``hooks`` (``get_state`` / ``set_state``) is the caller's
+    state kept with it, and ``on_resume(frames, earlier_seconds)`` is told of a resume before training goes on.
 
     :return: the trained ``BenchMARLPolicy`` (a copy of BenchMARL's policy, in eval mode)
     :raises ValueError: an unknown field in an override
@@ -395,13 +414,32 @@ def train(
         folder = save_dir
         folder.mkdir(parents=True, exist_ok=True)
     exp.save_folder = str(folder)
+    resumer = None
+    if checkpoint_every:
+        from sb3_mprs.baselines.benchmarl_bridge import resume as _resume
+
+        if save_dir is None or env_backend != "batched":
+            raise ValueError(
+                f"checkpoint_every={checkpoint_every} needs a save_dir and env_backend='batched' (got save_dir="
+                f"{save_dir!r}, env_backend={env_backend!r}): only the batched env's copies can be checkpointed"
+            )
+        exp.checkpoint_interval = _resume.interval_frames(checkpoint_every, config.n_uavs, budget.frames_per_batch)
+        exp.keep_checkpoints_num = None  # the callback deletes the one before each, once that one is whole
+        exp.exclude_buffer_from_checkpoint = False
+        exp.checkpoint_at_end = True
+        restore = _resume.on_disk(folder, lambda line: warnings.warn(line, stacklevel=3))
+        if restore is not None:
+            exp.restore_file, exp.restore_map_location = str(restore), "cpu"
+        resumer = _resume.ResumeState(evaluator, hooks, budget.frames)
+        experiment_callbacks.append(resumer)
 
     threads = torch.get_num_threads()
     if num_threads is not None and num_threads != threads:
         torch.set_num_threads(num_threads)
     start = time.perf_counter()
     try:
-        experiment = Experiment(
+        experiment_class = Experiment if resumer is None else _resume.ResumableExperiment
+        experiment = experiment_class(
             task=make_task(config, reward_scale, env_backend, critic_input),
             algorithm_config=algorithm_config,
             model_config=model_config,
@@ -409,8 +447,14 @@ def train(
             config=exp,
             callbacks=experiment_callbacks,
         )
+        earlier = 0.0  # the earlier attempts' seconds up to the checkpoint, their evaluations included
+        if resumer is not None and resumer.resumed_from is not None:
+            earlier = resumer.earlier_seconds
+            if on_resume is not None:
+                on_resume(resumer.resumed_from, earlier)
         experiment.run()
-        elapsed = time.perf_counter() - start - (evaluator.seconds if evaluator is not None else 0.0)
+        # the evaluator's seconds are the whole run's (kept with a checkpoint), as the earlier attempts' time is
+        elapsed = earlier + time.perf_counter() - start - (evaluator.seconds if evaluator is not None else 0.0)
         if experiment.total_frames != budget.frames:
             raise RuntimeError(
                 f"BenchMARL collected {experiment.total_frames} frames, expected {budget.frames} ({budget}); "
@@ -418,6 +462,10 @@ def train(
             )
         module = copy.deepcopy(experiment.policy).eval()
         exp_folder = None if tmp is not None else Path(experiment.folder_name)
+        if resumer is not None:  # the checkpoints with the buffer go; the end's (no buffer) stays, to reload from
+            for path in Path(experiment.folder_name).glob("checkpoints/checkpoint_*.pt"):
+                if path.stem != f"checkpoint_{budget.frames}":
+                    path.unlink()
     finally:
         if torch.get_num_threads() != threads:
             torch.set_num_threads(threads)

@@ -155,7 +155,7 @@ def execute(
 
 def _resumable(staging: Path, spec: RunSpec) -> bool:
     """Whether a ``.partial`` folder left by an earlier attempt holds a checkpoint of this very run."""
-    if checkpoint.latest(staging) is None:
+    if not spec.method_info.kind.has_checkpoint(staging):
         return False
     try:
         recorded = json.loads((staging / SPEC).read_text())
