@@ -16,10 +16,11 @@ Configuration
 :func:`train` uses BenchMARL's own YAML defaults (``ExperimentConfig.get_from_yaml()`` and the
 algorithm's ``get_from_yaml()``; an MLP ``[256, 256]``, lr 5e-5, ...) except what this bridge must
 set: every device ``"cpu"``; BenchMARL's evaluation, rendering and JSON output off (we evaluate
-with ours); no logger, or ``["csv"]`` with ``save_dir``; checkpointing only at the end and only
-with ``save_dir``, holding the networks and target networks, not the optimisers or the replay
-buffer (resuming from it restarts Adam; :func:`~sb3_mprs.baselines.benchmarl_bridge.reload.load` reloads the
-actor); the budget (:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.frame_budget`); the off-policy replay buffer no
+with ours); no logger, or ``["csv"]`` with ``save_dir``; a checkpoint at the end, only with ``save_dir``, holding
+the networks and target networks, not the optimisers or the replay buffer
+(:func:`~sb3_mprs.baselines.benchmarl_bridge.reload.load` reloads the actor from it), and with
+``checkpoint_every`` periodic ones that a later call resumes from, bit for bit
+(:mod:`~sb3_mprs.baselines.benchmarl_bridge.resume`); the budget (:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.frame_budget`); the off-policy replay buffer no
 larger than the budget; minibatches no larger than a batch. The buffer matters: a frame holds
 observation, state and their successors
 (:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.replay_frame_bytes`; the baselines page gives the
@@ -425,7 +426,6 @@ def train(
             )
         exp.checkpoint_interval = _resume.interval_frames(checkpoint_every, config.n_uavs, budget.frames_per_batch)
         exp.keep_checkpoints_num = None  # the callback deletes the one before each, once that one is whole
-        exp.exclude_buffer_from_checkpoint = False
         exp.checkpoint_at_end = True
         restore = _resume.on_disk(folder, lambda line: warnings.warn(line, stacklevel=3))
         if restore is not None:

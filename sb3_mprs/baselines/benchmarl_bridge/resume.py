@@ -1,9 +1,12 @@
 """Resuming a BenchMARL run from its last checkpoint, so that a run killed part-way goes on instead of starting again.
 
 BenchMARL checkpoints an experiment every ``checkpoint_interval`` frames (``ExperimentConfig``): its counters, the
-losses' networks and target networks, the replay buffer (kept here: ``exclude_buffer_from_checkpoint=False``), and
-the collector's policy (QMIX's epsilon with it) and frame count. It does not keep what a run needs beyond that to go
-on as it would have; :class:`ResumeState`, a BenchMARL ``Callback``, adds it to every checkpoint and puts it back:
+losses' networks and target networks, and the collector's policy (QMIX's epsilon with it) and frame count. It does
+not keep what a run needs beyond that to go on as it would have; :class:`ResumeState`, a BenchMARL ``Callback``,
+adds it to every checkpoint and puts it back:
+
+- the replay buffer (BenchMARL's own copy of it stays out, ``exclude_buffer_from_checkpoint=True``: it would copy
+  the whole buffer in memory first, see :func:`_buffer_state`);
 
 - the optimisers' state (Adam's moments and step counts);
 - the env copies: the batched engine (every copy's world and random generator) and the collector's carrier, the
@@ -172,11 +175,6 @@ class ResumeState(Callback):
             return
         os.kill(os.getpid(), signal.SIGKILL)
 
-    def on_train_end(self, training_td: Any, group: str) -> None:
-        if self.active and self.experiment.total_frames >= self.final_frames:
-            # the checkpoint at the end is the reloadable actor's: without the buffer
-            self.experiment.config.exclude_buffer_from_checkpoint = True
-
     def on_state_dict(self, state_dict: dict[str, Any]) -> None:
         if not self.active:
             return
@@ -190,6 +188,7 @@ class ResumeState(Callback):
             "optimizers": {g: {k: o.state_dict() for k, o in d.items()} for g, d in exp.optimizers.items()},
             "engine": pickle.dumps(self._engine_env().engine, protocol=pickle.HIGHEST_PROTOCOL),
             "carrier": exp.collector._carrier.clone(),
+            "buffers": {group: _buffer_state(buffer) for group, buffer in exp.replay_buffers.items()},
             "evaluator": None if self.evaluator is None else self.evaluator.get_state(),
             "caller": None if self.hooks is None else self.hooks.get_state(),
             "seconds": self.seconds_so_far(),
@@ -209,6 +208,8 @@ class ResumeState(Callback):
         for group, optimizers in extra["optimizers"].items():
             for name, optimizer_state in optimizers.items():
                 exp.optimizers[group][name].load_state_dict(optimizer_state)
+        for group, saved in extra["buffers"].items():
+            _load_buffer(exp.replay_buffers[group], saved)
         self._engine_env().engine = pickle.loads(extra["engine"])
         exp.collector._carrier = extra["carrier"].clone()
         if self.evaluator is not None:
@@ -220,6 +221,46 @@ class ResumeState(Callback):
         self._started = time.perf_counter()
         if isinstance(exp, ResumableExperiment):  # set when training goes on, after run's reseeding
             exp.pending_rng = extra["rng"]
+
+
+def _buffer_state(buffer: Any) -> dict[str, Any] | None:
+    """A replay buffer's state, its storage as the storage's own tensors (``None``: empty).
+
+    Not ``buffer.state_dict()``, which BenchMARL's checkpoints call and which copies the whole storage in memory
+    first (a 13.6 GiB buffer would need 13.6 GiB more at each checkpoint); ``torch.save`` writes these tensors
+    from where they are."""
+    storage = buffer._storage
+    if not len(buffer):
+        return None
+    data = storage._storage
+    return {
+        "leaves": {key: tensor for key, tensor in data.items(include_nested=True, leaves_only=True)},
+        "batch_size": tuple(data.batch_size),
+        "len": int(storage._len),
+        "writer": buffer._writer.state_dict(),
+        "sampler": buffer._sampler.state_dict(),
+    }
+
+
+def _load_buffer(buffer: Any, saved: dict[str, Any] | None) -> None:
+    """Put back a replay buffer :func:`_buffer_state` saved: its filled rows copied out of the (memory-mapped)
+    checkpoint into a storage of its own, the rest left unwritten, as TorchRL's lazy storage leaves it."""
+    if saved is None:
+        return
+    from tensordict import TensorDict
+
+    n = saved["len"]
+    data = TensorDict(batch_size=saved["batch_size"])
+    for key, tensor in saved["leaves"].items():
+        fresh = torch.empty(tensor.shape, dtype=tensor.dtype)
+        fresh[:n].copy_(tensor[:n])
+        data.set(key, fresh)
+    storage = buffer._storage
+    storage._storage = data
+    storage.initialized = True
+    storage._len = n
+    buffer._writer.load_state_dict(saved["writer"])
+    buffer._sampler.load_state_dict(saved["sampler"])
 
 
 def readable(path: Path) -> str | None:
