@@ -20,7 +20,8 @@ with ours); no logger, or ``["csv"]`` with ``save_dir``; a checkpoint at the end
 the networks and target networks, not the optimisers or the replay buffer
 (:func:`~sb3_mprs.baselines.benchmarl_bridge.reload.load` reloads the actor from it), and with
 ``checkpoint_every`` periodic ones that a later call resumes from, bit for bit
-(:mod:`~sb3_mprs.baselines.benchmarl_bridge.resume`); the budget (:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.frame_budget`); the off-policy replay buffer no
+(:mod:`~sb3_mprs.baselines.benchmarl_bridge.resume`); the budget
+(:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.frame_budget`); the off-policy replay buffer no
 larger than the budget; minibatches no larger than a batch. The buffer matters: a frame holds
 observation, state and their successors
 (:func:`~sb3_mprs.baselines.benchmarl_bridge.budget.replay_frame_bytes`; the baselines page gives the
