@@ -129,7 +129,8 @@ class ResumeState(Callback):
 
     :param evaluator: the run's evaluation callback (``None``: none), whose schedule is kept
     :param hooks: the caller's state (``None``: none)
-    :param final_frames: the budget in frames: the checkpoint written then (the end's) leaves the buffer out
+    :param final_frames: the budget in frames: to the checkpoint written then (the end's, which is only reloaded)
+        nothing is added
 
     Unpickled from a run's ``config.pkl`` (BenchMARL pickles its callbacks there) it is inert: it neither adds
     nor restores anything, so reloading the actor is unaffected.
