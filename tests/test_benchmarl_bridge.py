@@ -247,7 +247,9 @@ def test_missing_extra_raises_import_error(monkeypatch: pytest.MonkeyPatch) -> N
             call()
 
 
-BRIDGE_LAYERS = ("availability", "budget", "options", "env", "policy", "torchrl_env", "backend", "reload", "api")
+BRIDGE_LAYERS = (
+    "availability", "budget", "options", "env", "policy", "torchrl_env", "resume", "backend", "reload", "api",
+)  # fmt: skip
 """The bridge's modules, bottom to top: each may import only those before it."""
 
 

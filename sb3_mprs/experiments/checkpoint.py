@@ -60,7 +60,6 @@ import platform
 import random
 import re
 import shutil
-import signal
 import time
 import warnings
 from collections.abc import Mapping
@@ -71,6 +70,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_mprs._files import atomic_write
+from sb3_mprs._test_hooks import KILL_AFTER_ENV as KILL_AFTER_ENV
+from sb3_mprs._test_hooks import kill_after_checkpoint
 from sb3_mprs._validation import check_int
 from sb3_mprs.experiments import progress_log
 from sb3_mprs.experiments.storage import atomic_write_json, atomic_write_text
@@ -90,17 +91,12 @@ PER_RUN = 20
 FORMAT = 1
 """Version of the checkpoint's content; a checkpoint of another format is not resumed."""
 RESUMED = "resumed.json"
+"""File (in :data:`FOLDER`) listing the agent-steps each attempt of the run resumed from."""
 EARLIER = "earlier_seconds.json"
 """In the checkpoint folder of a resumed run: the training seconds of its earlier attempts, up to the checkpoint
 the last resume started from (``null`` where that checkpoint predates the record)."""
-"""File (in :data:`FOLDER`) listing the agent-steps each attempt of the run resumed from."""
 PROGRESS = progress_log.PLAIN
 """SB3's CSV log in the run folder (kept across resumes; compressed once the run has finished, :mod:`.progress_log`)."""
-KILL_AFTER_ENV = "SB3_MPRS_TEST_KILL_AFTER_CHECKPOINT"
-"""Test hook: when this environment variable names a file that does not exist, the process that has
-just written a checkpoint creates the file and kills itself (SIGKILL): the first attempt of a run
-dies after its first checkpoint, the retry does not (``tests/test_resume.py``)."""
-
 _NAME = re.compile(r"ckpt-(\d{12})\.pkl")
 
 
@@ -339,13 +335,7 @@ class CheckpointCallback(BaseCallback):
         while self._next <= self.num_timesteps:
             self._next += self.every
         self.save()
-        marker = os.environ.get(KILL_AFTER_ENV)
-        if marker:
-            try:
-                os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
-            except FileExistsError:
-                return
-            os.kill(os.getpid(), signal.SIGKILL)
+        kill_after_checkpoint()
 
     def progress_so_far(self) -> str:
         """``progress.csv`` of the whole run so far: earlier attempts' rows, then this attempt's."""

@@ -33,10 +33,8 @@ callback's state.
 
 from __future__ import annotations
 
-import os
 import pickle
 import random
-import signal
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -45,13 +43,15 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
-from sb3_mprs.baselines.benchmarl_bridge.backend import Experiment
+from sb3_mprs._test_hooks import kill_after_checkpoint
+from sb3_mprs.baselines.benchmarl_bridge.availability import missing_extra_message
 from sb3_mprs.baselines.benchmarl_bridge.torchrl_env import SearchTorchEnv
 
 try:
+    from benchmarl.experiment import Experiment
     from benchmarl.experiment.callback import Callback
-except Exception as err:  # pragma: no cover - backend's import already raised the install hint
-    raise ImportError(str(err)) from err
+except Exception as err:  # an ImportError, or e.g. a torchvision built for another torch
+    raise ImportError(missing_extra_message(f"{type(err).__name__}: {err}")) from err
 
 KEY = "sb3_mprs"
 """The entry :class:`ResumeState` adds to BenchMARL's checkpoint."""
@@ -72,7 +72,7 @@ def versions() -> dict[str, str]:
     import tensordict
     import torchrl
 
-    from sb3_mprs import __version__
+    from sb3_mprs._version import __version__
 
     return {
         "sb3_mprs": str(__version__),
@@ -164,17 +164,9 @@ class ResumeState(Callback):
         return base
 
     def on_batch_collected(self, batch: Any) -> None:
-        # the tests' kill: once a checkpoint is on disk, the first process to create the marker file dies (SIGKILL)
-        from sb3_mprs.experiments.checkpoint import KILL_AFTER_ENV
-
-        marker = os.environ.get(KILL_AFTER_ENV)
-        if not (marker and self.active and any(Path(self.experiment.folder_name).glob("checkpoints/*.pt"))):
-            return
-        try:
-            os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
-        except FileExistsError:
-            return
-        os.kill(os.getpid(), signal.SIGKILL)
+        # the tests' kill (BenchMARL writes its checkpoints after every callback): once one is on disk
+        if self.active and any(Path(self.experiment.folder_name).glob("checkpoints/*.pt")):
+            kill_after_checkpoint()
 
     def on_state_dict(self, state_dict: dict[str, Any]) -> None:
         if not self.active:
