@@ -40,10 +40,10 @@ A learned or BenchMARL run also writes checkpoints into its ``.partial`` folder 
 (:mod:`~sb3_mprs.experiments.checkpoint`, :mod:`~sb3_mprs.baselines.benchmarl_bridge.resume`, every
 ``checkpoint_every`` agent-steps).  The next attempt at a killed run keeps a ``.partial`` folder that holds a
 checkpoint (:meth:`~sb3_mprs.experiments.methods.Kind.has_checkpoint`, and the run's own ``spec.json``) and
-resumes from the newest checkpoint, giving the rows the uninterrupted run would have given; it deletes any other ``.partial`` folder and redoes the
-run from zero (heuristic runs, BenchMARL runs on the PettingZoo env path, or a run killed before its first
-checkpoint).  The checkpoints are deleted
-before ``done.json`` is written; ``done.json``'s ``resumed_from`` lists the agent-steps each attempt
+resumes from the newest checkpoint, giving the rows the uninterrupted run would have given; it deletes any
+other ``.partial`` folder and redoes the run from zero (heuristic runs, BenchMARL runs on the PettingZoo env
+path, or a run killed before its first checkpoint).  The checkpoints are deleted before ``done.json`` is
+written; ``done.json``'s ``resumed_from`` lists the agent-steps each attempt
 resumed from (``[]``: the run went through in one go), and its ``seconds`` is the whole run's time: the last
 attempt's plus, in ``earlier_seconds``, the earlier attempts' up to the checkpoint it resumed from (``null`` where
 that checkpoint was written before this was recorded: ``seconds`` then counts the last attempt only).
