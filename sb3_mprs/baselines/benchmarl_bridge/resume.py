@@ -6,8 +6,7 @@ not keep what a run needs beyond that to go on as it would have; :class:`ResumeS
 adds it to every checkpoint and puts it back:
 
 - the replay buffer (BenchMARL's own copy of it stays out, ``exclude_buffer_from_checkpoint=True``: it would copy
-  the whole buffer in memory first, see :func:`_buffer_state`);
-
+  the whole buffer in memory first);
 - the optimisers' state (Adam's moments and step counts);
 - the env copies: the batched engine (every copy's world and random generator) and the collector's carrier, the
   observation the next step acts on (with BenchMARL's running episode rewards);
