@@ -338,13 +338,11 @@ def run_episodes(
     :return: :func:`episode_row` of each episode, in the order of ``seeds``
     """
     from sb3_mprs.envs.engine import SearchEngine
-    from sb3_mprs.envs.uav_search import UAVSearchEnv
+    from sb3_mprs.envs.observations import spaces
 
     policy = as_policy(policy)
     n_uavs = config.n_uavs
-    probe = UAVSearchEnv(config)
-    state_shape = probe.observation_space(probe.possible_agents[0])["state"].shape or (0,)
-    state_size = int(state_shape[0])
+    state_size = int((spaces(config)[0]["state"].shape or (0,))[0])  # the env's observation space, as run_episode
     rows: list[dict[str, Any]] = []
     seeds = [int(s) for s in seeds]
     for first in range(0, len(seeds), n_envs):

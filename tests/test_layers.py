@@ -16,7 +16,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "sb3_mprs"
 # bottom to top: a module may import from its own layer or a lower one (the package's __init__, which
 # re-exports the public names, sits above everything and nothing imports it)
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("_arrays", "_files", "_lazy", "_test_hooks", "_validation", "_version"),
+    ("_arrays", "_files", "_lazy", "_rng", "_test_hooks", "_validation", "_version"),
     ("envs",),
     ("rollout", "evaluation", "vec_env", "batched_vec_env", "shaping", "team_evaluation"),
     ("torch_layers", "policies"),

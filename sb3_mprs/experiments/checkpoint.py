@@ -57,12 +57,10 @@ import io
 import os
 import pickle
 import platform
-import random
 import re
 import shutil
 import time
 import warnings
-from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -70,11 +68,12 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_mprs._files import atomic_write
+from sb3_mprs._rng import global_rng_state, set_global_rng_state
 from sb3_mprs._test_hooks import KILL_AFTER_ENV as KILL_AFTER_ENV
 from sb3_mprs._test_hooks import kill_after_checkpoint
 from sb3_mprs._validation import check_int
 from sb3_mprs.experiments import progress_log
-from sb3_mprs.experiments.storage import atomic_write_json, atomic_write_text
+from sb3_mprs.experiments.storage import atomic_write_json, atomic_write_text, is_run_time
 
 if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecEnv
@@ -199,13 +198,9 @@ def earlier_seconds(directory: str | os.PathLike) -> float | None:
     if not path.is_file():
         return None if resumed_from(directory) else 0.0
     data = read_json(path, todo="delete it (the run's time then counts its last attempt only)")
-    if data is not None and not _is_seconds(data):
+    if data is not None and not is_run_time(data):
         raise DamagedFileError(path, f"is not a number of seconds >= 0 or null: {data!r}", "delete it")
     return None if data is None else float(data)
-
-
-def _is_seconds(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value) and value >= 0
 
 
 def clear(directory: str | os.PathLike) -> None:
@@ -231,30 +226,6 @@ def versions() -> dict[str, str]:
         "numpy": np.__version__,
         "python": ".".join(platform.python_version_tuple()[:2]),
     }
-
-
-def _rng_state() -> dict[str, Any]:
-    import torch
-
-    # the legacy global generator is SB3's (np.random.permutation of the minibatches): saved as it is
-    state: dict[str, Any] = {
-        "numpy": np.random.get_state(),  # noqa: NPY002
-        "torch": torch.get_rng_state(),
-        "python": random.getstate(),
-    }
-    if torch.cuda.is_available() and torch.cuda.is_initialized():
-        state["cuda"] = torch.cuda.get_rng_state_all()
-    return state
-
-
-def _set_rng_state(state: Mapping[str, Any]) -> None:
-    import torch
-
-    np.random.set_state(state["numpy"])  # noqa: NPY002 - SB3's generator (see _rng_state)
-    torch.set_rng_state(state["torch"])
-    random.setstate(state["python"])
-    if "cuda" in state and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(state["cuda"])
 
 
 def merge_csv(earlier: str, later: str) -> str:
@@ -371,7 +342,7 @@ class CheckpointCallback(BaseCallback):
             },
             "progress": self.progress_so_far(),
             "seconds": self.seconds_so_far(),
-            "rng": _rng_state(),
+            "rng": global_rng_state(),
         }
         path = folder(self.directory) / f"ckpt-{int(model.num_timesteps):012d}.pkl"
 
@@ -441,13 +412,13 @@ class Resumed:
         checkpointer._next = int(state["next_checkpoint"])
         checkpointer._earlier_progress = state["progress"]
         seconds: Any = state.get("seconds")  # absent from the checkpoints written before it was recorded
-        checkpointer._earlier_seconds = float(seconds) if _is_seconds(seconds) else None
+        checkpointer._earlier_seconds = float(seconds) if is_run_time(seconds) else None
         logger = model.logger
         logger.name_to_value.update(state["logger"]["values"])
         logger.name_to_count.update(state["logger"]["counts"])
         logger.name_to_excluded.update(state["logger"]["excluded"])
         record_resume(checkpointer.directory, self.timesteps, checkpointer._earlier_seconds)
-        _set_rng_state(state["rng"])
+        set_global_rng_state(state["rng"])
 
     def finish(self, checkpointer: CheckpointCallback) -> None:
         """After training (the logger closed): ``progress.csv`` gets the earlier attempts' rows back."""

@@ -172,3 +172,9 @@ def _parse(text: str, kind: type) -> Any:
     if kind is float:
         return float(text)
     return text
+
+
+def is_run_time(value: Any) -> bool:
+    """Whether ``value`` is a run time in seconds: a finite number >= 0 (not a bool, a text or NaN), as ``done.json``
+    and the checkpoints record them."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0

@@ -420,11 +420,6 @@ def train(
     if checkpoint_every:
         from sb3_mprs.baselines.benchmarl_bridge import resume as _resume
 
-        if save_dir is None or env_backend != "batched":
-            raise ValueError(
-                f"checkpoint_every={checkpoint_every} needs a save_dir and env_backend='batched' (got save_dir="
-                f"{save_dir!r}, env_backend={env_backend!r}): only the batched env's copies can be checkpointed"
-            )
         exp.checkpoint_interval = _resume.interval_frames(checkpoint_every, config.n_uavs, budget.frames_per_batch)
         exp.keep_checkpoints_num = None  # the callback deletes the one before each, once that one is whole
         exp.checkpoint_at_end = True

@@ -33,7 +33,6 @@ callback's state.
 from __future__ import annotations
 
 import pickle
-import random
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -42,6 +41,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from sb3_mprs._rng import global_rng_state, set_global_rng_state
 from sb3_mprs._test_hooks import kill_after_checkpoint
 from sb3_mprs.baselines.benchmarl_bridge.availability import missing_extra_message
 from sb3_mprs.baselines.benchmarl_bridge.torchrl_env import SearchTorchEnv
@@ -117,9 +117,7 @@ class ResumableExperiment(Experiment):
     def _collection_loop(self) -> None:
         rng, self.pending_rng = self.pending_rng, None
         if rng is not None:
-            torch.set_rng_state(rng["torch"])
-            np.random.set_state(rng["numpy"])  # noqa: NPY002
-            random.setstate(rng["python"])
+            set_global_rng_state(rng)
         super()._collection_loop()
 
 
@@ -184,7 +182,7 @@ class ResumeState(Callback):
             "evaluator": None if self.evaluator is None else self.evaluator.get_state(),
             "caller": None if self.hooks is None else self.hooks.get_state(),
             "seconds": self.seconds_so_far(),
-            "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()},  # noqa: NPY002
+            "rng": global_rng_state(),
         }
         # the checkpoint about to be written keeps the newest one before it until it is whole: a kill while it is
         # written leaves a cut file (refused on resuming) and the one before (resumed)

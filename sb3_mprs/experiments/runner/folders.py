@@ -26,7 +26,7 @@ from sb3_mprs.experiments.lock import LOCK_SUFFIX
 from sb3_mprs.experiments.metrics import CURVE_METRICS, ROW_TYPES
 from sb3_mprs.experiments.spec import RESOLVED, RunSpec
 from sb3_mprs.experiments.spec.differences import first_differences, spec_differences
-from sb3_mprs.experiments.storage import DamagedFileError, read_rows
+from sb3_mprs.experiments.storage import DamagedFileError, is_run_time, read_rows
 
 RESULTS = "results.csv"
 """A run's rows (and, under ``<name>/``, an experiment's): one per evaluation point, then the final evaluation."""
@@ -187,10 +187,10 @@ def damage(directory: str | os.PathLike) -> str | None:
     if "n_rows" in recorded and (not isinstance(n_rows, int) or isinstance(n_rows, bool) or n_rows < 0):
         return f"{MARKER} records n_rows={n_rows!r}, not a row count"
     seconds = recorded.get("seconds")
-    if "seconds" in recorded and not _is_run_time(seconds):
+    if "seconds" in recorded and not is_run_time(seconds):
         return f"{MARKER} records seconds={seconds!r}, not a run time (a finite number of seconds >= 0)"
     earlier = recorded.get("earlier_seconds")
-    if earlier is not None and not _is_run_time(earlier):
+    if earlier is not None and not is_run_time(earlier):
         return f"{MARKER} records earlier_seconds={earlier!r}, not a run time (a finite number of seconds >= 0 or null)"
     bad = [key for key in CHECKED.values() if key in recorded and not isinstance(recorded[key], str)]
     if bad:
@@ -224,11 +224,6 @@ def damage(directory: str | os.PathLike) -> str | None:
     except OSError as err:
         return f"{RESULTS} is missing or unreadable ({err.strerror or err})"
     return _foreign_cell(directory, rows) or _stale_model(directory, recorded)
-
-
-def _is_run_time(value: Any) -> bool:
-    """Whether ``done.json``'s ``seconds`` is a run time: a finite number >= 0 (not a bool, a text or NaN)."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
 
 
 IDENTITY = ("method", "kind", "scenario", "seed", "cooperative", "n_uavs")
