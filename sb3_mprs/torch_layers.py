@@ -295,10 +295,11 @@ class MapEncoderExtractor(BaseFeaturesExtractor):
         # peaks of a map are what matter: a wide clip (a cell may hold many times the map's root mean square)
         self.map_normalizer = RunningNormalizer(n_maps, clip=100.0, center=False, channel_dim=1) if normalize else None
         self.vector_normalizer = RunningNormalizer(n_vector) if normalize and n_vector else None
-        offsets = th.arange(side)
-        self._offsets: th.Tensor
-        self.register_buffer("_offsets", offsets, persistent=False)
         self._side = side
+        # each grid cell's flat index in a window whose cell (0, 0) is the grid's (0, 0)
+        cells = (th.arange(grid_size)[:, None] * side + th.arange(grid_size)[None, :]).reshape(-1)
+        self._cells: th.Tensor
+        self.register_buffer("_cells", cells, persistent=False)
 
     def _split(self, flat: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         start, stop = self.map_block
@@ -308,17 +309,21 @@ class MapEncoderExtractor(BaseFeaturesExtractor):
         return maps, vector
 
     def _window(self, maps: th.Tensor, flat: th.Tensor) -> th.Tensor:
-        """The egocentric ``(2G-1) x (2G-1)`` window of the maps, plus the inside-the-grid channel."""
+        """The egocentric ``(2G-1) x (2G-1)`` window of the maps, plus the inside-the-grid channel.
+
+        Each sample's window is a zero canvas with its ``G x G`` maps, and a channel of ones, placed so that the
+        UAV's cell lands on the centre: one scatter of the maps' cells into the canvases (no padded copy of the
+        maps, no gather of every window cell). ``(B, C+1, W, W)``, in memory channels last."""
         assert self.position is not None
-        g = self.grid_size
-        inside = th.ones_like(maps[:, :1])
-        padded = nn.functional.pad(th.cat([maps, inside], dim=1), (g - 1, g - 1, g - 1, g - 1))
+        g, side = self.grid_size, self._side
+        n, c = maps.shape[0], maps.shape[1]
         cell = th.round(flat[:, list(self.position)] * (g - 1)).long().clamp(0, g - 1)  # (B, 2)
-        rows = (cell[:, 0:1] + self._offsets)[:, :, None]  # (B, W, 1) in padded coordinates
-        cols = (cell[:, 1:2] + self._offsets)[:, None, :]  # (B, 1, W)
-        batch = th.arange(flat.size(0), device=flat.device)[:, None, None]
-        window = padded.permute(0, 2, 3, 1)[batch, rows, cols]  # (B, W, W, C+1)
-        return window.permute(0, 3, 1, 2)
+        corner = (g - 1 - cell[:, 0]) * side + (g - 1 - cell[:, 1])  # where each sample's cell (0, 0) lands
+        index = (corner[:, None] + self._cells[None, :])[:, :, None].expand(n, g * g, c + 1)
+        cells = th.cat([maps.reshape(n, c, g * g), maps.new_ones(n, 1, g * g)], dim=1).transpose(1, 2)
+        canvas = maps.new_zeros(n, side * side, c + 1)
+        # built channels last (the channels of a cell side by side): the layout CPU convolutions read fastest
+        return canvas.scatter_(1, index, cells).view(n, side, side, c + 1).permute(0, 3, 1, 2)
 
     def encode(self, x: th.Tensor) -> th.Tensor:
         """The features of the entry's tensor ``(B, ...)``."""

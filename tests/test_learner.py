@@ -140,6 +140,33 @@ def test_map_encoder_window_is_centred_on_the_uav_and_marks_the_grid():
     assert float(window[1, g - 1, g - 1]) == 1.0  # the UAV's own cell is the centre
 
 
+def test_map_encoder_window_is_each_samples_slice_of_the_padded_maps():
+    # the window against the definition, sample by sample: the maps and a channel of ones padded by G-1 zeros on
+    # each side, sliced at the UAV's cell; every cell of the grid, random map values, bit for bit
+    env = tiny_env(local_obs="paper")
+    g = env.config.grid_size
+    layout = LocalLayout.from_config(env.config)
+    beliefs, position = layout.blocks["beliefs"], layout.blocks["position"].start
+    extractor = MapEncoderExtractor(
+        env.observation_space,
+        map_block=(beliefs.start, beliefs.stop),
+        grid_size=g,
+        position=(position, position + 1),
+        normalize=False,
+    )
+    cells = [(r, c) for r in range(g) for c in range(g)]
+    x = th.rand(len(cells), layout.size, generator=th.Generator().manual_seed(0))
+    x[:, position] = th.tensor([r for r, _ in cells]) / (g - 1)
+    x[:, position + 1] = th.tensor([c for _, c in cells]) / (g - 1)
+    maps, _ = extractor._split(x)
+    window = extractor._window(maps, x)
+    assert window.shape == (len(cells), maps.shape[1] + 1, 2 * g - 1, 2 * g - 1)
+    assert window.is_contiguous(memory_format=th.channels_last)
+    padded = th.nn.functional.pad(th.cat([maps, th.ones_like(maps[:, :1])], dim=1), (g - 1,) * 4)
+    for i, (r, c) in enumerate(cells):
+        assert th.equal(window[i], padded[i, :, r : r + 2 * g - 1, c : c + 2 * g - 1])
+
+
 def test_map_encoder_reads_paper_observations_and_rejects_a_bad_layout():
     env = tiny_env(local_obs="paper")
     model = MPRSPPO("MlpPolicy", env, shaping="none", seed=0, feature_norm=True, features_extractor="map", **TINY)
