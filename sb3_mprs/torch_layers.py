@@ -320,10 +320,10 @@ class MapEncoderExtractor(BaseFeaturesExtractor):
         cell = th.round(flat[:, list(self.position)] * (g - 1)).long().clamp(0, g - 1)  # (B, 2)
         corner = (g - 1 - cell[:, 0]) * side + (g - 1 - cell[:, 1])  # where each sample's cell (0, 0) lands
         index = (corner[:, None] + self._cells[None, :])[:, :, None].expand(n, g * g, c + 1)
-        cells = th.cat([maps.reshape(n, c, g * g), maps.new_ones(n, 1, g * g)], dim=1).transpose(1, 2)
+        values = th.cat([maps.reshape(n, c, g * g), maps.new_ones(n, 1, g * g)], dim=1).transpose(1, 2)
         canvas = maps.new_zeros(n, side * side, c + 1)
         # built channels last (the channels of a cell side by side): the layout CPU convolutions read fastest
-        return canvas.scatter_(1, index, cells).view(n, side, side, c + 1).permute(0, 3, 1, 2)
+        return canvas.scatter_(1, index, values).view(n, side, side, c + 1).permute(0, 3, 1, 2)
 
     def encode(self, x: th.Tensor) -> th.Tensor:
         """The features of the entry's tensor ``(B, ...)``."""
